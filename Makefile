@@ -1,0 +1,36 @@
+# Two commands on a fresh clone:  `make demo` (set up + the main job), `make test` (set up + tests).
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PANTRY := $(VENV)/bin/pantry
+export DVC_NO_ANALYTICS := 1
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: setup demo test test-all lint bench clean
+
+# The venv is rebuilt when pyproject.toml changes. torch is pinned to the CPU build.
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	-$(VENV)/bin/rerun analytics disable >/dev/null 2>&1
+	touch $@
+
+setup: $(VENV)/.installed
+
+demo: setup
+	$(PANTRY) generate
+
+test: setup
+	$(PY) -m pytest
+
+test-all: setup
+	$(PY) -m pytest --runslow
+
+lint: setup
+	$(VENV)/bin/ruff check pantry tests benchmarks
+
+bench: setup
+	$(PY) benchmarks/generate.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

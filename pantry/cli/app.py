@@ -1,0 +1,121 @@
+"""Run a Hydra-configured stage from the `pantry` console script.
+
+Hydra's `config_path` is resolved relative to the calling Python module, which
+breaks for a top-level `conf/` once the app starts from a console-script entry
+point. So the config folder is located here, explicitly, and handed to Hydra as
+an absolute path. A plain run composes the config with Hydra's compose API (so
+every config mistake becomes one line); `-m`, `--help`, `--cfg` and the other
+Hydra flags go through `hydra.main` unchanged.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import hydra
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+import pantry
+from pantry.config import register_configs
+from pantry.errors import PantryError
+
+CONFIG_DIR_ENV = "PANTRY_CONFIG_DIR"
+# Flags that need Hydra's own command line (sweeps, help, config printing).
+HYDRA_FLAGS = {
+    "-m",
+    "--multirun",
+    "-h",
+    "--help",
+    "--hydra-help",
+    "-c",
+    "--cfg",
+    "--info",
+    "-p",
+    "--package",
+    "--resolve",
+    "--shell-completion",
+    "-sc",
+    "--version",
+}
+
+
+def find_config_dir() -> Path:
+    """The `conf/` folder: $PANTRY_CONFIG_DIR, else the checkout pantry runs from, else above cwd."""
+    if os.environ.get(CONFIG_DIR_ENV):
+        path = Path(os.environ[CONFIG_DIR_ENV]).resolve()
+        if not (path / "generate.yaml").is_file():
+            raise PantryError(
+                f"{CONFIG_DIR_ENV}={str(path)!r} is not a pantry conf folder (no generate.yaml)"
+            )
+        return path
+    candidates = [Path(pantry.__file__).resolve().parent.parent / "conf"]
+    cwd = Path.cwd().resolve()
+    candidates += [parent / "conf" for parent in (cwd, *cwd.parents)]
+    for path in candidates:
+        if (path / "generate.yaml").is_file():
+            return path
+    raise PantryError(f"cannot find pantry's conf/ folder: run inside the checkout or set {CONFIG_DIR_ENV}")
+
+
+def _one_line(err: BaseException) -> str:
+    """An exception and its cause as one line, the way the command line reports them."""
+    parts = []
+    while err is not None and len(parts) < 3:
+        text = str(err).strip().splitlines()
+        if text and text[0] not in parts and "$" not in text[0]:  # skip OmegaConf's templates
+            parts.append(text[0].rstrip("."))
+        err = err.__cause__ or err.__context__
+    return ": ".join(parts)
+
+
+def compose_config(stage: str, overrides: list[str]) -> DictConfig:
+    """The resolved config of `stage` with `overrides`, as the command line would build it."""
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(str(find_config_dir()), version_base="1.3"):
+            cfg = compose(stage, overrides=overrides)
+        OmegaConf.resolve(cfg)
+    except (OmegaConfBaseException, hydra.errors.HydraException, ValueError) as err:
+        raise PantryError(_one_line(err)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    return cfg
+
+
+def to_schema(cfg: DictConfig):
+    """The typed dataclass for `cfg`, running every `__post_init__` check."""
+    try:
+        return OmegaConf.to_object(cfg)
+    except (OmegaConfBaseException, ValueError) as err:
+        raise PantryError(_one_line(err)) from None
+
+
+def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None]) -> int:
+    """Run `task` on the config of `stage` built from `argv` (Hydra overrides and flags)."""
+    if not any(arg.split("=")[0] in HYDRA_FLAGS for arg in argv):
+        task(compose_config(stage, argv))
+        return 0
+    register_configs()
+
+    @hydra.main(config_path=str(find_config_dir()), config_name=stage, version_base="1.3")
+    def hydra_app(cfg: DictConfig) -> None:
+        try:
+            task(cfg)
+        except PantryError as err:
+            print(f"pantry {stage}: error: {err}", file=sys.stderr)
+            sys.exit(2)
+
+    saved = sys.argv
+    sys.argv = [f"pantry {stage}", *argv]
+    try:
+        hydra_app()
+    finally:
+        sys.argv = saved
+    return 0

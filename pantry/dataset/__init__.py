@@ -1,0 +1,10 @@
+"""pantry.dataset: the Parquet contract, the generator and the readers.
+
+`pantry.dataset.tensors` (GraphDataset, load_dataset, ...) needs torch and is not
+imported here, so the generator starts without it.
+"""
+
+from pantry.dataset.generate import generate_tables, write_dataset
+from pantry.dataset.reader import fingerprint, read_info, read_tables
+
+__all__ = ["fingerprint", "generate_tables", "read_info", "read_tables", "write_dataset"]

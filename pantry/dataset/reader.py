@@ -1,0 +1,87 @@
+"""Read pantry datasets back as validated Arrow tables (no torch: keeps `pantry generate` quick)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pantry import keys
+from pantry.dataset.schema import GRAPHS_SCHEMA, NODES_SCHEMA
+from pantry.errors import PantryError
+
+
+def read_info(path: str | Path) -> dict:
+    """The `info.json` of dataset folder `path`, after checking it is one pantry can read."""
+    path = Path(path)
+    if not path.exists():
+        raise PantryError(f"dataset {str(path)!r} does not exist")
+    if not path.is_dir():
+        raise PantryError(f"dataset {str(path)!r} is not a folder")
+    info_path = path / keys.INFO_FILE
+    if not info_path.is_file():
+        raise PantryError(f"{str(path)!r} is not a pantry dataset: it has no {keys.INFO_FILE}")
+    try:
+        info = json.loads(info_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise PantryError(f"{str(info_path)!r} is not valid JSON: {err}") from None
+    if not isinstance(info, dict) or "schema_version" not in info:
+        raise PantryError(f"{str(info_path)!r} is not a pantry dataset info file: no schema_version")
+    _check_version(info["schema_version"], str(info_path))
+    return info
+
+
+def _check_version(version: object, where: str) -> None:
+    if str(version) != str(keys.SCHEMA_VERSION):
+        raise PantryError(
+            f"{where} has schema version {version!r}; this pantry reads schema version {keys.SCHEMA_VERSION}"
+        )
+
+
+def _read_parquet(path: Path, schema: pa.Schema) -> pa.Table:
+    if not path.is_file():
+        raise PantryError(f"dataset file {str(path)!r} is missing")
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowException, OSError) as err:
+        raise PantryError(f"{str(path)!r} is not a readable Parquet file: {err}") from None
+    version = (table.schema.metadata or {}).get(keys.SCHEMA_VERSION_KEY)
+    if version is None:
+        raise PantryError(f"{str(path)!r} is not a pantry file: no schema version in its metadata")
+    _check_version(version.decode(), str(path))
+    for name in schema.names:
+        if name not in table.column_names:
+            raise PantryError(f"{str(path)!r} lacks column {name!r}")
+        if table.schema.field(name).type != schema.field(name).type:
+            raise PantryError(
+                f"{str(path)!r} column {name!r} is {table.schema.field(name).type}, "
+                f"expected {schema.field(name).type}"
+            )
+    return table.select(schema.names)
+
+
+def read_tables(path: str | Path) -> tuple[pa.Table, pa.Table, dict]:
+    """(nodes, graphs, info) of dataset folder `path`; PantryError on anything foreign."""
+    path = Path(path)
+    info = read_info(path)
+    nodes = _read_parquet(path / keys.NODES_FILE, NODES_SCHEMA)
+    graphs = _read_parquet(path / keys.GRAPHS_FILE, GRAPHS_SCHEMA)
+    n_nodes = int(np.sum(graphs.column(keys.N_OBJECTS).to_numpy()))
+    if n_nodes != nodes.num_rows:
+        raise PantryError(
+            f"dataset {str(path)!r} is inconsistent: graphs.parquet counts {n_nodes} nodes, "
+            f"nodes.parquet has {nodes.num_rows}"
+        )
+    return nodes, graphs, info
+
+
+def fingerprint(path: str | Path) -> str:
+    """sha256 over the dataset's two Parquet files: names the exact data a model saw."""
+    digest = hashlib.sha256()
+    for name in (keys.NODES_FILE, keys.GRAPHS_FILE):
+        digest.update((Path(path) / name).read_bytes())
+    return digest.hexdigest()

@@ -1,0 +1,78 @@
+"""The expert: choose the next move from the labels, and solve whole episodes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pantry.expert.intermediate import intermediate_pose
+from pantry.expert.labels import analyse
+from pantry.keys import INTERMEDIATE, TARGET
+from pantry.world.scene import Scene
+from pantry.world.transition import apply_move
+
+
+@dataclass(frozen=True)
+class Move:
+    """Move object `node` to `dest`; `kind` is TARGET (its goal) or INTERMEDIATE."""
+
+    node: int
+    kind: int
+    dest: np.ndarray
+
+
+@dataclass
+class Step:
+    """One sample of an episode: the state before the move, its labels and the move."""
+
+    pos: np.ndarray  # (n, 3) poses before the move
+    labels: np.ndarray  # (n,) int8
+    move: Move
+
+
+def choose_node(scene: Scene, labels: np.ndarray) -> tuple[int, int]:
+    """(node, kind) of the expert's next move given the labels of `scene`.
+
+    A `target` object goes first, the lowest goal first (so carriers are placed
+    before what they carry); ties go to the lowest index. Otherwise the highest
+    `intermediate` object moves (tops of stacks first).
+    """
+    targets = np.flatnonzero(labels == TARGET)
+    if len(targets):
+        # lexsort sorts by the last key first: goal z, then index.
+        return int(targets[np.lexsort((targets, scene.goal[targets, 2]))[0]]), TARGET
+    parked = np.flatnonzero(labels == INTERMEDIATE)
+    if len(parked):
+        return int(parked[np.lexsort((parked, -scene.pos[parked, 2]))[0]]), INTERMEDIATE
+    raise RuntimeError(
+        "expert found no target or intermediate object in an unsolved scene "
+        f"(labels {labels.tolist()}): this is a bug in the labelling rules"
+    )
+
+
+def expert_move(scene: Scene, labels: np.ndarray, strategy: str = "staging", grid_step: float = 0.01) -> Move:
+    """The expert's next move in `scene`; raises NoIntermediatePose for a too-dense table."""
+    node, kind = choose_node(scene, labels)
+    if kind == TARGET:
+        dest = scene.goal[node].copy()
+    else:
+        dest = intermediate_pose(scene, node, strategy, grid_step)
+    return Move(node, kind, dest)
+
+
+def solve(scene: Scene, strategy: str = "staging", grid_step: float = 0.01) -> list[Step]:
+    """The expert's whole episode from `scene` (not modified) until every object is at its goal.
+
+    Every object moves at most twice, so an episode longer than 2n steps is a bug.
+    """
+    state = scene.copy()
+    steps: list[Step] = []
+    while not state.solved():
+        if len(steps) >= 2 * scene.n:
+            raise RuntimeError(f"expert exceeded 2n = {2 * scene.n} steps: this is a bug")
+        labels = analyse(state).labels
+        move = expert_move(state, labels, strategy, grid_step)
+        steps.append(Step(state.pos.copy(), labels, move))
+        state = apply_move(state, move.node, move.dest)
+    return steps

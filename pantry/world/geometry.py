@@ -1,0 +1,111 @@
+"""Axis-aligned box geometry, vectorised over objects with numpy.
+
+A pose is `(x, y, z)`: `x, y` the centre of the footprint, `z` the height of the
+bottom face. Every predicate here takes boxes as `(lo, hi)` corner arrays so one
+function serves real states, hypothetical states and candidate placements.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TOL = 1e-9  # touching faces are not intersecting; equal heights are equal within this
+GOAL_TOL = 1e-6  # an object is at its goal when every coordinate is this close
+
+# Sides of a footprint, in the order the cover arrays use.
+SIDES = ("+x", "-x", "+y", "-y")
+
+
+def box_corners(pose: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners of boxes standing at `pose` (both (..., 3))."""
+    half_x, half_y = size[..., 0] / 2, size[..., 1] / 2
+    lo = np.stack([pose[..., 0] - half_x, pose[..., 1] - half_y, pose[..., 2]], axis=-1)
+    hi = np.stack([pose[..., 0] + half_x, pose[..., 1] + half_y, pose[..., 2] + size[..., 2]], axis=-1)
+    return lo, hi
+
+
+def overlap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Length by which intervals overlap per axis (negative: the gap between them)."""
+    return np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b)
+
+
+def intersects(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Whether boxes a and b share volume (broadcasting over leading axes)."""
+    return np.all(overlap(lo_a, hi_a, lo_b, hi_b) > TOL, axis=-1)
+
+
+def pairwise_intersects(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(n, n) matrix of box intersections, False on the diagonal."""
+    hit = intersects(lo[:, None], hi[:, None], lo[None], hi[None])
+    np.fill_diagonal(hit, False)
+    return hit
+
+
+def side_cover(
+    lo_s: np.ndarray, hi_s: np.ndarray, lo_n: np.ndarray, hi_n: np.ndarray, clearance: float
+) -> np.ndarray:
+    """Which sides of subject boxes each neighbour box blocks for a gripper.
+
+    A neighbour blocks side +x of a subject when their height ranges overlap, their
+    y extents overlap, and it stands beyond the subject's +x face by less than
+    `clearance` (touching counts). Subjects (m, 3) and neighbours (k, 3) broadcast
+    to a result of shape (m, k, 4) in the order of `SIDES`. Pairs whose boxes
+    intersect (possible in hypothetical states) block neither side.
+    """
+    lo_s, hi_s = lo_s[:, None], hi_s[:, None]  # (m, 1, 3)
+    lo_n, hi_n = lo_n[None], hi_n[None]  # (1, k, 3)
+    over = overlap(lo_s, hi_s, lo_n, hi_n)  # (m, k, 3)
+    height = over[..., 2] > TOL
+    along_y = height & (over[..., 1] > TOL)  # faces the subject's x sides
+    along_x = height & (over[..., 0] > TOL)  # faces the subject's y sides
+
+    def near(gap: np.ndarray) -> np.ndarray:
+        return (gap >= -TOL) & (gap < clearance)
+
+    return np.stack(
+        [
+            along_y & near(lo_n[..., 0] - hi_s[..., 0]),
+            along_y & near(lo_s[..., 0] - hi_n[..., 0]),
+            along_x & near(lo_n[..., 1] - hi_s[..., 1]),
+            along_x & near(lo_s[..., 1] - hi_n[..., 1]),
+        ],
+        axis=-1,
+    )
+
+
+def surrounded(lo: np.ndarray, hi: np.ndarray, clearance: float) -> np.ndarray:
+    """(n,) whether every side of each box is blocked by some other box."""
+    cover = side_cover(lo, hi, lo, hi, clearance)  # (n, n, 4)
+    idx = np.arange(len(lo))
+    cover[idx, idx] = False
+    return np.all(np.any(cover, axis=1), axis=-1)
+
+
+def rests_on(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(n, n) matrix: entry [j, i] says box j rests on box i.
+
+    j rests on i when j's bottom face is at i's top face and the centre of j's
+    footprint lies inside i's top face.
+    """
+    centre = (lo[:, :2] + hi[:, :2]) / 2  # (n, 2)
+    level = np.abs(lo[:, None, 2] - hi[None, :, 2]) <= TOL  # (n, n)
+    inside = np.all(
+        (centre[:, None] >= lo[None, :, :2] - TOL) & (centre[:, None] <= hi[None, :, :2] + TOL),
+        axis=-1,
+    )
+    on = level & inside
+    np.fill_diagonal(on, False)
+    return on
+
+
+def supporters(pose: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(k,) which of the boxes (lo, hi) would carry a box whose bottom centre is `pose`."""
+    level = np.abs(hi[:, 2] - pose[2]) <= TOL
+    inside = np.all((pose[:2] >= lo[:, :2] - TOL) & (pose[:2] <= hi[:, :2] + TOL), axis=-1)
+    return level & inside
+
+
+def footprint_gap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """Gap between footprints: the larger of the x and y gaps (negative when they overlap)."""
+    over = overlap(lo_a[..., :2], hi_a[..., :2], lo_b[..., :2], hi_b[..., :2])
+    return -np.min(over, axis=-1)

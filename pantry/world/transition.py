@@ -1,0 +1,76 @@
+"""Legality of configurations and moves, and the state transition function."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pantry.world.geometry import TOL, box_corners, intersects, pairwise_intersects, supporters
+from pantry.world.scene import Scene, Table
+
+
+class IllegalMoveError(ValueError):
+    """A move that the world refuses; the message names the violated condition."""
+
+
+def on_table(lo: np.ndarray, hi: np.ndarray, table: Table) -> np.ndarray:
+    """(n,) whether footprints lie inside the table (work area plus staging strip)."""
+    return (
+        (lo[:, 0] >= -TOL)
+        & (lo[:, 1] >= -TOL)
+        & (hi[:, 0] <= table.width + TOL)
+        & (hi[:, 1] <= table.total_depth + TOL)
+    )
+
+
+def configuration_violation(sizes: np.ndarray, pos: np.ndarray, table: Table) -> str | None:
+    """Why `pos` is not a valid configuration (DESIGN.md section 2), or None if it is."""
+    lo, hi = box_corners(pos, sizes)
+    outside = np.flatnonzero(~on_table(lo, hi, table))
+    if len(outside):
+        return f"object {outside[0]} is not inside the table"
+    hits = np.argwhere(np.triu(pairwise_intersects(lo, hi)))
+    if len(hits):
+        return f"objects {hits[0][0]} and {hits[0][1]} intersect"
+    for i in range(len(pos)):
+        if abs(pos[i, 2]) <= TOL:
+            continue
+        carriers = supporters(pos[i], lo, hi)
+        carriers[i] = False
+        if carriers.sum() != 1:
+            return f"object {i} at z={pos[i, 2]:.4f} does not rest on exactly one object"
+    return None
+
+
+def move_violation(scene: Scene, i: int, pose: np.ndarray) -> str | None:
+    """Why `move(i, pose)` is illegal in `scene`, or None if it is legal."""
+    if not 0 <= i < scene.n:
+        return f"object {i} does not exist (the scene has {scene.n} objects)"
+    on = scene.rests_on()
+    if on[:, i].any():
+        return f"object {i} is not free: object {int(np.flatnonzero(on[:, i])[0])} rests on it"
+    if scene.surrounded()[i]:
+        return f"object {i} is not free: it is surrounded"
+    pose = np.asarray(pose, dtype=np.float64)
+    new_lo, new_hi = box_corners(pose[None], scene.sizes[i][None])
+    if not on_table(new_lo, new_hi, scene.table)[0]:
+        return f"object {i} at {np.round(pose, 4).tolist()} would not be inside the table"
+    lo, hi = scene.corners()
+    others = np.arange(scene.n) != i
+    hits = others & intersects(new_lo, new_hi, lo, hi)
+    if hits.any():
+        return f"object {i} would intersect object {int(np.flatnonzero(hits)[0])}"
+    if abs(pose[2]) > TOL:
+        carriers = supporters(pose, lo, hi) & others
+        if carriers.sum() != 1:
+            return f"object {i} at z={pose[2]:.4f} would not rest on exactly one object"
+    return None
+
+
+def apply_move(scene: Scene, i: int, pose: np.ndarray) -> Scene:
+    """The state after `move(i, pose)`; raises IllegalMoveError for an illegal move."""
+    reason = move_violation(scene, i, pose)
+    if reason is not None:
+        raise IllegalMoveError(f"illegal move of object {i}: {reason}")
+    after = scene.copy()
+    after.pos[i] = pose
+    return after

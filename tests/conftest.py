@@ -1,0 +1,40 @@
+"""Shared test set-up: configs composed the way the command line composes them."""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import pytest
+
+# No analytics or telemetry from the tools under test.
+os.environ.setdefault("DVC_NO_ANALYTICS", "1")
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+os.environ.setdefault(
+    "HYPOTHESIS_STORAGE_DIRECTORY", os.path.join(os.path.dirname(__file__), "..", ".hypothesis")
+)
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--runslow", action="store_true", default=False, help="also run tests marked slow")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--runslow"):
+        return
+    skip = pytest.mark.skip(reason="slow: pass --runslow to run")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+@functools.cache
+def generate_config(*overrides: str):
+    """The typed `pantry generate` config for `overrides` (cached: composing takes ~50 ms)."""
+    from pantry.cli.app import compose_config, to_schema
+
+    return to_schema(compose_config("generate", list(overrides)))
+
+
+def world_config(catalog: str = "ycb", *overrides: str):
+    return generate_config(f"world/objects={catalog}", *overrides).world
