@@ -1,0 +1,85 @@
+"""Every name that crosses a file boundary, defined once.
+
+Parquet columns, label codes, file names, MCAP topics and Rerun entity paths live
+here so that writers and readers can never disagree about a spelling.
+"""
+
+from __future__ import annotations
+
+# --- label codes (the paper's order; DESIGN.md section 3) ---------------------
+TARGET = 0  # move the object to its goal now
+LEAVE = 1  # leave it standing
+INTERMEDIATE = 2  # move it out of the way
+LABEL_NAMES = ("target", "leave", "intermediate")
+N_CLASSES = len(LABEL_NAMES)
+
+# --- dataset files and schema (DESIGN.md section 4) ---------------------------
+SCHEMA_VERSION = 1
+SCHEMA_VERSION_KEY = b"pantry.schema_version"
+NODES_FILE = "nodes.parquet"
+GRAPHS_FILE = "graphs.parquet"
+INFO_FILE = "info.json"
+
+GRAPH_ID = "graph_id"
+EPISODE_ID = "episode_id"
+STEP = "step"
+NODE = "node"
+OBJECT_TYPE = "object_type"
+SIZE = ("size_x", "size_y", "size_z")
+POS = ("pos_x", "pos_y", "pos_z")
+GOAL = ("goal_x", "goal_y", "goal_z")
+LABEL = "label"
+N_OBJECTS = "n_objects"
+ACTION_NODE = "action_node"
+ACTION_KIND = "action_kind"
+DEST = ("dest_x", "dest_y", "dest_z")
+
+# --- run files (DESIGN.md section 7) ------------------------------------------
+CHECKPOINT_FILE = "checkpoint.pt"
+METRICS_PARQUET = "metrics.parquet"
+METRICS_JSON = "metrics.json"
+CONFIG_YAML = "config.yaml"
+EVALUATION_FILE = "evaluation.parquet"
+ROLLOUT_MCAP = "rollouts.mcap"
+EPISODES_FILE = "episodes.parquet"
+RESULTS_FILE = "results.parquet"
+REPORT_FILE = "REPORT.md"
+TRAIN_RRD = "train.rrd"
+
+# --- rollout log (MCAP) and replay (Rerun); DESIGN.md section 6 ---------------
+# (appended by the rollout-log / replay work: pantry/rollout/log.py, pantry/replay/)
+OUTCOME_REASONS = ("solved", "illegal_move", "step_budget")
+
+# MCAP: one file holds every episode; our own messages are JSON with JSON Schemas.
+TOPIC_EPISODE = "/pantry/episode"  # one EpisodeHeader per episode, first
+TOPIC_STATE = "/pantry/state"  # one per step: poses, expert labels, legality
+TOPIC_PROBS = "/pantry/probs"  # one per step of a model policy: class probabilities
+TOPIC_MOVE = "/pantry/move"  # one per step that moved something
+TOPIC_OUTCOME = "/pantry/outcome"  # one per episode, last
+TOPIC_SCENE = "/pantry/scene"  # foxglove.SceneUpdate, for Foxglove's 3D panel
+SCHEMA_EPISODE = "pantry.EpisodeHeader"
+SCHEMA_STATE = "pantry.State"
+SCHEMA_PROBS = "pantry.Probs"
+SCHEMA_MOVE = "pantry.Move"
+SCHEMA_OUTCOME = "pantry.Outcome"
+SCHEMA_SCENE = "foxglove.SceneUpdate"
+SCENE_FRAME_ID = "world"
+LOG_METADATA = "pantry"  # MCAP metadata record holding the run's provenance
+LOG_FORMAT_METADATA = "pantry.log"  # MCAP metadata record {"format_version": ...}
+LOG_FORMAT_VERSION = 1
+LOG_CONFIG_ATTACHMENT = CONFIG_YAML
+
+# Rerun: entity paths and timelines of `pantry replay`.
+RERUN_APP_ID = "pantry"
+TIMELINE_TICK = "tick"  # a step counter over the whole file: scrubs every episode in turn
+TIMELINE_EPISODE = "episode"
+TIMELINE_STEP = "step"  # the step within its episode
+ENTITY_WORLD = "world"
+ENTITY_TABLE = "world/table"
+ENTITY_STAGING = "world/staging"
+ENTITY_OBJECTS = "world/objects"  # world/objects/<i>
+ENTITY_GOALS = "world/goals"  # world/goals/<i>
+ENTITY_MOVE = "world/move"
+ENTITY_LOG = "log"
+ENTITY_MOVE_LOG = "log/moves"
+ENTITY_PROBS = "metrics/probs"  # metrics/probs/<i>/<class name>
