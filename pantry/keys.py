@@ -46,6 +46,10 @@ RESULTS_FILE = "results.parquet"
 REPORT_FILE = "REPORT.md"
 TRAIN_RRD = "train.rrd"
 
+# --- Rerun: training metrics (metrics/<split>/<name> on the epoch timeline) ----
+TIMELINE_EPOCH = "epoch"
+ENTITY_METRICS = "metrics"
+
 # --- rollout log (MCAP) and replay (Rerun); DESIGN.md section 6 ---------------
 # (appended by the rollout-log / replay work: pantry/rollout/log.py, pantry/replay/)
 OUTCOME_REASONS = ("solved", "illegal_move", "step_budget")

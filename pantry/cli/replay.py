@@ -1,0 +1,106 @@
+"""`pantry replay`: stream a rollout log or a dataset folder to Rerun.
+
+    pantry replay runs/gnn_s0/rollout/rollouts.mcap --save episodes.rrd
+    pantry replay datasets/n5_s0 --episode 3 --spawn
+
+PATH is an MCAP rollout log (`pantry rollout`) or a dataset folder (`pantry
+generate`). With none of --save / --spawn / --connect it saves `<stem>.rrd` beside
+PATH. A truncated log (a killed rollout) replays every episode it still holds.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import rerun as rr
+
+from pantry import keys
+from pantry.errors import PantryError
+from pantry.replay.blueprint import replay_blueprint
+from pantry.replay.from_dataset import episodes_from_dataset
+from pantry.replay.to_rerun import log_episodes, save_rrd
+from pantry.rollout.log import read_rollout_log
+from pantry.rollout.records import Episode
+
+FLUSH_TIMEOUT_S = 30.0  # ample for a local viewer; a missing one fails in bounded time
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pantry replay", description="Stream a rollout log or a dataset folder to Rerun."
+    )
+    parser.add_argument("path", type=Path, help="an MCAP rollout log or a dataset folder")
+    sink = parser.add_mutually_exclusive_group()
+    sink.add_argument("--save", type=Path, metavar="FILE.rrd", help="write an .rrd file")
+    sink.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
+    sink.add_argument("--connect", metavar="URL", help="send to a running viewer (gRPC URL)")
+    parser.add_argument("--episode", type=int, metavar="K", help="only episode K (default: all)")
+    return parser
+
+
+def _default_rrd(path: Path) -> Path:
+    # Beside the input, never inside a dataset folder: that folder is a DVC output.
+    path = path.resolve()  # `pantry replay .` names the folder, not ""
+    return path.with_name(f"{path.stem if path.is_file() else path.name}.rrd")
+
+
+def _load(path: Path) -> tuple[list[Episode], str | None]:
+    """The episodes at `path`, and a note for a truncated log."""
+    if path.is_dir():
+        return episodes_from_dataset(path), None
+    log = read_rollout_log(path)
+    note = None
+    if log.truncated:
+        note = (
+            f"{path} is truncated: recovered {log.messages} messages "
+            f"({len(log.episodes)} episodes) from its complete chunks"
+        )
+    return log.episodes, note
+
+
+def _select(episodes: list[Episode], episode: int | None, path: Path) -> list[Episode]:
+    if episode is None:
+        return episodes
+    chosen = [e for e in episodes if e.header.episode == episode]
+    if not chosen:
+        numbers = [e.header.episode for e in episodes]
+        have = f"episodes {min(numbers)}..{max(numbers)}" if numbers else "no episodes"
+        raise PantryError(f"episode {episode} is not in {path} (it has {have})")
+    return chosen
+
+
+def main(argv: list[str]) -> int:
+    """Run `pantry replay` with `argv` (the words after `replay`); PantryError on bad input."""
+    args = _parser().parse_args(argv)
+    path: Path = args.path
+    if not path.exists():
+        raise PantryError(f"{path}: no such file or folder")
+    episodes, note = _load(path)
+    if note is not None:
+        print(f"pantry replay: {note}")
+    episodes = _select(episodes, args.episode, path)
+    steps = sum(len(e.steps) for e in episodes)
+    if args.spawn or args.connect:
+        rec = rr.RecordingStream(keys.RERUN_APP_ID)
+        if args.spawn:
+            rec.spawn(default_blueprint=replay_blueprint())
+            where = "a new Rerun viewer"
+        else:
+            rec.connect_grpc(args.connect, default_blueprint=replay_blueprint())
+            where = args.connect
+        log_episodes(rec, episodes)
+        try:
+            # Bounded: with no viewer listening an unbounded flush waits forever.
+            rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        except RuntimeError as err:
+            first_line = str(err).splitlines()[0] if str(err) else type(err).__name__
+            raise PantryError(f"cannot send to {where}: {first_line}") from None
+        print(f"pantry replay: sent {len(episodes)} episodes ({steps} steps) to {where}")
+        return 0
+    out = args.save if args.save is not None else _default_rrd(path)
+    if out.suffix != ".rrd":
+        raise PantryError(f"--save {out}: expected a file name ending in .rrd")
+    summary = save_rrd(episodes, out)
+    print(f"pantry replay: wrote {summary.episodes} episodes ({summary.steps} steps) to {out}")
+    return 0

@@ -1,0 +1,185 @@
+"""Stream episodes to Rerun: boxes coloured by class, goals, the move, a move log, probabilities.
+
+    rec = rr.RecordingStream(keys.RERUN_APP_ID); rec.spawn(default_blueprint=replay_blueprint())
+    log_episodes(rec, read_rollout_log("runs/x/rollouts.mcap").episodes)
+
+Timelines. Every row carries three: `tick`, a step counter over the whole replay
+(episodes one after another; the blueprint scrubs it, so every episode is
+reachable on one axis), `episode` (the episode number) and `step` (the step within
+its episode; episodes overlap on it, so it reads best with one episode). Each
+episode starts by clearing the previous one's objects, goals, arrow and curves,
+so an episode with fewer objects shows none of the last one's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import rerun as rr
+
+from pantry import keys
+from pantry.atomic import temporary_path
+from pantry.replay.blueprint import replay_blueprint
+from pantry.rollout.foxglove_scene import (
+    GOAL_COLOR,
+    ILLEGAL_COLOR,
+    LABEL_COLORS,
+    box_center,
+    class_color,
+    table_boxes,
+)
+from pantry.rollout.records import Episode, StepRecord, Table
+
+
+@dataclass
+class ReplaySummary:
+    """What a replay logged."""
+
+    episodes: int
+    steps: int
+
+
+def _rgba8(color: tuple[float, ...]) -> list[int]:
+    return [round(255 * c) for c in color]
+
+
+def _log_table(rec: rr.RecordingStream, table: Table) -> None:
+    paths = {"table": keys.ENTITY_TABLE, "staging": keys.ENTITY_STAGING}
+    for name, center, size, color in table_boxes(table):
+        box = rr.Boxes3D(
+            centers=[center], half_sizes=[size / 2.0], colors=[_rgba8(color)], fill_mode="solid"
+        )
+        rec.log(paths[name], box, static=True)  # the table never moves: no timeline, logged once
+
+
+def _set_time(rec: rr.RecordingStream, tick: int, episode: int, step: int) -> None:
+    rec.set_time(keys.TIMELINE_TICK, sequence=tick)
+    rec.set_time(keys.TIMELINE_EPISODE, sequence=episode)
+    rec.set_time(keys.TIMELINE_STEP, sequence=step)
+
+
+def _move_text(episode: Episode, step: StepRecord) -> str:
+    assert step.move is not None
+    m = step.move
+    x, y, z = m.dest
+    text = (
+        f"episode {step.episode} step {step.step}: object {m.node} "
+        f"({episode.header.object_types[m.node]}) -> {keys.LABEL_NAMES[m.kind]} "
+        f"at ({x:.3f}, {y:.3f}, {z:.3f})"
+    )
+    return text if step.legal else text + " ILLEGAL"
+
+
+def _outcome_text(episode: Episode) -> tuple[str, str]:
+    o = episode.outcome
+    assert o is not None
+    verdict = "solved" if o.success else f"failed ({o.reason.replace('_', ' ')})"
+    text = (
+        f"episode {o.episode}: {verdict} in {o.steps} steps "
+        f"(expert {o.expert_steps}), {o.illegal_moves} illegal moves"
+    )
+    return text, rr.TextLogLevel.INFO if o.success else rr.TextLogLevel.WARN
+
+
+def _log_step(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> None:
+    header = episode.header
+    half = header.sizes / 2.0
+    classes = step.classes
+    for i in range(header.n_objects):
+        code = None if classes is None else int(classes[i])
+        name = "?" if code is None else keys.LABEL_NAMES[code]
+        box = rr.Boxes3D(
+            centers=[box_center(step.poses[i], header.sizes[i])],
+            half_sizes=[half[i]],
+            colors=[_rgba8(class_color(code))],
+            labels=[f"{i} {name}"],
+            fill_mode="solid",
+        )
+        rec.log(f"{keys.ENTITY_OBJECTS}/{i}", box)
+    if step.move is None:
+        rec.log(keys.ENTITY_MOVE, rr.Clear(recursive=False))
+    else:
+        m = step.move
+        tail = box_center(step.poses[m.node], header.sizes[m.node])
+        head = box_center(m.dest, header.sizes[m.node])
+        color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
+        arrow = rr.Arrows3D(
+            origins=[tail],
+            vectors=[head - tail],
+            colors=[_rgba8(color)],
+            labels=[keys.LABEL_NAMES[m.kind]],
+            radii=0.004,
+        )
+        rec.log(keys.ENTITY_MOVE, arrow)
+        level = rr.TextLogLevel.INFO if step.legal else rr.TextLogLevel.WARN
+        rec.log(keys.ENTITY_MOVE_LOG, rr.TextLog(_move_text(episode, step), level=level))
+    if step.probs is not None:
+        for i in range(header.n_objects):
+            for c, name in enumerate(keys.LABEL_NAMES):
+                rec.log(f"{keys.ENTITY_PROBS}/{i}/{name}", rr.Scalars(float(step.probs[i, c])))
+
+
+def log_episode(rec: rr.RecordingStream, episode: Episode, tick: int) -> int:
+    """Log one episode from `tick` on; returns the first tick after it."""
+    header = episode.header
+    _set_time(rec, tick, header.episode, 0)
+    for path in (keys.ENTITY_OBJECTS, keys.ENTITY_GOALS, keys.ENTITY_MOVE, keys.ENTITY_PROBS):
+        rec.log(path, rr.Clear(recursive=True))
+    for i in range(header.n_objects):
+        goal = rr.Boxes3D(
+            centers=[box_center(header.goals[i], header.sizes[i])],
+            half_sizes=[header.sizes[i] / 2.0],
+            colors=[_rgba8(GOAL_COLOR)],
+            fill_mode="majorwireframe",  # faint outline: the goal must not hide the object
+        )
+        rec.log(f"{keys.ENTITY_GOALS}/{i}", goal)
+    rec.log(
+        keys.ENTITY_MOVE_LOG,
+        rr.TextLog(
+            f"episode {header.episode}: policy {header.policy}, {header.n_objects} objects, "
+            f"seed {header.seed}",
+            level=rr.TextLogLevel.DEBUG,
+        ),
+    )
+    last = -1
+    for step in episode.steps:
+        # The step number, not the list position, places a state: gaps stay visible.
+        last = step.step
+        _set_time(rec, tick + step.step, header.episode, step.step)
+        _log_step(rec, episode, step)
+    end = tick + last + 1
+    if episode.outcome is not None:
+        _set_time(rec, end, header.episode, last + 1)
+        text, level = _outcome_text(episode)
+        rec.log(keys.ENTITY_MOVE_LOG, rr.TextLog(text, level=level))
+        end += 1
+    return end
+
+
+def log_episodes(rec: rr.RecordingStream, episodes: Iterable[Episode]) -> ReplaySummary:
+    """Log episodes one after another on the `tick` timeline; the table once, static."""
+    rec.log(keys.ENTITY_WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    tick = n_episodes = n_steps = 0
+    table: Table | None = None
+    for episode in episodes:
+        if table is None:
+            # One rollout or dataset has one table config; the first episode's stands for all.
+            table = episode.header.table
+            _log_table(rec, table)
+        tick = log_episode(rec, episode, tick)
+        n_episodes += 1
+        n_steps += len(episode.steps)
+    return ReplaySummary(episodes=n_episodes, steps=n_steps)
+
+
+def save_rrd(episodes: Iterable[Episode], path: str | Path) -> ReplaySummary:
+    """Write the episodes and the replay blueprint to an `.rrd` file, atomically."""
+    rec = rr.RecordingStream(keys.RERUN_APP_ID)
+    with temporary_path(path) as tmp:
+        rec.save(tmp, default_blueprint=replay_blueprint())
+        summary = log_episodes(rec, episodes)
+        rec.flush()
+        rec.disconnect()  # closes the file sink: footer written before the rename
+    return summary

@@ -1,0 +1,399 @@
+"""The MCAP episode log of a rollout: one file, every episode, readable even when cut short.
+
+    with RolloutLogWriter("runs/x/rollouts.mcap", config_yaml=yaml, provenance=prov) as log:
+        log.write_header(header); log.write_step(step); ...; log.write_outcome(outcome)
+    read_rollout_log("runs/x/rollouts.mcap").episodes
+
+Layout: the resolved config is the attachment `config.yaml`, the provenance the
+metadata record `pantry`; then one zstd chunk per episode (a long episode is split
+at step boundaries), so a file cut anywhere still holds every episode before the
+cut. Log times are a counter, not the clock (one second per step, episodes one
+after another), so the same rollout gives the same bytes. The writer writes under a
+temporary name and renames on close; a killed writer leaves that partial file,
+which the reader recovers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from mcap.decoder import DecoderFactory
+from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from pantry import __version__, keys
+from pantry.atomic import PARTIAL_TAG
+from pantry.errors import PantryError
+from pantry.rollout import log_messages as msgs
+from pantry.rollout.foxglove_scene import SCENE_SCHEMA, scene_update
+from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
+
+STEP_NS = 1_000_000_000  # one step per second of log time: Foxglove plays a step a second
+CHUNK_BYTES = 256 * 1024  # a chunk closes at the first step boundary past this size
+
+SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSON Schema)
+    keys.TOPIC_EPISODE: (keys.SCHEMA_EPISODE, msgs.EPISODE_SCHEMA),
+    keys.TOPIC_STATE: (keys.SCHEMA_STATE, msgs.STATE_SCHEMA),
+    keys.TOPIC_PROBS: (keys.SCHEMA_PROBS, msgs.PROBS_SCHEMA),
+    keys.TOPIC_MOVE: (keys.SCHEMA_MOVE, msgs.MOVE_SCHEMA),
+    keys.TOPIC_OUTCOME: (keys.SCHEMA_OUTCOME, msgs.OUTCOME_SCHEMA),
+    keys.TOPIC_SCENE: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
+}
+
+
+def _json_bytes(obj: Any) -> bytes:
+    # NaN / inf are not JSON; a policy producing them is a bug worth failing on.
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+class RolloutLogWriter:
+    """Writes episodes to one MCAP file; use as a context manager.
+
+    Args:
+        path: the finished log's name; until the block ends the data lives in
+            `.<name>.partial-<pid>` beside it.
+        config_yaml: the resolved config, stored as the attachment `config.yaml`.
+        provenance: str -> str facts (git commit, checkpoint, versions), stored as the
+            metadata record `pantry`.
+
+    Call `write_header`, then `write_step` per state in step order, then
+    `write_outcome`, for each episode.
+    """
+
+    def __init__(self, path: str | Path, *, config_yaml: str, provenance: dict[str, str]) -> None:
+        self.path = Path(path)
+        bad = {k: v for k, v in provenance.items() if not isinstance(v, str)}
+        if bad:
+            raise ValueError(f"provenance values must be strings, got {bad!r}")
+        self._config_yaml = config_yaml
+        self._provenance = dict(provenance)
+        self._tmp = self.path.with_name(f".{self.path.name}{PARTIAL_TAG}{os.getpid()}")
+        self._file: Any = None
+        self._writer: Writer | None = None
+        self._channels: dict[str, int] = {}
+        self._header: EpisodeHeader | None = None
+        self._episodes: set[int] = set()
+        self._start_tick = 0  # log-time tick of the current episode's step 0
+        self._next_tick = 0  # first tick free for the next episode
+        self._last_step = -1
+        self._chunk_bytes = 0
+        self._shown: set[str] = set()
+
+    def __enter__(self) -> RolloutLogWriter:
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self._tmp, "wb")
+        except OSError as err:
+            raise PantryError(f"cannot write {str(self.path)!r}: {err.strerror or err}") from None
+        # Chunks are closed by us, at step boundaries, so the library limit is out of the way.
+        writer = Writer(self._file, chunk_size=1 << 40, compression=CompressionType.ZSTD)
+        writer.start(profile="", library=f"pantry {__version__}; {LIBRARY_IDENTIFIER}")
+        # Config and provenance first: a file cut anywhere after its first bytes keeps them.
+        writer.add_attachment(
+            create_time=0,
+            log_time=0,
+            name=keys.LOG_CONFIG_ATTACHMENT,
+            media_type="application/yaml",
+            data=self._config_yaml.encode(),
+        )
+        writer.add_metadata(keys.LOG_METADATA, self._provenance)
+        version = {"format_version": str(keys.LOG_FORMAT_VERSION)}
+        writer.add_metadata(keys.LOG_FORMAT_METADATA, version)
+        for topic, (name, schema) in SCHEMAS.items():
+            schema_id = writer.register_schema(
+                name=name, encoding=SchemaEncoding.JSONSchema, data=_json_bytes(schema)
+            )
+            self._channels[topic] = writer.register_channel(
+                topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
+            )
+        self._writer = writer
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._writer is None:
+            return
+        self._writer.finish()  # closes the chunk in progress and writes the summary
+        self._file.close()
+        self._writer = None
+        if exc_type is None:
+            os.replace(self._tmp, self.path)
+        # On an exception the complete-but-unfinished log stays under its partial name:
+        # it is the evidence of what went wrong and must not look like a finished run.
+
+    def _add(self, topic: str, tick: int, obj: Any) -> None:
+        if self._writer is None:
+            raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
+        data = _json_bytes(obj)
+        time_ns = tick * STEP_NS
+        self._writer.add_message(
+            self._channels[topic], log_time=time_ns, data=data, publish_time=time_ns
+        )
+        self._chunk_bytes += len(data)
+
+    def _close_chunk(self) -> None:
+        assert self._writer is not None
+        self._writer.flush()
+        self._chunk_bytes = 0
+
+    def write_header(self, header: EpisodeHeader) -> None:
+        """Start an episode; its steps and outcome follow."""
+        if header.episode in self._episodes:
+            raise ValueError(f"episode {header.episode} was already written to {self.path}")
+        if self._chunk_bytes:
+            self._close_chunk()  # the previous episode had no outcome: keep chunks per episode
+        self._episodes.add(header.episode)
+        self._header = header
+        self._start_tick = self._next_tick
+        self._last_step = -1
+        self._add(keys.TOPIC_EPISODE, self._start_tick, msgs.to_episode(header))
+
+    def write_step(self, step: StepRecord) -> None:
+        """Log one state: poses (and labels), probabilities if any, the move if any, the scene."""
+        header = self._current(step.episode)
+        if step.step <= self._last_step:
+            raise ValueError(
+                f"step {step.step} of episode {step.episode} is not after step {self._last_step}"
+            )
+        if step.poses.shape[0] != header.n_objects:
+            raise ValueError(
+                f"step {step.step} has {step.poses.shape[0]} poses, "
+                f"episode {step.episode} has {header.n_objects} objects"
+            )
+        self._last_step = step.step
+        tick = self._start_tick + step.step
+        self._next_tick = tick + 1
+        self._add(keys.TOPIC_STATE, tick, msgs.to_state(step))
+        if step.probs is not None:
+            self._add(keys.TOPIC_PROBS, tick, msgs.to_probs(step))
+        if step.move is not None:
+            self._add(keys.TOPIC_MOVE, tick, msgs.to_move(step))
+        scene, self._shown = scene_update(header, step, tick * STEP_NS, self._shown)
+        self._add(keys.TOPIC_SCENE, tick, scene)
+        if self._chunk_bytes > CHUNK_BYTES:
+            self._close_chunk()
+
+    def write_outcome(self, outcome: Outcome) -> None:
+        """End the episode: log its outcome and close its chunk."""
+        self._current(outcome.episode)
+        tick = self._start_tick + self._last_step + 1
+        self._add(keys.TOPIC_OUTCOME, tick, msgs.to_outcome(outcome))
+        self._next_tick = tick + 1
+        self._header = None
+        self._close_chunk()
+
+    def _current(self, episode: int) -> EpisodeHeader:
+        if self._header is None or self._header.episode != episode:
+            raise ValueError(f"episode {episode} has no open header (write_header first)")
+        return self._header
+
+
+# --- reading ----------------------------------------------------------------------
+
+
+class JsonDecoderFactory(DecoderFactory):
+    """Decodes `json` messages; mcap-python ships decoders for ROS and protobuf only."""
+
+    def decoder_for(
+        self, message_encoding: str, schema: Schema | None
+    ) -> Callable[[bytes], Any] | None:
+        if message_encoding != MessageEncoding.JSON:
+            return None
+        return lambda data: json.loads(data)
+
+
+@dataclass
+class RolloutLog:
+    """Everything read back from a rollout log."""
+
+    episodes: list[Episode]
+    config_yaml: str | None
+    provenance: dict[str, str]
+    messages: int  # messages recovered, all topics
+    truncated: bool  # the file ended before its footer: only complete chunks were read
+
+
+@dataclass
+class _Scan:
+    """One pass over a log's records; fills in what it saw while yielding episodes."""
+
+    path: Path
+    config_yaml: str | None = None
+    provenance: dict[str, str] = field(default_factory=dict)
+    messages: int = 0
+    truncated: bool = False
+    format_version: str | None = None
+
+    def episodes(self) -> Iterator[Episode]:
+        """The episodes in file order, each yielded once it is complete or the file ends."""
+        current: Episode | None = None
+        pending: dict[str, dict[str, Any]] = {}  # the messages of the step being assembled
+        seen: set[int] = set()
+        for topic, msg in self._messages():
+            if topic == keys.TOPIC_EPISODE:
+                if current is not None:
+                    self._finish_step(current, pending)
+                    yield current
+                header = self._parse(topic, msgs.episode_from, msg)
+                if header.episode in seen:
+                    raise PantryError(f"{self.path}: episode {header.episode} appears twice")
+                seen.add(header.episode)
+                current = Episode(header=header)
+                continue
+            if current is None or msg.get("episode") != current.header.episode:
+                raise PantryError(
+                    f"{self.path}: a {topic} message does not follow its episode's header"
+                )
+            if topic == keys.TOPIC_OUTCOME:
+                self._finish_step(current, pending)
+                current.outcome = self._parse(topic, msgs.outcome_from, msg)
+                yield current
+                current = None
+            elif topic == keys.TOPIC_STATE:
+                self._finish_step(current, pending)
+                pending[topic] = msg
+            elif topic in (keys.TOPIC_PROBS, keys.TOPIC_MOVE):
+                if pending.get(keys.TOPIC_STATE, {}).get("step") != msg.get("step"):
+                    raise PantryError(f"{self.path}: a {topic} message has no state before it")
+                pending[topic] = msg
+        if current is not None:
+            self._finish_step(current, pending)
+            yield current
+
+    def _finish_step(self, episode: Episode, pending: dict[str, dict[str, Any]]) -> None:
+        if keys.TOPIC_STATE in pending:
+            state = pending[keys.TOPIC_STATE]
+            probs, move = pending.get(keys.TOPIC_PROBS), pending.get(keys.TOPIC_MOVE)
+            step = self._parse(keys.TOPIC_STATE, msgs.step_from, state, probs, move)
+            episode.steps.append(step)
+        pending.clear()
+
+    def _parse(self, topic: str, fn: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return fn(*args)
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise PantryError(f"{self.path}: malformed {topic} message ({err})") from None
+
+    def _messages(self) -> Iterator[tuple[str, Any]]:
+        """(topic, decoded message) of pantry's topics, in file order."""
+        decoders = JsonDecoderFactory()
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        pantry_log = False
+        for record in self._records():
+            if isinstance(record, Attachment) and record.name == keys.LOG_CONFIG_ATTACHMENT:
+                self.config_yaml = record.data.decode("utf-8", errors="replace")
+            elif isinstance(record, Metadata) and record.name == keys.LOG_METADATA:
+                self.provenance = dict(record.metadata)
+            elif isinstance(record, Metadata) and record.name == keys.LOG_FORMAT_METADATA:
+                self.format_version = record.metadata.get("format_version")
+                if self.format_version != str(keys.LOG_FORMAT_VERSION):
+                    raise PantryError(
+                        f"{self.path}: rollout log format version {self.format_version!r}, "
+                        f"this pantry reads version {keys.LOG_FORMAT_VERSION}"
+                    )
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+                schema = schemas.get(record.schema_id)
+                if record.topic == keys.TOPIC_EPISODE and schema is not None:
+                    pantry_log = pantry_log or schema.name == keys.SCHEMA_EPISODE
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id)
+                if not pantry_log or channel is None:
+                    raise self._not_pantry()
+                if channel.topic not in SCHEMAS or channel.topic == keys.TOPIC_SCENE:
+                    self.messages += 1  # counted, but the scene is derived data: not decoded
+                    continue
+                schema = schemas.get(channel.schema_id)
+                decode = decoders.decoder_for(channel.message_encoding, schema)
+                if decode is None:
+                    raise PantryError(
+                        f"{self.path}: topic {channel.topic} has encoding "
+                        f"{channel.message_encoding!r}, expected 'json'"
+                    )
+                try:
+                    decoded = decode(record.data)
+                except ValueError as err:
+                    raise PantryError(
+                        f"{self.path}: undecodable {channel.topic} message ({err})"
+                    ) from None
+                if not isinstance(decoded, dict):
+                    raise PantryError(f"{self.path}: a {channel.topic} message is not an object")
+                self.messages += 1
+                yield channel.topic, decoded
+        if not pantry_log:
+            if self.truncated and self.format_version is not None:
+                raise PantryError(
+                    f"{self.path}: truncated before its first complete chunk; no episode to recover"
+                )
+            if self.truncated:
+                raise PantryError(
+                    f"{self.path}: an MCAP file cut short before any pantry record; nothing to read"
+                )
+            raise self._not_pantry()
+
+    def _not_pantry(self) -> PantryError:
+        return PantryError(
+            f"{self.path}: not a pantry rollout log "
+            f"(no {keys.TOPIC_EPISODE} channel with schema {keys.SCHEMA_EPISODE})"
+        )
+
+    def _records(self) -> Iterator[Any]:
+        """The file's records, ending quietly (truncated = True) at the first unreadable byte."""
+        if not self.path.is_file():
+            what = "is a folder, not a file" if self.path.is_dir() else "no such file"
+            raise PantryError(f"{self.path}: {what}")
+        with open(self.path, "rb") as handle:
+            records = StreamReader(handle, validate_crcs=True).records
+            try:
+                first = next(records)
+            except Exception:  # bad magic, empty file, garbage: all mean "not MCAP"
+                raise PantryError(f"{self.path}: not an MCAP file") from None
+            if not isinstance(first, Header):
+                raise PantryError(f"{self.path}: not an MCAP file (no header record)")
+            ended = False
+            while True:
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                # A cut file fails in many ways (short read, bad zstd frame, CRC, struct
+                # error, absurd length); each means the same: nothing after this is whole.
+                except Exception:
+                    break
+                if isinstance(record, Footer):
+                    ended = True
+                yield record
+            self.truncated = not ended
+
+
+def iter_episodes(path: str | Path) -> Iterator[Episode]:
+    """The episodes of a rollout log, one at a time (a truncated file yields what it holds)."""
+    yield from _Scan(Path(path)).episodes()
+
+
+def read_rollout_log(path: str | Path) -> RolloutLog:
+    """Read a whole rollout log; a truncated one gives every episode of its complete chunks."""
+    scan = _Scan(Path(path))
+    episodes = list(scan.episodes())
+    return RolloutLog(
+        episodes=episodes,
+        config_yaml=scan.config_yaml,
+        provenance=scan.provenance,
+        messages=scan.messages,
+        truncated=scan.truncated,
+    )

@@ -1,0 +1,216 @@
+"""The JSON messages of the rollout log: their JSON Schemas and the record <-> dict mapping.
+
+Every pantry topic carries JSON (message encoding `json`) described by a JSON Schema
+(schema encoding `jsonschema`), so any MCAP tool can read the log without pantry.
+`to_*` turn records into plain dicts; `*_from` turn decoded dicts back into records
+and raise KeyError / TypeError / ValueError on a malformed message (the reader turns
+those into a PantryError naming the file).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pantry import keys
+from pantry.rollout.records import EpisodeHeader, Move, Outcome, StepRecord, Table
+
+_DRAFT = "https://json-schema.org/draft/2020-12/schema"
+_INT = {"type": "integer"}
+_VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+_POSES = {"type": "array", "items": _VEC3, "description": "one (x, y, z) per object"}
+_EPISODE_STEP = {
+    "episode": {**_INT, "description": "episode number within the file"},
+    "step": {**_INT, "minimum": 0, "description": "state index within the episode"},
+}
+
+
+def _object_schema(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "$schema": _DRAFT,
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": properties,
+        "required": list(properties),
+        "additionalProperties": False,
+    }
+
+
+EPISODE_SCHEMA = _object_schema(
+    keys.SCHEMA_EPISODE,
+    "The start of an episode: objects, start and goal poses (x, y centre of the footprint, "
+    "z bottom face; metres), the table.",
+    {
+        "episode": _INT,
+        "seed": _INT,
+        "n_objects": {**_INT, "minimum": 1},
+        "policy": {"type": "string"},
+        "object_types": {"type": "array", "items": {"type": "string"}},
+        "sizes": {**_POSES, "description": "box extents (sx, sy, sz) per object"},
+        "start": _POSES,
+        "goals": _POSES,
+        "table": {
+            "type": "object",
+            "properties": {
+                name: {"type": "number", "exclusiveMinimum": 0}
+                for name in ("width", "depth", "staging_depth")
+            },
+            "required": ["width", "depth", "staging_depth"],
+            "additionalProperties": False,
+        },
+    },
+)
+
+STATE_SCHEMA = _object_schema(
+    keys.SCHEMA_STATE,
+    "One state of an episode, before its move.",
+    {
+        **_EPISODE_STEP,
+        "poses": _POSES,
+        "labels": {
+            "description": "the expert's label codes (0 target, 1 leave, 2 intermediate), if known",
+            "oneOf": [
+                {"type": "null"},
+                {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 2}},
+            ],
+        },
+        "legal": {"type": "boolean", "description": "whether this step's move was legal"},
+    },
+)
+
+PROBS_SCHEMA = _object_schema(
+    keys.SCHEMA_PROBS,
+    "The model's per-object class probabilities in a state, classes in label-code order.",
+    {
+        **_EPISODE_STEP,
+        "classes": {"type": "array", "items": {"type": "string"}},
+        "probs": {
+            "type": "array",
+            "items": {
+                "type": "array",
+                "items": {"type": "number"},
+                "minItems": keys.N_CLASSES,
+                "maxItems": keys.N_CLASSES,
+            },
+        },
+    },
+)
+
+MOVE_SCHEMA = _object_schema(
+    keys.SCHEMA_MOVE,
+    "The move chosen in a state: object `node` to pose `dest`.",
+    {
+        **_EPISODE_STEP,
+        "node": {**_INT, "minimum": 0},
+        "kind": {"enum": [keys.TARGET, keys.INTERMEDIATE]},
+        "dest": _VEC3,
+    },
+)
+
+OUTCOME_SCHEMA = _object_schema(
+    keys.SCHEMA_OUTCOME,
+    "How an episode ended.",
+    {
+        "episode": _INT,
+        "success": {"type": "boolean"},
+        "steps": {**_INT, "minimum": 0},
+        "expert_steps": {**_INT, "minimum": 0},
+        "illegal_moves": {**_INT, "minimum": 0},
+        "reason": {"enum": list(keys.OUTCOME_REASONS)},
+    },
+)
+
+
+def to_episode(header: EpisodeHeader) -> dict[str, Any]:
+    t = header.table
+    return {
+        "episode": header.episode,
+        "seed": header.seed,
+        "n_objects": header.n_objects,
+        "policy": header.policy,
+        "object_types": list(header.object_types),
+        "sizes": header.sizes.tolist(),
+        "start": header.start.tolist(),
+        "goals": header.goals.tolist(),
+        "table": {"width": t.width, "depth": t.depth, "staging_depth": t.staging_depth},
+    }
+
+
+def episode_from(msg: dict[str, Any]) -> EpisodeHeader:
+    return EpisodeHeader(
+        episode=msg["episode"],
+        seed=msg["seed"],
+        n_objects=msg["n_objects"],
+        policy=msg["policy"],
+        object_types=msg["object_types"],
+        sizes=msg["sizes"],
+        start=msg["start"],
+        goals=msg["goals"],
+        table=Table(**msg["table"]),
+    )
+
+
+def to_state(step: StepRecord) -> dict[str, Any]:
+    labels = None if step.labels is None else step.labels.tolist()
+    return {
+        "episode": step.episode,
+        "step": step.step,
+        "poses": step.poses.tolist(),
+        "labels": labels,
+        "legal": step.legal,
+    }
+
+
+def to_probs(step: StepRecord) -> dict[str, Any]:
+    assert step.probs is not None
+    return {
+        "episode": step.episode,
+        "step": step.step,
+        "classes": list(keys.LABEL_NAMES),
+        "probs": step.probs.tolist(),
+    }
+
+
+def to_move(step: StepRecord) -> dict[str, Any]:
+    assert step.move is not None
+    m = step.move
+    return {
+        "episode": step.episode,
+        "step": step.step,
+        "node": m.node,
+        "kind": m.kind,
+        "dest": m.dest.tolist(),
+    }
+
+
+def step_from(
+    state: dict[str, Any], probs: dict[str, Any] | None, move: dict[str, Any] | None
+) -> StepRecord:
+    """One StepRecord from the messages of one (episode, step)."""
+    n = len(state["poses"])
+    return StepRecord(
+        episode=state["episode"],
+        step=state["step"],
+        poses=np.array(state["poses"], dtype=np.float64).reshape(n, 3),
+        labels=None if state["labels"] is None else state["labels"],
+        probs=None if probs is None else probs["probs"],
+        move=None if move is None else Move(move["node"], move["kind"], move["dest"]),
+        legal=state["legal"],
+    )
+
+
+def to_outcome(outcome: Outcome) -> dict[str, Any]:
+    return {
+        "episode": outcome.episode,
+        "success": outcome.success,
+        "steps": outcome.steps,
+        "expert_steps": outcome.expert_steps,
+        "illegal_moves": outcome.illegal_moves,
+        "reason": outcome.reason,
+    }
+
+
+def outcome_from(msg: dict[str, Any]) -> Outcome:
+    return Outcome(**msg)
