@@ -5,53 +5,12 @@ Samples scenes, solves them with the expert and writes the Parquet dataset.
 
 from __future__ import annotations
 
-import dataclasses
-from pathlib import Path
-
 from omegaconf import DictConfig
 
 from pantry import keys
 from pantry.cli.app import to_schema
 from pantry.config import GenerateConfig
-from pantry.dataset import read_info, write_dataset
-from pantry.errors import PantryError
-
-# Keys that change where or how a dataset is written, not what it contains.
-NOT_CONTENT = ("out", "overwrite", "progress")
-
-
-def content_config(cfg: GenerateConfig) -> dict:
-    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
-
-
-def existing_dataset_matches(cfg: GenerateConfig) -> bool:
-    """True when `cfg.out` already holds this exact dataset; raises if it holds something else."""
-    out = Path(cfg.out)
-    if not out.exists():
-        return False
-    if not out.is_dir():
-        raise PantryError(f"out={cfg.out!r} exists and is not a folder")
-    if not (out / keys.INFO_FILE).exists():
-        if any(out.iterdir()):
-            raise PantryError(
-                f"out={cfg.out!r} is a non-empty folder that is not a pantry dataset; refusing to replace it"
-            )
-        return False
-    try:
-        info = read_info(out)
-    except PantryError:
-        if cfg.overwrite:
-            return False
-        raise
-    old = {k: v for k, v in info.get("config", {}).items() if k not in NOT_CONTENT}
-    if old == content_config(cfg):
-        return True
-    if not cfg.overwrite:
-        raise PantryError(
-            f"out={cfg.out!r} already holds a dataset made with another config; "
-            "pass overwrite=true to replace it"
-        )
-    return False
+from pantry.dataset import ensure_dataset
 
 
 def summary(out: str, info: dict) -> str:
@@ -67,8 +26,6 @@ def summary(out: str, info: dict) -> str:
 
 def run(cfg: DictConfig) -> None:
     config: GenerateConfig = to_schema(cfg)
-    if existing_dataset_matches(config):
-        print(f"up to date (same config and seed): {summary(config.out, read_info(config.out))}")
-        return
-    info = write_dataset(config.out, config, progress=config.progress)
-    print(f"wrote {summary(config.out, info)}")
+    info, created = ensure_dataset(config)
+    status = "wrote" if created else "up to date (same config and seed):"
+    print(f"{status} {summary(config.out, info)}")

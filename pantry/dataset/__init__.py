@@ -4,7 +4,7 @@
 imported here, so the generator starts without it.
 """
 
-from pantry.dataset.generate import generate_tables, write_dataset
+from pantry.dataset.generate import ensure_dataset, generate_tables, write_dataset
 from pantry.dataset.reader import fingerprint, read_info, read_tables
 
-__all__ = ["fingerprint", "generate_tables", "read_info", "read_tables", "write_dataset"]
+__all__ = ["ensure_dataset", "fingerprint", "generate_tables", "read_info", "read_tables", "write_dataset"]

@@ -16,6 +16,7 @@ from tqdm import tqdm
 from pantry import __version__, keys
 from pantry.atomic import atomic_folder
 from pantry.config import GenerateConfig
+from pantry.dataset.reader import read_info
 from pantry.dataset.schema import GRAPHS_SCHEMA, NODES_SCHEMA, with_version
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, solve
@@ -151,3 +152,52 @@ def write_dataset(out: str | Path, cfg: GenerateConfig, progress: bool = False) 
             (tmp / name).write_bytes(blob)
         (tmp / keys.INFO_FILE).write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
     return info
+
+
+# Keys that change where or how a dataset is written, not what it contains.
+NOT_CONTENT = ("out", "overwrite", "progress")
+
+
+def content_config(cfg: GenerateConfig) -> dict:
+    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
+
+
+def _existing_dataset_matches(cfg: GenerateConfig) -> bool:
+    """True when `cfg.out` already holds this exact dataset; raises if it holds something else."""
+    out = Path(cfg.out)
+    if not out.exists():
+        return False
+    if not out.is_dir():
+        raise PantryError(f"out={cfg.out!r} exists and is not a folder")
+    if not (out / keys.INFO_FILE).exists():
+        if any(out.iterdir()):
+            raise PantryError(
+                f"out={cfg.out!r} is a non-empty folder that is not a pantry dataset; refusing to replace it"
+            )
+        return False
+    try:
+        info = read_info(out)
+    except PantryError:
+        if cfg.overwrite:
+            return False
+        raise
+    old = {k: v for k, v in info.get("config", {}).items() if k not in NOT_CONTENT}
+    if old == content_config(cfg):
+        return True
+    if not cfg.overwrite:
+        raise PantryError(
+            f"out={cfg.out!r} already holds a dataset made with another config; "
+            "pass overwrite=true to replace it"
+        )
+    return False
+
+
+def ensure_dataset(cfg: GenerateConfig) -> tuple[dict, bool]:
+    """(info, created): reuse `cfg.out` if it holds this exact dataset, else generate it.
+
+    A folder holding a different dataset is only replaced with `overwrite=true`;
+    anything else at `out` is never touched.
+    """
+    if _existing_dataset_matches(cfg):
+        return read_info(cfg.out), False
+    return write_dataset(cfg.out, cfg, progress=cfg.progress), True
