@@ -1,0 +1,250 @@
+"""Gather a sweep's runs, with their evaluations and rollouts, from the files the stages wrote.
+
+A run is any folder under the sweep that holds both `metrics.json` and
+`checkpoint.pt` (what `pantry train` leaves once it has finished). Evaluation
+and rollout folders are found by their tables (`evaluation.parquet`,
+`episodes.parquet`) and belong to the run folder they sit in; one that sits
+elsewhere is matched by the checkpoint hash or run path in its `metrics.json`.
+Anything unreadable stops the report with one line naming the folder, rather
+than a report that silently leaves a run out.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pantry import keys
+from pantry.dataset import read_info
+from pantry.errors import PantryError
+from pantry.train.checkpoint import load_checkpoint
+
+CURVE_COLUMNS = ("epoch", "split", "accuracy")
+EVALUATION_COLUMNS = ("n_objects", "applicable", "accuracy")
+EPISODE_COLUMNS = ("episode", "n_objects", "policy", "success", "steps", "expert_steps")
+MODEL_ORDER = ("gnn", "mlp", "baseline")  # the paper's order: the GNN first
+
+
+@dataclass
+class Output:
+    """One evaluation or rollout folder: its table's rows and its metrics.json (or {})."""
+
+    path: Path
+    rows: list[dict]
+    summary: dict
+
+
+@dataclass
+class Run:
+    """One finished training run and what was measured on it."""
+
+    path: Path
+    name: str  # the folder relative to the sweep, '/'-separated
+    config: dict  # the resolved TrainConfig the checkpoint holds
+    final: dict  # metrics.json
+    curves: list[dict]  # metrics.parquet: one row per epoch and split
+    evaluations: list[Output] = field(default_factory=list)
+    rollouts: list[Output] = field(default_factory=list)
+
+    @property
+    def model(self) -> str:
+        return str(self.config["model"]["name"])
+
+    @property
+    def seed(self) -> int:
+        return int(self.config["seed"])
+
+
+@dataclass
+class Sweep:
+    """Every run under `root`, the rollouts of no run, and the datasets the runs used."""
+
+    root: Path
+    runs: list[Run]
+    rollouts: list[Output]  # rollout folders that belong to no run of the sweep (e.g. the expert's)
+    unmatched: list[Path]  # evaluation folders whose run is not in the sweep
+    datasets: dict[str, dict | None]  # dataset path as the runs name it -> info.json (None: unreadable)
+
+    def relative(self, path: Path) -> str:
+        return path.relative_to(self.root).as_posix() or "."
+
+
+def collect_sweep(sweep: str | Path) -> Sweep:
+    """Find every run folder under `sweep` (recursively) with its evaluations and rollouts."""
+    root = Path(sweep)
+    if not root.exists():
+        raise PantryError(f"sweep {str(root)!r} does not exist")
+    if not root.is_dir():
+        raise PantryError(f"sweep {str(root)!r} is not a folder")
+    root = root.resolve()
+    run_dirs = sorted(
+        (p.parent for p in root.rglob(keys.METRICS_JSON) if (p.parent / keys.CHECKPOINT_FILE).is_file()),
+        key=_natural,
+    )
+    run_dirs = [d for d in run_dirs if _visible(d, root)]
+    if not run_dirs:
+        raise PantryError(
+            f"sweep {str(root)!r} holds no runs "
+            f"(no folder with {keys.METRICS_JSON} and {keys.CHECKPOINT_FILE})"
+        )
+    runs = {d: _read_run(d, root) for d in run_dirs}
+    owner = _Owner(root, runs)
+    unmatched: list[Path] = []
+    for table in sorted(root.rglob(keys.EVALUATION_FILE), key=_natural):
+        if not _visible(table, root):
+            continue
+        output = _read_output(table, root, EVALUATION_COLUMNS, "evaluation")
+        run = owner.of(output)
+        if run is None:
+            unmatched.append(output.path)
+        else:
+            run.evaluations.append(output)
+    orphans: list[Output] = []
+    for table in sorted(root.rglob(keys.EPISODES_FILE), key=_natural):
+        if not _visible(table, root):
+            continue
+        output = _read_output(table, root, EPISODE_COLUMNS, "rollout")
+        run = owner.of(output)
+        (orphans if run is None else run.rollouts).append(output)
+    rank = {name: i for i, name in enumerate(ordered_models(r.model for r in runs.values()))}
+    ordered = sorted(runs.values(), key=lambda r: (rank[r.model], r.seed, _natural(r.path)))
+    return Sweep(root, ordered, orphans, unmatched, _datasets(ordered, root))
+
+
+def ordered_models(names: Iterable[str]) -> list[str]:
+    """Model names in the paper's order, unknown ones after, alphabetically."""
+    names = set(names)
+    return [m for m in MODEL_ORDER if m in names] + sorted(names - set(MODEL_ORDER))
+
+
+def resolve_recorded(path: str, root: Path) -> Path:
+    """Where a recorded `path` (a dataset or run) lies: as given, else below an ancestor of the sweep.
+
+    Stages record paths as typed, relative to wherever they ran; a sweep folder
+    usually sits below that place (runs/paper under the checkout).
+    """
+    given = Path(path)
+    if given.is_absolute() or given.exists():
+        return given
+    for base in (root, *root.parents):
+        if (base / given).exists():
+            return base / given
+    return given
+
+
+def _natural(path: Path) -> list:
+    """Sort key that puts gnn_s2 before gnn_s10."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.as_posix())]
+
+
+def _visible(path: Path, root: Path) -> bool:
+    # Hidden folders hold half-written outputs (`.name.partial-<pid>`) or swapped-out old ones.
+    return not any(part.startswith(".") for part in path.relative_to(root).parts)
+
+
+def _first_line(err: BaseException) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def _read_table(path: Path, required: tuple[str, ...], what: str) -> list[dict]:
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as err:
+        raise PantryError(f"{what}: cannot read {path.name}: {_first_line(err)}") from None
+    missing = [c for c in required if c not in table.column_names]
+    if missing:
+        raise PantryError(f"{what}: {path.name} lacks column(s) {', '.join(missing)}")
+    return table.to_pylist()
+
+
+def _read_json(path: Path, what: str) -> dict:
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise PantryError(f"{what}: cannot read {path.name}: {_first_line(err)}") from None
+    if not isinstance(value, dict):
+        raise PantryError(f"{what}: {path.name} is not a JSON object")
+    return value
+
+
+def _read_run(folder: Path, root: Path) -> Run:
+    name = folder.relative_to(root).as_posix() or "."
+    what = f"corrupt run {name!r}"
+    final = _read_json(folder / keys.METRICS_JSON, what)
+    parquet = folder / keys.METRICS_PARQUET
+    if not parquet.is_file():
+        raise PantryError(f"{what}: it has no {keys.METRICS_PARQUET}")
+    curves = _read_table(parquet, CURVE_COLUMNS, what)
+    try:
+        payload = load_checkpoint(folder / keys.CHECKPOINT_FILE)
+    except Exception:  # torch's unpickler raises many types on junk (struct.error, ...),
+        # and load_checkpoint's message quotes torch, whose advice (weights_only=False) is wrong here
+        raise PantryError(f"{what}: {keys.CHECKPOINT_FILE} is not a readable pantry checkpoint") from None
+    config = payload.get("config")
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict) or "seed" not in config:
+        raise PantryError(f"{what}: {keys.CHECKPOINT_FILE} holds no training config")
+    return Run(folder, name, config, final, curves)
+
+
+def _read_output(table: Path, root: Path, required: tuple[str, ...], kind: str) -> Output:
+    folder = table.parent
+    what = f"corrupt {kind} {folder.relative_to(root).as_posix()!r}"
+    rows = _read_table(table, required, what)
+    summary_path = folder / keys.METRICS_JSON
+    summary = _read_json(summary_path, what) if summary_path.is_file() else {}
+    return Output(folder, rows, summary)
+
+
+class _Owner:
+    """Which run an evaluation or rollout folder belongs to."""
+
+    def __init__(self, root: Path, runs: dict[Path, Run]) -> None:
+        self.root, self.runs = root, runs
+        self._by_hash: dict[str, Run] | None = None
+
+    def of(self, output: Output) -> Run | None:
+        for folder in (output.path, *output.path.parents):
+            if folder in self.runs:
+                return self.runs[folder]
+            if folder == self.root:
+                break
+        sha = output.summary.get("checkpoint_sha256")
+        if isinstance(sha, str) and sha in self.by_hash():
+            return self.by_hash()[sha]
+        run = output.summary.get("run")
+        if isinstance(run, str):
+            return self.runs.get(resolve_recorded(run, self.root).resolve())
+        return None
+
+    def by_hash(self) -> dict[str, Run]:
+        if self._by_hash is None:  # hashing every checkpoint only when an output lies outside its run
+            self._by_hash = {_sha256(d / keys.CHECKPOINT_FILE): r for d, r in self.runs.items()}
+        return self._by_hash
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _datasets(runs: list[Run], root: Path) -> dict[str, dict | None]:
+    """info.json of every training and evaluation dataset the runs name, in first-use order."""
+    paths: list[str] = []
+    for run in runs:
+        data = run.config.get("data", [])
+        paths += [data] if isinstance(data, str) else [str(d) for d in data]
+        paths += [str(r["dataset"]) for e in run.evaluations for r in e.rows if r.get("dataset")]
+    infos: dict[str, dict | None] = {}
+    for path in dict.fromkeys(paths):
+        try:
+            infos[path] = read_info(resolve_recorded(path, root))
+        except PantryError:
+            infos[path] = None  # moved or deleted since: the report says so instead of failing
+    return infos
