@@ -1,6 +1,25 @@
-"""pantry.report: a sweep's runs gathered into tables, the paper's figures and REPORT.md."""
+"""pantry.report: a sweep's runs gathered into tables, the paper's figures and REPORT.md.
 
-from pantry.report.collect import Run, Sweep, collect_sweep
-from pantry.report.write import write_report
+The names load lazily: `pantry.config` imports `pantry.report.config` for its
+schema, and an eager import here would pull torch, matplotlib and, through
+`pantry.train`, `pantry.config` itself, half-initialised.
+"""
 
-__all__ = ["Run", "Sweep", "collect_sweep", "write_report"]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_NAMES = {
+    "Run": "pantry.report.collect",
+    "Sweep": "pantry.report.collect",
+    "collect_sweep": "pantry.report.collect",
+    "write_report": "pantry.report.write",
+}
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _NAMES:
+        raise AttributeError(f"module 'pantry.report' has no attribute {name!r}")
+    return getattr(importlib.import_module(_NAMES[name]), name)
