@@ -104,8 +104,165 @@ class GenerateConfig:
         )
 
 
+@dataclass
+class ModelConfig:
+    """A network of `pantry.model` (DESIGN.md section 5); defaults are the paper's."""
+
+    name: str = "gnn"  # gnn | mlp | baseline (see conf/model/)
+    hidden: int = 50  # the paper's layer width
+    layers: int = 2  # hidden layers (GraphConv for gnn, Linear for mlp)
+    aggr: str = "add"  # GraphConv neighbour aggregation: add (the paper) or mean
+    n_objects: int = 5  # mlp only: the fixed scene size its input is built for
+    include_sizes: bool = False  # append the box sizes to the paper's (pos, goal) features
+
+    def __post_init__(self) -> None:
+        choices = ("gnn", "mlp", "baseline")
+        _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
+        _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
+        _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
+        _require(self.aggr in ("add", "mean"), f"model.aggr must be 'add' or 'mean', got {self.aggr!r}")
+        _require(self.n_objects >= 1, f"model.n_objects must be >= 1, got {self.n_objects!r}")
+
+    @property
+    def in_features(self) -> int:
+        return 9 if self.include_sizes else 6
+
+
+@dataclass
+class ZeroShotConfig:
+    """Fresh datasets to score a model on, one per object count (pantry evaluate)."""
+
+    n_objects: list[int] = field(default_factory=list)  # empty: no evaluation after training
+    n_graphs: int = 1000  # the paper: 1000 fresh states per object count
+    seed: int = 1000  # must differ from every training dataset's seed
+    data_root: str = "datasets/eval"  # generated evaluation datasets are cached here
+
+    def __post_init__(self) -> None:
+        for n in self.n_objects:
+            _require(n >= 1, f"object counts must all be >= 1, got {n!r}")
+        _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
+        _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
+
+
+@dataclass
+class TrainConfig:
+    """`pantry train`: fit a model on one or more datasets."""
+
+    data: Any = "datasets/n5_s0"  # a dataset folder, or a list of them (concatenated)
+    seed: int = 0  # initialisation, split and batch order
+    epochs: int = 100
+    batch_size: int = 32  # graphs per optimiser step (the paper does not say)
+    lr: float = 3e-3  # the paper's learning rate, Adam
+    split: str = "graph"  # graph (the paper: states shuffled) | episode (no episode on both sides)
+    train_fraction: float = 0.7
+    test_fraction: float = 0.2  # the rest (10 %) is validation
+    out: str = "runs/gnn_s0"
+    resume: bool = False  # continue an interrupted run from OUT/checkpoint.pt
+    overwrite: bool = False  # replace a finished run made with another config
+    rerun: str = "off"  # off | save (OUT/train.rrd) | spawn | connect
+    rerun_url: str = "rerun+http://127.0.0.1:9876/proxy"  # for rerun=connect
+    progress: bool = True
+    threads: int = 1  # torch intra-op threads; small graphs run fastest on one
+    model: ModelConfig = field(default_factory=ModelConfig)
+    evaluate: ZeroShotConfig = field(default_factory=ZeroShotConfig)  # zero-shot after training
+
+    def __post_init__(self) -> None:
+        if isinstance(self.data, str):
+            self.data = [self.data]
+        self.data = [str(d) for d in self.data]
+        _require(len(self.data) > 0 and all(self.data), f"data must name dataset folders, got {self.data!r}")
+        _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
+        _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
+        _require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
+        _require(self.lr > 0, f"lr must be > 0, got {self.lr!r}")
+        _require(self.split in ("graph", "episode"), f"split must be 'graph' or 'episode', got {self.split!r}")
+        _require(
+            0 < self.train_fraction and 0 <= self.test_fraction and self.train_fraction + self.test_fraction <= 1,
+            f"train_fraction + test_fraction must be in (0, 1], got {self.train_fraction!r} + {self.test_fraction!r}",
+        )
+        modes = ("off", "save", "spawn", "connect")
+        _require(self.rerun in modes, f"rerun must be one of {modes}, got {self.rerun!r}")
+        _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+
+
+@dataclass
+class EvaluateConfig:
+    """`pantry evaluate`: zero-shot accuracy of a trained run on fresh datasets per object count."""
+
+    run: str = "runs/gnn_s0"  # a `pantry train` output folder
+    n_objects: list[int] = field(default_factory=lambda: list(range(1, 16)))  # the paper's figure 5
+    n_graphs: int = 1000  # the paper: 1000 fresh states per object count
+    seed: int = 1000  # evaluation scenes; must differ from every training dataset's seed
+    data: list[str] = field(default_factory=list)  # explicit datasets instead of generating them
+    data_root: str = "datasets/eval"  # where generated evaluation datasets are cached
+    out: str = "${run}/eval"
+    progress: bool = True
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        _require(len(self.n_objects) > 0 or len(self.data) > 0, "n_objects must list at least one object count")
+        for n in self.n_objects:
+            _require(n >= 1, f"n_objects must all be >= 1, got {n!r}")
+        _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
+        _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
+        _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+
+
+@dataclass
+class ReproduceConfig:
+    """`pantry reproduce`: the paper's protocol end to end (conf/profile/: paper, smoke)."""
+
+    out: str = "runs/paper"
+    data_root: str = "datasets"  # training and evaluation datasets go here (DVC outputs)
+    train_objects: int = 5  # the paper trains on 5-object scenes ...
+    train_graphs: int = 1000  # ... 1000 of them
+    train_seed: int = 0
+    eval_objects: list[int] = field(default_factory=lambda: list(range(1, 16)))
+    eval_graphs: int = 1000
+    eval_seed: int = 1000
+    models: list[str] = field(default_factory=lambda: ["gnn", "mlp", "baseline"])
+    seeds: int = 10  # the paper's curves: min, mean and max over 10 seeds
+    epochs: int = 100
+    batch_size: int = 32
+    lr: float = 3e-3
+    split: str = "graph"
+    jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
+    progress: bool = True
+    world: WorldConfig = field(default_factory=WorldConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+
+    def __post_init__(self) -> None:
+        _require(self.train_objects >= 1, f"train_objects must be >= 1, got {self.train_objects!r}")
+        _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
+        _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")
+        _require(self.eval_seed != self.train_seed, "eval_seed must differ from train_seed")
+        _require(all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}")
+        for name in self.models:
+            ModelConfig(name=name)  # names the bad model
+        _require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds!r}")
+        _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
+        _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
+        _require(len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb")
+
+
+@dataclass
+class ReportConfig:
+    """`pantry report`: tables, figures and REPORT.md for every run under a sweep folder."""
+
+    sweep: str = "runs/paper"  # searched recursively for run folders (metrics.json + checkpoint.pt)
+    out: str = "${sweep}/report"  # beside the runs, so a sweep folder carries its own report
+
+    def __post_init__(self) -> None:
+        _require(bool(self.sweep), "sweep must name a folder, got an empty string")
+        _require(bool(self.out), "out must name a folder, got an empty string")
+
+
 STAGE_SCHEMAS: dict[str, Any] = {
     "generate": GenerateConfig,
+    "train": TrainConfig,
+    "evaluate": EvaluateConfig,
+    "report": ReportConfig,
+    "reproduce": ReproduceConfig,
 }
 
 

@@ -1,1 +1,1 @@
-"""pantry.train"""
+"""pantry.train: the training loop, splits, metrics and checkpoints."""

@@ -1,0 +1,75 @@
+"""Checkpoints: the weights, the resolved config and the data fingerprint, in one file.
+
+Saved with plain containers and tensors only, so `torch.load(weights_only=True)`
+reads them without executing anything.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import torch
+
+from pantry import __version__, keys
+from pantry.atomic import write_bytes
+from pantry.config import ModelConfig
+from pantry.errors import PantryError
+from pantry.model import build_model
+
+FORMAT = "pantry-checkpoint-1"
+
+
+def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
+    return build_model(
+        cfg.name,
+        in_features=cfg.in_features,
+        hidden=cfg.hidden,
+        layers=cfg.layers,
+        **({"n_objects": cfg.n_objects} if cfg.name == "mlp" else {"aggr": cfg.aggr}),
+    )
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> None:
+    """Write `payload` (state dicts, config dict, fingerprints, ...) atomically."""
+    buffer = io.BytesIO()
+    torch.save({"format": FORMAT, "pantry_version": __version__, **payload}, buffer)
+    write_bytes(path, buffer.getvalue())
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """The checkpoint at `path`; PantryError with one line for anything that is not one."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / keys.CHECKPOINT_FILE
+    if not path.is_file():
+        raise PantryError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch.load raises many types for a foreign file (struct.error, ...)
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise PantryError(f"{str(path)!r} is not a pantry checkpoint: {first}") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise PantryError(f"{str(path)!r} is not a pantry checkpoint (format {FORMAT!r} expected)")
+    return payload
+
+
+def model_from_checkpoint(payload: dict, expected: ModelConfig | None = None) -> torch.nn.Module:
+    """Rebuild the checkpoint's network and load its weights.
+
+    With `expected`, refuse a checkpoint of a different model (name or shape).
+    """
+    cfg = ModelConfig(**payload["config"]["model"])
+    if expected is not None and cfg != expected:
+        raise PantryError(
+            f"checkpoint holds model {cfg.name} (hidden={cfg.hidden}, layers={cfg.layers}), "
+            f"not the configured {expected.name} (hidden={expected.hidden}, layers={expected.layers})"
+        )
+    model = model_from_config(cfg)
+    try:
+        model.load_state_dict(payload["model"])
+    except RuntimeError as err:
+        raise PantryError(
+            f"checkpoint weights do not fit model {cfg.name}: {str(err).splitlines()[0]}"
+        ) from None
+    return model

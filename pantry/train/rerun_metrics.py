@@ -1,0 +1,74 @@
+"""Per-epoch training metrics to Rerun: `metrics/<split>/<name>` on the `epoch` timeline."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import rerun as rr
+import rerun.blueprint as rrb
+
+from pantry.errors import PantryError
+from pantry.keys import ENTITY_METRICS as METRICS_ROOT
+from pantry.keys import TIMELINE_EPOCH as EPOCH_TIMELINE
+
+APPLICATION_ID = "pantry_train"
+
+
+def metric_path(split: str, name: str) -> str:
+    return f"{METRICS_ROOT}/{split}/{name}"
+
+
+def blueprint(metric_names: list[str]) -> rrb.Blueprint:
+    """One time-series view per metric, each showing every split."""
+    views = [
+        rrb.TimeSeriesView(name=name, origin=f"/{METRICS_ROOT}", contents=f"/{METRICS_ROOT}/*/{name}")
+        for name in metric_names
+    ]
+    return rrb.Blueprint(rrb.Grid(*views), collapse_panels=True)
+
+
+class MetricsStream:
+    """Sends epoch rows to Rerun (`mode` save, spawn or connect) or nowhere (`off`).
+
+    `save` records into a temporary file beside `path` and renames it on close, so
+    a killed run never leaves a truncated `.rrd` under the final name.
+    """
+
+    def __init__(self, mode: str, path: Path, metric_names: list[str], url: str, recording_id: str) -> None:
+        self.mode, self.path = mode, path
+        self.rec: rr.RecordingStream | None = None
+        if mode == "off":
+            return
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+        bp = blueprint(metric_names)
+        self._tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
+        try:
+            if mode == "save":
+                self.rec.save(self._tmp, default_blueprint=bp)
+            elif mode == "spawn":
+                self.rec.spawn(default_blueprint=bp)
+            elif mode == "connect":
+                self.rec.connect_grpc(url, default_blueprint=bp)
+        except Exception as err:  # rerun raises plain exceptions for sinks it cannot open
+            raise PantryError(
+                f"rerun={mode}: cannot open the Rerun sink: {str(err).splitlines()[0]}"
+            ) from None
+
+    def log_epoch(self, epoch: int, split: str, row: dict[str, float]) -> None:
+        if self.rec is None:
+            return
+        self.rec.set_time(EPOCH_TIMELINE, sequence=epoch)
+        for name, value in row.items():
+            if not math.isnan(value):
+                self.rec.log(metric_path(split, name), rr.Scalars(value))
+
+    def close(self) -> None:
+        if self.rec is None:
+            return
+        self.rec.flush()
+        self.rec.disconnect()
+        if self.mode == "save":
+            os.replace(self._tmp, self.path)
+        self.rec = None

@@ -1,0 +1,161 @@
+"""`pantry train`: learning beats the baseline, runs are reproducible and resumable, files read back."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+import torch
+from rerun.chunk import RrdReader
+
+from pantry import keys
+from pantry.cli.app import compose_config, to_schema
+from pantry.config import ModelConfig
+from pantry.dataset import write_dataset
+from pantry.dataset.tensors import load_dataset
+from pantry.errors import PantryError
+from pantry.train import loop
+from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
+from pantry.train.loop import train
+from pantry.train.split import split_indices
+from tests.conftest import generate_config
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "n5"
+    write_dataset(out, generate_config("n_graphs=400", "seed=5"))
+    return out
+
+
+def train_config(data: Path, out: Path, *overrides: str):
+    return to_schema(compose_config("train", [f"data={data}", f"out={out}", "progress=false", *overrides]))
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (CONF / "model").glob("*.yaml")))
+def test_every_model_config_composes_and_runs(name: str, data: Path, tmp_path) -> None:
+    cfg = train_config(data, tmp_path, f"model={name}")
+    from pantry.train.checkpoint import model_from_config
+
+    model = model_from_config(cfg.model)
+    batch = load_dataset(data).subset(torch.arange(4))
+    logits = model(batch.features(), batch.batch, batch.n_graphs)
+    assert logits.shape == (20, keys.N_CLASSES)
+
+
+def test_gnn_learns_more_than_the_baseline(data: Path, tmp_path) -> None:
+    gnn = train(train_config(data, tmp_path / "gnn", "model=gnn", "epochs=40"))
+    base = train(train_config(data, tmp_path / "base", "model=baseline", "epochs=40"))
+    assert gnn["test_accuracy"] > base["test_accuracy"] + 0.03
+    assert gnn["train_accuracy"] > base["train_accuracy"] + 0.05
+    # the baseline can only learn the label frequencies: about the share of `leave`
+    labels = load_dataset(data).y
+    assert abs(base["train_accuracy"] - float((labels == keys.LEAVE).float().mean())) < 0.08
+
+
+def test_outputs_and_same_seed_same_metrics(data: Path, tmp_path) -> None:
+    a = train(train_config(data, tmp_path / "a", "epochs=3", "seed=4"))
+    b = train(train_config(data, tmp_path / "b", "epochs=3", "seed=4"))
+    assert a == b
+    assert (tmp_path / "a" / keys.METRICS_PARQUET).read_bytes() == (
+        tmp_path / "b" / keys.METRICS_PARQUET
+    ).read_bytes()
+    table = pq.read_table(tmp_path / "a" / keys.METRICS_PARQUET)
+    assert table.num_rows == 4 * 3  # epochs 0..3 x train/test/val
+    assert {
+        "epoch",
+        "split",
+        "loss",
+        "accuracy",
+        "recall_target",
+        "recall_leave",
+        "recall_intermediate",
+    } <= set(table.column_names)
+    ckpt = torch.load(tmp_path / "a" / keys.CHECKPOINT_FILE, weights_only=True)
+    assert ckpt["config"]["seed"] == 4 and len(ckpt["fingerprints"][0]) == 64
+    assert "seed: 4" in (tmp_path / "a" / keys.CONFIG_YAML).read_text()
+    assert json.loads((tmp_path / "a" / keys.METRICS_JSON).read_text())["test_accuracy"] == a["test_accuracy"]
+    again = train(train_config(data, tmp_path / "a", "epochs=3", "seed=4"))
+    assert again.get("up_to_date")
+
+
+def test_resume_after_interruption_matches_uninterrupted(data: Path, tmp_path, monkeypatch) -> None:
+    whole = train(train_config(data, tmp_path / "whole", "epochs=5"))
+    saves = {"n": 0}
+    real_save = loop.save_checkpoint
+
+    def save_then_die(path, payload):
+        real_save(path, payload)
+        saves["n"] += 1
+        if saves["n"] == 2:
+            raise KeyboardInterrupt  # as if the run were killed after epoch 2
+
+    monkeypatch.setattr(loop, "save_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        train(train_config(data, tmp_path / "cut", "epochs=5"))
+    monkeypatch.setattr(loop, "save_checkpoint", real_save)
+    assert not (tmp_path / "cut" / keys.METRICS_JSON).exists()
+    with pytest.raises(PantryError, match="resume=true"):
+        train(train_config(data, tmp_path / "cut", "epochs=5"))
+    resumed = train(train_config(data, tmp_path / "cut", "epochs=5", "resume=true"))
+    assert resumed == whole
+    whole_rows = pq.read_table(tmp_path / "whole" / keys.METRICS_PARQUET).to_pylist()
+    assert pq.read_table(tmp_path / "cut" / keys.METRICS_PARQUET).to_pylist() == whole_rows
+
+
+def test_bad_checkpoints_are_refused(data: Path, tmp_path) -> None:
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"definitely not a checkpoint")
+    with pytest.raises(PantryError, match="not a pantry checkpoint") as err:
+        load_checkpoint(junk)
+    assert "\n" not in str(err.value)
+    torch.save({"weights": torch.zeros(3)}, tmp_path / "foreign.pt")
+    with pytest.raises(PantryError, match="not a pantry checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt")
+    train(train_config(data, tmp_path / "gnn", "epochs=1"))
+    payload = load_checkpoint(tmp_path / "gnn")
+    model_from_checkpoint(payload, expected=ModelConfig(name="gnn"))
+    with pytest.raises(PantryError, match="holds model gnn"):
+        model_from_checkpoint(payload, expected=ModelConfig(name="mlp"))
+    with pytest.raises(PantryError, match="another config"):
+        train(train_config(data, tmp_path / "gnn", "epochs=1", "model=mlp", "resume=true"))
+
+
+def test_mlp_refuses_other_object_counts(tmp_path) -> None:
+    write_dataset(tmp_path / "n7", generate_config("n_graphs=20", "n_objects=7"))
+    with pytest.raises(PantryError, match="exactly 5 objects"):
+        train(train_config(tmp_path / "n7", tmp_path / "run", "model=mlp", "epochs=1"))
+
+
+def test_mixed_datasets_concatenate(data: Path, tmp_path) -> None:
+    write_dataset(tmp_path / "n3", generate_config("n_graphs=50", "n_objects=3"))
+    final = train(train_config(f"[{data},{tmp_path / 'n3'}]", tmp_path / "run", "epochs=1"))
+    assert sum(final["split_sizes"].values()) == 450 and len(final["fingerprints"]) == 2
+
+
+def test_episode_split_keeps_episodes_apart(data: Path) -> None:
+    dataset = load_dataset(data)
+    splits = split_indices(dataset, "episode", 0.7, 0.2, seed=0)
+    episodes = {name: set(dataset.episode[idx].tolist()) for name, idx in splits.items()}
+    assert not episodes["train"] & episodes["test"] and not episodes["train"] & episodes["val"]
+    assert not episodes["test"] & episodes["val"]
+    assert sum(len(i) for i in splits.values()) == dataset.n_graphs
+    assert abs(len(splits["train"]) / dataset.n_graphs - 0.7) < 0.05
+    graph = split_indices(dataset, "graph", 0.7, 0.2, seed=0)
+    assert [len(graph[s]) for s in ("train", "test", "val")] == [280, 80, 40]
+
+
+def test_rerun_save_writes_one_row_per_epoch_per_metric(data: Path, tmp_path) -> None:
+    train(train_config(data, tmp_path, "epochs=3", "rerun=save"))
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(tmp_path / keys.TRAIN_RRD).stream():
+        if chunk.entity_path.startswith("/metrics/") and not chunk.is_static:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    expected = {f"/metrics/{s}/{m}" for s in ("train", "test", "val") for m in loop.METRIC_NAMES}
+    # a recall with no examples of its class is skipped, never logged as NaN
+    assert {"/metrics/train/loss", "/metrics/test/accuracy"} <= set(rows) <= expected
+    assert all(count == 4 for count in rows.values())  # epochs 0..3
