@@ -1,1 +1,1 @@
-"""pantry.evaluate"""
+"""pantry.evaluate: zero-shot accuracy across object counts."""

@@ -1,0 +1,159 @@
+"""Zero-shot evaluation: a trained run scored on fresh datasets, one per object count."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from omegaconf import OmegaConf
+
+from pantry import keys
+from pantry.atomic import write_bytes, write_text
+from pantry.config import EvaluateConfig, GenerateConfig, ModelConfig
+from pantry.dataset import ensure_dataset, fingerprint, read_info
+from pantry.dataset.tensors import load_dataset
+from pantry.errors import PantryError
+from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
+from pantry.train.metrics import confusion, predict, summarise
+
+CONFUSION_COLUMNS = [f"n_{t}_as_{p}" for t in keys.LABEL_NAMES for p in keys.LABEL_NAMES]
+METRIC_COLUMNS = ["accuracy", "loss", *(f"recall_{name}" for name in keys.LABEL_NAMES)]
+
+
+def generator_config(base: dict, n_objects: int, n_graphs: int, seed: int, out: str, progress: bool) -> GenerateConfig:
+    """The training data's generator config with another object count, size and seed."""
+    merged = OmegaConf.merge(
+        OmegaConf.structured(GenerateConfig),
+        {k: v for k, v in base.items() if k in ("world", "expert", "max_drop_fraction")},
+        {"n_objects": n_objects, "n_graphs": n_graphs, "seed": seed, "out": out, "progress": progress},
+    )
+    return OmegaConf.to_object(merged)
+
+
+def expand_datasets(entries: list[str]) -> list[str]:
+    """Dataset folders from `entries`: each a dataset, or a folder of datasets (taken in name order)."""
+    paths: list[str] = []
+    for entry in entries:
+        path = Path(entry)
+        if (path / keys.INFO_FILE).is_file() or not path.is_dir():
+            paths.append(entry)  # a dataset, or a bad path that the reader names
+            continue
+        inner = sorted(str(p.parent) for p in path.glob(f"*/{keys.INFO_FILE}"))
+        if not inner:
+            raise PantryError(f"data entry {entry!r} is neither a dataset nor a folder of datasets")
+        paths.extend(inner)
+    return paths
+
+
+def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str]) -> list[str]:
+    """Dataset folders to score: `cfg.data` as given, or one fresh dataset per object count.
+
+    Fresh datasets use the generator of the run's training data (same table, catalog
+    and expert) and are cached under `data_root`, named by object count, seed and a
+    hash of that generator config, so runs that share a generator share the files.
+    """
+    if cfg.data:
+        return expand_datasets(cfg.data)
+    first = training_data[0]
+    try:
+        base = read_info(first)["config"]
+    except PantryError as err:
+        raise PantryError(f"cannot read the run's training dataset to copy its generator ({err}); pass data=[...]") from None
+    train_seeds = {read_info(d)["seed"] for d in training_data if Path(d).exists()}
+    if cfg.seed in train_seeds:
+        raise PantryError(f"evaluation seed={cfg.seed} is also a training dataset seed; pick another seed")
+    world = json.dumps({k: base.get(k) for k in ("world", "expert")}, sort_keys=True)
+    tag = hashlib.sha256(world.encode()).hexdigest()[:8]
+    paths = []
+    for n in cfg.n_objects:
+        out = f"{cfg.data_root}/n{n}_g{cfg.n_graphs}_s{cfg.seed}_{tag}"
+        ensure_dataset(generator_config(base, n, cfg.n_graphs, cfg.seed, out, cfg.progress))
+        paths.append(out)
+    return paths
+
+
+def score_dataset(model: torch.nn.Module, model_cfg: ModelConfig, path: str) -> dict:
+    """One evaluation row: accuracy, recalls and confusion counts, or not applicable."""
+    data = load_dataset(path)
+    sizes = sorted(set(data.n_objects.tolist()))
+    row: dict = {
+        "n_objects": sizes[0] if len(sizes) == 1 else -1,
+        "n_graphs": data.n_graphs,
+        "dataset": str(path),
+        "fingerprint": data.fingerprints[0],
+    }
+    if model_cfg.name == "mlp" and sizes != [model_cfg.n_objects]:
+        # The MLP's input layer has room for exactly n objects: other scenes do not fit.
+        return row | {"applicable": False} | dict.fromkeys(METRIC_COLUMNS + CONFUSION_COLUMNS)
+    logits = predict(model, data.features(model_cfg.include_sizes), data.batch, data.n_graphs)
+    counts = confusion(logits.argmax(1), data.y).flatten().tolist()
+    return row | {"applicable": True} | summarise(logits, data.y) | dict(zip(CONFUSION_COLUMNS, counts))
+
+
+def _previous(out: Path, checkpoint_sha: str, dataset_shas: list[str]) -> list[dict] | None:
+    """The rows of an earlier evaluation of the same checkpoint on the same data, if any."""
+    try:
+        summary = json.loads((out / keys.METRICS_JSON).read_text())
+        if summary.get("checkpoint_sha256") == checkpoint_sha and summary.get("dataset_sha256") == dataset_shas:
+            return pq.read_table(out / keys.EVALUATION_FILE).to_pylist()
+    except (OSError, ValueError, pa.ArrowException):
+        pass
+    return None
+
+
+def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
+    """Score run `cfg.run` on every evaluation dataset; write evaluation.parquet and metrics.json.
+
+    An earlier evaluation of the same checkpoint on the same datasets is reused.
+    """
+    torch.set_num_threads(cfg.threads)
+    payload = load_checkpoint(cfg.run)
+    model = model_from_checkpoint(payload)
+    model_cfg = ModelConfig(**payload["config"]["model"])
+    paths = evaluation_datasets(cfg, payload["config"]["data"])
+    out = Path(cfg.out)
+    checkpoint_sha = hashlib.sha256((Path(cfg.run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+    dataset_shas = [fingerprint(p) for p in paths]
+    previous = _previous(out, checkpoint_sha, dataset_shas)
+    if previous is not None:
+        return previous
+    rows = [score_dataset(model, model_cfg, p) for p in paths]
+    rows.sort(key=lambda r: r["n_objects"])
+    table = pa.Table.from_pylist(rows, schema=evaluation_schema())
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    write_bytes(out / keys.EVALUATION_FILE, sink.getvalue().to_pybytes())
+    applicable = [r for r in rows if r["applicable"]]
+    summary = {
+        "run": cfg.run,
+        "model": model_cfg.name,
+        "seed": payload["config"]["seed"],
+        "evaluation_seed": cfg.seed,
+        "accuracy_by_n_objects": {str(r["n_objects"]): r["accuracy"] for r in applicable},
+        "not_applicable": [r["n_objects"] for r in rows if not r["applicable"]],
+        "mean_accuracy": float(np.mean([r["accuracy"] for r in applicable])) if applicable else None,
+        "datasets": [r["dataset"] for r in rows],
+        "checkpoint_sha256": checkpoint_sha,
+        "dataset_sha256": dataset_shas,
+    }
+    write_text(out / keys.METRICS_JSON, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    return rows
+
+
+def evaluation_schema() -> pa.Schema:
+    return pa.schema(
+        [
+            ("n_objects", pa.int16()),
+            ("n_graphs", pa.int32()),
+            ("applicable", pa.bool_()),
+            *[(name, pa.float64()) for name in METRIC_COLUMNS],
+            *[(name, pa.int64()) for name in CONFUSION_COLUMNS],
+            ("dataset", pa.string()),
+            ("fingerprint", pa.string()),
+        ]
+    )

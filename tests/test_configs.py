@@ -1,0 +1,44 @@
+"""Every stage root, config group option and experiment composes and passes its schema checks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pantry.cli.app import compose_config, to_schema
+from pantry.config import STAGE_SCHEMAS
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+CASES = [(stage, []) for stage in STAGE_SCHEMAS]
+CASES += [("generate", [f"world/objects={o}"]) for o in options("world/objects")]
+CASES += [("generate", [f"expert={o}"]) for o in options("expert")]
+CASES += [("train", [f"model={o}"]) for o in options("model")]
+CASES += [("train", [f"experiment={o}"]) for o in options("experiment")]
+CASES += [("reproduce", [f"profile={o}"]) for o in options("profile")]
+if (CONF / "policy").is_dir() and "rollout" in STAGE_SCHEMAS:
+    CASES += [("rollout", [f"policy={o}", "run=runs/gnn_s0"]) for o in options("policy")]
+
+
+@pytest.mark.parametrize(("stage", "overrides"), CASES, ids=[f"{s}:{' '.join(o)}" for s, o in CASES])
+def test_config_composes_and_instantiates(stage: str, overrides: list[str]) -> None:
+    typed = to_schema(compose_config(stage, overrides))
+    assert isinstance(typed, STAGE_SCHEMAS[stage])
+
+
+def test_every_root_config_has_a_schema() -> None:
+    roots = {p.stem for p in CONF.glob("*.yaml")}
+    assert roots == set(STAGE_SCHEMAS), "each conf/<stage>.yaml needs its dataclass in STAGE_SCHEMAS"
+
+
+def test_experiments_sweep_the_papers_grid() -> None:
+    fig6 = compose_config("train", ["experiment=paper_fig6"])
+    assert fig6.out == "runs/paper_fig6/gnn_s0" and fig6.lr == pytest.approx(3e-3)
+    fig5 = compose_config("train", ["experiment=paper_fig5"])
+    assert list(fig5.evaluate.n_objects) == list(range(1, 16)) and fig5.model.name == "gnn"
