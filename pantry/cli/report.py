@@ -12,7 +12,7 @@ from omegaconf import DictConfig
 from pantry import keys
 from pantry.cli.app import to_schema
 from pantry.report import write_report
-from pantry.report.config import ReportConfig
+from pantry.config import ReportConfig
 
 
 def run(cfg: DictConfig) -> None:

@@ -1,8 +1,7 @@
 """pantry.report: a sweep's runs gathered into tables, the paper's figures and REPORT.md.
 
-The names load lazily: `pantry.config` imports `pantry.report.config` for its
-schema, and an eager import here would pull torch, matplotlib and, through
-`pantry.train`, `pantry.config` itself, half-initialised.
+The names load lazily, so `import pantry.report` stays cheap (no torch, no
+matplotlib) until a report is actually written.
 """
 
 from __future__ import annotations

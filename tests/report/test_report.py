@@ -12,7 +12,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from hydra.core.config_store import ConfigStore
 
 from pantry import __version__, keys
 from pantry.cli.app import compose_config, to_schema
@@ -21,7 +20,6 @@ from pantry.errors import PantryError
 from pantry.evaluate.zero_shot import evaluate_run
 from pantry.report import collect_sweep, write_report
 from pantry.report import figures as draw
-from pantry.report.config import ReportConfig
 from pantry.report.markdown import percent
 from pantry.report.write import FIGURE_FILES, ROLLOUTS_FILE
 from pantry.train.loop import train
@@ -258,7 +256,6 @@ def test_corrupt_run_is_a_one_line_error_naming_the_run(sweep: Path, tmp_path, n
 def test_stage_prints_where_it_wrote(sweep: Path, tmp_path, capsys) -> None:
     from pantry.cli import report as stage
 
-    ConfigStore.instance().store(name="report_schema", node=ReportConfig)
     cfg = compose_config("report", [f"sweep={sweep}"])
     assert cfg.out == f"{sweep}/report"
     out = tmp_path / "cli"
