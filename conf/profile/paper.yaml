@@ -1,0 +1,12 @@
+# @package _global_
+# The paper's protocol (section 4.1): 1000 training states of 5 objects, 3 models x 10 seeds,
+# 100 epochs, zero-shot on 1000 fresh states for every object count 1..15.
+out: runs/paper
+data_root: datasets
+train_objects: 5
+train_graphs: 1000
+eval_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15]
+eval_graphs: 1000
+models: [gnn, mlp, baseline]
+seeds: 10
+epochs: 100

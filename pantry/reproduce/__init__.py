@@ -1,0 +1,1 @@
+"""pantry.reproduce: the paper's whole protocol in one call."""

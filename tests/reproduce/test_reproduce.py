@@ -1,0 +1,70 @@
+"""`pantry reproduce profile=smoke`: the paper's protocol end to end on tiny sizes, and sweeps."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from pantry import keys
+from pantry.cli.app import compose_config, to_schema
+from pantry.reproduce.protocol import reproduce
+
+ROOT = Path(__file__).resolve().parents[2]
+PANTRY = str(Path(sys.executable).parent / "pantry")
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory) -> tuple[Path, list[str]]:
+    out = tmp_path_factory.mktemp("smoke") / "paper"
+    lines: list[str] = []
+    reproduce(to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])), lines.append)
+    return out, lines
+
+
+def test_smoke_protocol_writes_every_artifact(smoke) -> None:
+    out, lines = smoke
+    stages = [line.split("]")[0][1:] for line in lines]
+    assert stages[0] == "generate training data" and stages[-1] == "total"
+    assert {"train 6 runs", "evaluate 6 runs", "report"} <= set(stages)
+    results = pq.read_table(out / "report" / keys.RESULTS_FILE).to_pylist()
+    # one row per run and evaluated object count: 3 models x 2 seeds x 4 counts
+    assert len(results) == 3 * 2 * 4
+    assert {(r["model"], r["seed"], r["n_objects"]) for r in results} == {
+        (m, s, n) for m in ("gnn", "mlp", "baseline") for s in (0, 1) for n in (1, 3, 5, 6)
+    }
+    mlp_other = [r for r in results if r["model"] == "mlp" and r["n_objects"] != 5]
+    assert mlp_other and not any(r["applicable"] for r in mlp_other)
+    for name in ("fig5_zero_shot.png", "fig6_test_accuracy.png"):
+        assert (out / "report" / "figures" / name).read_bytes()[:8] == PNG
+    report = (out / "report" / keys.REPORT_FILE).read_text()
+    gnn_test = sorted({r["test_accuracy"] for r in results if r["model"] == "gnn"})
+    assert f"{100 * sum(gnn_test) / len(gnn_test):.1f} %" in report
+
+
+def test_second_run_redoes_nothing(smoke) -> None:
+    out, _ = smoke
+    checkpoint = out / "train" / "gnn_s0" / keys.CHECKPOINT_FILE
+    stamp = checkpoint.stat().st_mtime_ns
+    reproduce(to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])), lambda _: None)
+    assert checkpoint.stat().st_mtime_ns == stamp
+
+
+@pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
+def test_two_job_sweep_through_a_launcher(launcher: str, smoke, tmp_path) -> None:
+    out, _ = smoke
+    data = out / "datasets" / "n5_s0"
+    result = subprocess.run(
+        [PANTRY, "train", "-m", "seed=0,1", f"data={data}", "epochs=1", "progress=false",
+         f"hydra/launcher={launcher}", f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    for seed in (0, 1):
+        run = tmp_path / "sweep" / f"gnn_s{seed}"
+        assert (run / keys.CHECKPOINT_FILE).is_file() and (run / keys.METRICS_JSON).is_file()
+    assert (tmp_path / "sweep" / "multirun.yaml").is_file()
