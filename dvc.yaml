@@ -13,7 +13,7 @@ stages:
   generate_eval:
     cmd: >-
       pantry generate -m n_objects=${eval_objects} n_graphs=${eval_graphs} seed=${eval_seed}
-      out=datasets/dvc/eval/n\${n_objects} progress=false
+      'out=datasets/dvc/eval/n\${n_objects}' progress=false
     deps: [pantry/world, pantry/expert, pantry/dataset, conf/generate.yaml, conf/world, conf/expert]
     params: [eval_objects, eval_graphs, eval_seed]
     outs: [datasets/dvc/eval]
