@@ -17,8 +17,9 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed
 
+# The main job: the paper's whole protocol (about 2 minutes on 2 cores).
 demo: setup
-	$(PANTRY) generate
+	$(PANTRY) reproduce profile=paper
 
 test: setup
 	$(PY) -m pytest

@@ -175,9 +175,13 @@ class TrainConfig:
         _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
         _require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
         _require(self.lr > 0, f"lr must be > 0, got {self.lr!r}")
-        _require(self.split in ("graph", "episode"), f"split must be 'graph' or 'episode', got {self.split!r}")
         _require(
-            0 < self.train_fraction and 0 <= self.test_fraction and self.train_fraction + self.test_fraction <= 1,
+            self.split in ("graph", "episode"), f"split must be 'graph' or 'episode', got {self.split!r}"
+        )
+        _require(
+            self.train_fraction > 0
+            and self.test_fraction >= 0
+            and self.train_fraction + self.test_fraction <= 1,
             f"train_fraction + test_fraction must be in (0, 1], got {self.train_fraction!r} + {self.test_fraction!r}",
         )
         modes = ("off", "save", "spawn", "connect")
@@ -200,7 +204,9 @@ class EvaluateConfig:
     threads: int = 1
 
     def __post_init__(self) -> None:
-        _require(len(self.n_objects) > 0 or len(self.data) > 0, "n_objects must list at least one object count")
+        _require(
+            len(self.n_objects) > 0 or len(self.data) > 0, "n_objects must list at least one object count"
+        )
         for n in self.n_objects:
             _require(n >= 1, f"n_objects must all be >= 1, got {n!r}")
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
@@ -236,13 +242,17 @@ class ReproduceConfig:
         _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
         _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")
         _require(self.eval_seed != self.train_seed, "eval_seed must differ from train_seed")
-        _require(all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}")
+        _require(
+            all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}"
+        )
         for name in self.models:
             ModelConfig(name=name)  # names the bad model
         _require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds!r}")
         _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
         _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
-        _require(len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb")
+        _require(
+            len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
+        )
 
 
 @dataclass

@@ -29,8 +29,14 @@ def project(tmp_path) -> tuple[Path, dict]:
         shutil.copy(ROOT / name, tmp_path / name)
     for folder in ("conf", "pantry"):
         shutil.copytree(ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
-    env = os.environ | {"DVC_NO_ANALYTICS": "1", "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}", "GIT_AUTHOR_NAME": "t",
-                        "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    env = os.environ | {
+        "DVC_NO_ANALYTICS": "1",
+        "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}",
+        "GIT_AUTHOR_NAME": "t",
+        "GIT_AUTHOR_EMAIL": "t@t",
+        "GIT_COMMITTER_NAME": "t",
+        "GIT_COMMITTER_EMAIL": "t@t",
+    }
     assert run(["git", "init", "-q"], tmp_path, env).returncode == 0
     assert run([str(DVC), "init", "-q"], tmp_path, env).returncode == 0
     site = tmp_path / ".dvc-site"

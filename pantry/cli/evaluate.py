@@ -16,6 +16,7 @@ def run(cfg: DictConfig) -> None:
     config: EvaluateConfig = to_schema(cfg)
     rows = evaluate_run(config)
     scores = ", ".join(
-        f"n={r['n_objects']}: {r['accuracy']:.3f}" if r["applicable"] else f"n={r['n_objects']}: n/a" for r in rows
+        f"n={r['n_objects']}: {r['accuracy']:.3f}" if r["applicable"] else f"n={r['n_objects']}: n/a"
+        for r in rows
     )
     print(f"wrote {config.out}: accuracy {scores}")

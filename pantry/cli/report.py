@@ -11,8 +11,8 @@ from omegaconf import DictConfig
 
 from pantry import keys
 from pantry.cli.app import to_schema
-from pantry.report import write_report
 from pantry.config import ReportConfig
+from pantry.report import write_report
 
 
 def run(cfg: DictConfig) -> None:

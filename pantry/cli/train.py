@@ -19,7 +19,9 @@ def run(cfg: DictConfig) -> None:
     final = train(config)
     status = "up to date (same config and data)" if final.get("up_to_date") else "wrote"
     accuracies = ", ".join(
-        f"{split} {final[f'{split}_accuracy']:.3f}" for split in ("train", "test", "val") if f"{split}_accuracy" in final
+        f"{split} {final[f'{split}_accuracy']:.3f}"
+        for split in ("train", "test", "val")
+        if f"{split}_accuracy" in final
     )
     print(f"{status} {config.out}: {config.model.name} after {final['epochs']} epochs, accuracy {accuracies}")
     zero_shot = config.evaluate

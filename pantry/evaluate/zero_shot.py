@@ -25,7 +25,9 @@ CONFUSION_COLUMNS = [f"n_{t}_as_{p}" for t in keys.LABEL_NAMES for p in keys.LAB
 METRIC_COLUMNS = ["accuracy", "loss", *(f"recall_{name}" for name in keys.LABEL_NAMES)]
 
 
-def generator_config(base: dict, n_objects: int, n_graphs: int, seed: int, out: str, progress: bool) -> GenerateConfig:
+def generator_config(
+    base: dict, n_objects: int, n_graphs: int, seed: int, out: str, progress: bool
+) -> GenerateConfig:
     """The training data's generator config with another object count, size and seed."""
     merged = OmegaConf.merge(
         OmegaConf.structured(GenerateConfig),
@@ -63,7 +65,9 @@ def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str]) -> list[s
     try:
         base = read_info(first)["config"]
     except PantryError as err:
-        raise PantryError(f"cannot read the run's training dataset to copy its generator ({err}); pass data=[...]") from None
+        raise PantryError(
+            f"cannot read the run's training dataset to copy its generator ({err}); pass data=[...]"
+        ) from None
     train_seeds = {read_info(d)["seed"] for d in training_data if Path(d).exists()}
     if cfg.seed in train_seeds:
         raise PantryError(f"evaluation seed={cfg.seed} is also a training dataset seed; pick another seed")
@@ -99,7 +103,10 @@ def _previous(out: Path, checkpoint_sha: str, dataset_shas: list[str]) -> list[d
     """The rows of an earlier evaluation of the same checkpoint on the same data, if any."""
     try:
         summary = json.loads((out / keys.METRICS_JSON).read_text())
-        if summary.get("checkpoint_sha256") == checkpoint_sha and summary.get("dataset_sha256") == dataset_shas:
+        if (
+            summary.get("checkpoint_sha256") == checkpoint_sha
+            and summary.get("dataset_sha256") == dataset_shas
+        ):
             return pq.read_table(out / keys.EVALUATION_FILE).to_pylist()
     except (OSError, ValueError, pa.ArrowException):
         pass

@@ -81,12 +81,18 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     start = time.perf_counter()
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     train_data = f"{cfg.data_root}/n{cfg.train_objects}_s{cfg.train_seed}"
-    gen = generator_config(base, cfg.train_objects, cfg.train_graphs, cfg.train_seed, train_data, cfg.progress)
+    gen = generator_config(
+        base, cfg.train_objects, cfg.train_graphs, cfg.train_seed, train_data, cfg.progress
+    )
     _timed("generate training data", log, lambda: _ensure(gen))
 
     evaluation = EvaluateConfig(
-        run="", n_objects=list(cfg.eval_objects), n_graphs=cfg.eval_graphs, seed=cfg.eval_seed,
-        data_root=f"{cfg.data_root}/eval", progress=False,
+        run="",
+        n_objects=list(cfg.eval_objects),
+        n_graphs=cfg.eval_graphs,
+        seed=cfg.eval_seed,
+        data_root=f"{cfg.data_root}/eval",
+        progress=False,
     )
 
     def generate_eval() -> list[str]:
@@ -103,7 +109,8 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     finals = _timed(f"train {len(runs)} runs", log, lambda: _pool_map(_train, runs, cfg.jobs))
 
     eval_jobs = [
-        dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data)) for run in runs
+        dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))
+        for run in runs
     ]
     _timed(f"evaluate {len(eval_jobs)} runs", log, lambda: _pool_map(_evaluate, eval_jobs, cfg.jobs))
 
@@ -113,8 +120,13 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     _timed("report", log, lambda: write_report(Path(cfg.out), report_dir))
     write_text(Path(cfg.out) / "reproduce.yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)))
     log(f"[total] {time.perf_counter() - start:.1f} s")
-    return {"train_data": train_data, "eval_data": eval_data, "runs": [r.out for r in runs], "finals": finals,
-            "report": str(report_dir)}
+    return {
+        "train_data": train_data,
+        "eval_data": eval_data,
+        "runs": [r.out for r in runs],
+        "finals": finals,
+        "report": str(report_dir),
+    }
 
 
 def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:

@@ -22,14 +22,18 @@ def runs(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("eval")
     write_dataset(root / "n5", generate_config("n_graphs=150", "seed=2"))
     for model in ("gnn", "mlp"):
-        cfg = compose_config("train", [f"model={model}", f"data={root / 'n5'}", f"out={root / model}", "epochs=2", "progress=false"])
+        cfg = compose_config(
+            "train",
+            [f"model={model}", f"data={root / 'n5'}", f"out={root / model}", "epochs=2", "progress=false"],
+        )
         train(to_schema(cfg))
     return root
 
 
 def evaluate(root: Path, run: str, *overrides: str):
     cfg = compose_config(
-        "evaluate", [f"run={root / run}", f"data_root={root / 'eval'}", "n_graphs=30", "progress=false", *overrides]
+        "evaluate",
+        [f"run={root / run}", f"data_root={root / 'eval'}", "n_graphs=30", "progress=false", *overrides],
     )
     return evaluate_run(to_schema(cfg))
 

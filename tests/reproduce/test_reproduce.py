@@ -22,7 +22,10 @@ PNG = b"\x89PNG\r\n\x1a\n"
 def smoke(tmp_path_factory) -> tuple[Path, list[str]]:
     out = tmp_path_factory.mktemp("smoke") / "paper"
     lines: list[str] = []
-    reproduce(to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])), lines.append)
+    reproduce(
+        to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])),
+        lines.append,
+    )
     return out, lines
 
 
@@ -50,7 +53,10 @@ def test_second_run_redoes_nothing(smoke) -> None:
     out, _ = smoke
     checkpoint = out / "train" / "gnn_s0" / keys.CHECKPOINT_FILE
     stamp = checkpoint.stat().st_mtime_ns
-    reproduce(to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])), lambda _: None)
+    reproduce(
+        to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])),
+        lambda _: None,
+    )
     assert checkpoint.stat().st_mtime_ns == stamp
 
 
@@ -59,9 +65,21 @@ def test_two_job_sweep_through_a_launcher(launcher: str, smoke, tmp_path) -> Non
     out, _ = smoke
     data = out / "datasets" / "n5_s0"
     result = subprocess.run(
-        [PANTRY, "train", "-m", "seed=0,1", f"data={data}", "epochs=1", "progress=false",
-         f"hydra/launcher={launcher}", f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}"],
-        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        [
+            PANTRY,
+            "train",
+            "-m",
+            "seed=0,1",
+            f"data={data}",
+            "epochs=1",
+            "progress=false",
+            f"hydra/launcher={launcher}",
+            f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert result.returncode == 0, result.stderr[-2000:]
     for seed in (0, 1):
