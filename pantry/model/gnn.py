@@ -1,0 +1,46 @@
+"""The paper's graph network: GraphConv layers with ReLU, then a per-node linear read-out."""
+
+from __future__ import annotations
+
+from torch import Tensor, nn
+
+from pantry.keys import N_CLASSES
+from pantry.model.graph_conv import GraphConv, equal_graph_size
+
+
+class GNN(nn.Module):
+    """Per-object action logits for scenes seen as complete graphs (paper section 4.1).
+
+    With the defaults: GraphConv(6→50), ReLU, GraphConv(50→50), ReLU, Linear(50→3).
+    """
+
+    def __init__(
+        self,
+        in_features: int = 6,  # start and goal position, (x, y, z) each
+        hidden: int = 50,  # the paper's <6, 50> and <50, 50> weight matrices
+        layers: int = 2,  # the paper stacks two GraphConv layers
+        n_classes: int = N_CLASSES,  # target, leave, intermediate
+        aggr: str = "add",  # PyG's default; "mean" keeps activations flat in n
+    ) -> None:
+        super().__init__()
+        if layers < 1:
+            raise ValueError(f"layers must be >= 1, got {layers!r}")
+        widths = [in_features] + [hidden] * layers
+        self.convs = nn.ModuleList(
+            GraphConv(a, b, aggr=aggr) for a, b in zip(widths[:-1], widths[1:], strict=True)
+        )
+        self.head = nn.Linear(hidden, n_classes)
+
+    def forward(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
+        """Logits (N, n_classes) for node features x (N, F) of n_graphs complete graphs."""
+        n = equal_graph_size(batch, n_graphs)
+        if n is None:  # scenes of different sizes: each layer takes segment sums
+            h = x  # (N, F)
+            for conv in self.convs:
+                h = conv(h, batch=batch, n_graphs=n_graphs).relu()  # (N, hidden)
+            return self.head(h)  # (N, n_classes)
+        # Equal sizes (every training batch): check once, stay in (G, n, F) throughout.
+        h = x.reshape(n_graphs, n, x.shape[1])  # (G, n, F)
+        for conv in self.convs:
+            h = conv.forward_dense(h).relu_()  # (G, n, hidden); in place: h is fresh
+        return self.head(h).reshape(x.shape[0], -1)  # (N, n_classes)
