@@ -52,7 +52,11 @@ class GraphConv(nn.Module):
     """
 
     def __init__(
-        self, in_channels: int, out_channels: int, aggr: str = "add", bias: bool = True
+        self,
+        in_channels: int,
+        out_channels: int,
+        aggr: str = "add",
+        bias: bool = True,
     ) -> None:
         super().__init__()
         if aggr not in AGGREGATIONS:

@@ -47,10 +47,7 @@ class MLP(nn.Module):
 
     def _check_sizes(self, batch: Tensor, n_graphs: int) -> None:
         sizes = torch.bincount(batch, minlength=n_graphs)  # (G,)
-        wrong = sizes != self.n_objects  # (G,)
-        if bool(wrong.any()):
-            got = int(sizes[wrong][0])
-            raise ValueError(
-                f"mlp is built for exactly {self.n_objects} objects per scene, "
-                f"got a scene with {got}"
-            )
+        wrong = sizes[sizes != self.n_objects]  # (k,)
+        if wrong.numel():
+            message = "mlp is built for exactly {} objects per scene, got a scene with {}"
+            raise ValueError(message.format(self.n_objects, int(wrong[0])))
