@@ -108,7 +108,7 @@ class GenerateConfig:
 class ModelConfig:
     """A network of `pantry.model` (DESIGN.md section 5); defaults are the paper's."""
 
-    name: str = "gnn"  # gnn | mlp | baseline (see conf/model/)
+    name: str = "gnn"  # gnn | mlp | baseline | relational (see conf/model/)
     hidden: int = 50  # the paper's layer width
     layers: int = 2  # hidden layers (GraphConv for gnn, Linear for mlp)
     aggr: str = "add"  # GraphConv neighbour aggregation: add (the paper) or mean
@@ -116,11 +116,12 @@ class ModelConfig:
     include_sizes: bool = False  # append the box sizes to the paper's (pos, goal) features
 
     def __post_init__(self) -> None:
-        choices = ("gnn", "mlp", "baseline")
+        choices = ("gnn", "mlp", "baseline", "relational")
         _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
         _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
-        _require(self.aggr in ("add", "mean"), f"model.aggr must be 'add' or 'mean', got {self.aggr!r}")
+        aggrs = ("add", "mean", "max")
+        _require(self.aggr in aggrs, f"model.aggr must be one of {aggrs}, got {self.aggr!r}")
         _require(self.n_objects >= 1, f"model.n_objects must be >= 1, got {self.n_objects!r}")
 
     @property
