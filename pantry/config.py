@@ -122,6 +122,10 @@ class ModelConfig:
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
         aggrs = ("add", "mean", "max")
         _require(self.aggr in aggrs, f"model.aggr must be one of {aggrs}, got {self.aggr!r}")
+        _require(
+            not (self.aggr == "max" and self.name in ("gnn", "baseline")),
+            f"model.aggr=max needs model=relational; GraphConv ({self.name}) sums or averages",
+        )
         _require(self.n_objects >= 1, f"model.n_objects must be >= 1, got {self.n_objects!r}")
 
     @property

@@ -9,6 +9,7 @@ Colours per label code are shared with the Rerun replay.
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -248,3 +249,95 @@ def scene_update(
     ids = {e["id"] for e in entities}
     deletions = [{"timestamp": stamp, "type": 0, "id": gone} for gone in sorted(shown - ids)]
     return {"deletions": deletions, "entities": entities}, ids
+
+
+class SceneEncoder:
+    """`scene_update` already serialised, reusing the text of every entity that did not change.
+
+    The log stores JSON as `json.dumps(msg, separators=(",", ":"))`, which is
+    compositional: a list's text is its items' texts joined by commas. Within an
+    episode the table, the staging strip and the goals never change, and an object
+    only when it moves or changes class, so each entity's text is kept and only
+    its timestamp (the first key) is written afresh. The bytes equal those of
+    serialising `scene_update`'s message (tests compare them); a step costs a
+    fraction of building and encoding the whole scene (benchmarks/rollout.py).
+    """
+
+    def __init__(self) -> None:
+        self._header: EpisodeHeader | None = None
+        self._static: list[str] = []  # the text after the timestamp: table and staging strip
+        self._goals: list[str] = []
+        self._ids: frozenset[str] = frozenset()  # what an update shows, without and with the arrow
+        self._ids_with_move: frozenset[str] = frozenset()
+        self._objects: dict[tuple[int, bytes, int | None], str] = {}
+
+    @staticmethod
+    def _dumps(obj: Any) -> str:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+    def _tail(self, entity: dict[str, Any]) -> str:
+        """An entity's text after `{"timestamp":<stamp>` (its first key)."""
+        text = self._dumps(entity)
+        return text[len('{"timestamp":') + len(self._dumps(entity["timestamp"])) :]
+
+    def _start(self, header: EpisodeHeader) -> None:
+        self._header, self._objects = header, {}
+        n = header.n_objects
+        self._ids = frozenset(
+            ["table", "staging", *(f"object/{i}" for i in range(n)), *(f"goal/{i}" for i in range(n))]
+        )
+        self._ids_with_move = self._ids | {"move"}
+        stamp = {"sec": 0, "nsec": 0}
+        self._static = [
+            self._tail(_entity(name, stamp, cubes=[_cube(center, size, color)]))
+            for name, center, size, color in table_boxes(header.table)
+        ]
+        self._goals = [
+            self._tail(
+                _entity(
+                    f"goal/{i}",
+                    stamp,
+                    cubes=[_cube(box_center(header.goals[i], header.sizes[i]), header.sizes[i], GOAL_COLOR)],
+                )
+            )
+            for i in range(header.n_objects)
+        ]
+
+    def _object(self, header: EpisodeHeader, step: StepRecord, i: int, code: int | None) -> str:
+        key = (i, step.poses[i].tobytes(), code)
+        if key not in self._objects:
+            sizes = header.sizes
+            cube = _cube(box_center(step.poses[i], sizes[i]), sizes[i], class_color(code))
+            meta = [{"key": "type", "value": header.object_types[i]}]
+            if code is not None:
+                meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
+            entity = _entity(f"object/{i}", {"sec": 0, "nsec": 0}, cubes=[cube], metadata=meta)
+            self._objects[key] = self._tail(entity)
+        return self._objects[key]
+
+    def encode(
+        self, header: EpisodeHeader, step: StepRecord, time_ns: int, shown: set[str]
+    ) -> tuple[bytes, set[str]]:
+        """The serialised SceneUpdate of one step (as `scene_update`), and the ids it shows."""
+        if header is not self._header:
+            self._start(header)
+        stamp = {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
+        head = '{"timestamp":' + self._dumps(stamp)
+        classes = step.classes
+        codes = [None] * header.n_objects if classes is None else classes.tolist()
+        texts = [head + tail for tail in self._static]
+        for i, code in enumerate(codes):
+            texts.append(head + self._object(header, step, i, code))
+            texts.append(head + self._goals[i])
+        ids = self._ids
+        if step.move is not None:
+            m, sizes = step.move, header.sizes
+            tail = box_center(step.poses[m.node], sizes[m.node])
+            tip = box_center(m.dest, sizes[m.node])
+            color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
+            texts.append(self._dumps(_entity("move", stamp, arrows=[_arrow(tail, tip, color)])))
+            ids = self._ids_with_move
+        gone = shown - ids
+        deletions = [{"timestamp": stamp, "type": 0, "id": name} for name in sorted(gone)] if gone else []
+        text = '{"deletions":' + self._dumps(deletions) + ',"entities":[' + ",".join(texts) + "]}"
+        return text.encode(), ids

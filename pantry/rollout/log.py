@@ -33,7 +33,7 @@ from pantry import __version__, keys
 from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
-from pantry.rollout.foxglove_scene import SCENE_SCHEMA, scene_update
+from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
 
 STEP_NS = 1_000_000_000  # one step per second of log time: Foxglove plays a step a second
@@ -86,6 +86,7 @@ class RolloutLogWriter:
         self._last_step = -1
         self._chunk_bytes = 0
         self._shown: set[str] = set()
+        self._scenes = SceneEncoder()
 
     def __enter__(self) -> RolloutLogWriter:
         try:
@@ -134,9 +135,11 @@ class RolloutLogWriter:
         # it is the evidence of what went wrong and must not look like a finished run.
 
     def _add(self, topic: str, tick: int, obj: Any) -> None:
+        self._add_bytes(topic, tick, _json_bytes(obj))
+
+    def _add_bytes(self, topic: str, tick: int, data: bytes) -> None:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
-        data = _json_bytes(obj)
         time_ns = tick * STEP_NS
         self._writer.add_message(
             self._channels[topic], log_time=time_ns, data=data, publish_time=time_ns
@@ -180,8 +183,9 @@ class RolloutLogWriter:
             self._add(keys.TOPIC_PROBS, tick, msgs.to_probs(step))
         if step.move is not None:
             self._add(keys.TOPIC_MOVE, tick, msgs.to_move(step))
-        scene, self._shown = scene_update(header, step, tick * STEP_NS, self._shown)
-        self._add(keys.TOPIC_SCENE, tick, scene)
+        # The scene is most of a step's bytes: the encoder reuses what did not change.
+        scene, self._shown = self._scenes.encode(header, step, tick * STEP_NS, self._shown)
+        self._add_bytes(keys.TOPIC_SCENE, tick, scene)
         if self._chunk_bytes > CHUNK_BYTES:
             self._close_chunk()
 
