@@ -10,6 +10,7 @@ Colours per label code are shared with the Rerun replay.
 from __future__ import annotations
 
 import json
+from collections.abc import Set as AbstractSet
 from typing import Any
 
 import numpy as np
@@ -303,8 +304,8 @@ class SceneEncoder:
             for i in range(header.n_objects)
         ]
 
-    def _object(self, header: EpisodeHeader, step: StepRecord, i: int, code: int | None) -> str:
-        key = (i, step.poses[i].tobytes(), code)
+    def _object(self, header: EpisodeHeader, step: StepRecord, i: int, pose: bytes, code: int | None) -> str:
+        key = (i, pose, code)
         if key not in self._objects:
             sizes = header.sizes
             cube = _cube(box_center(step.poses[i], sizes[i]), sizes[i], class_color(code))
@@ -316,19 +317,22 @@ class SceneEncoder:
         return self._objects[key]
 
     def encode(
-        self, header: EpisodeHeader, step: StepRecord, time_ns: int, shown: set[str]
-    ) -> tuple[bytes, set[str]]:
+        self, header: EpisodeHeader, step: StepRecord, time_ns: int, shown: AbstractSet[str]
+    ) -> tuple[bytes, frozenset[str]]:
         """The serialised SceneUpdate of one step (as `scene_update`), and the ids it shows."""
         if header is not self._header:
             self._start(header)
         stamp = {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
-        head = '{"timestamp":' + self._dumps(stamp)
+        head = f'{{"timestamp":{{"sec":{stamp["sec"]},"nsec":{stamp["nsec"]}}}'  # = _dumps(stamp)
         classes = step.classes
-        codes = [None] * header.n_objects if classes is None else classes.tolist()
-        texts = [head + tail for tail in self._static]
+        n = header.n_objects
+        codes = [None] * n if classes is None else classes.tolist()
+        raw, width = step.poses.tobytes(), step.poses.itemsize * 3  # one row's bytes: the cache key
+        tails = list(self._static)
         for i, code in enumerate(codes):
-            texts.append(head + self._object(header, step, i, code))
-            texts.append(head + self._goals[i])
+            tails.append(self._object(header, step, i, raw[i * width : (i + 1) * width], code))
+            tails.append(self._goals[i])
+        texts = [head + ("," + head).join(tails)]  # every entity starts with its timestamp
         ids = self._ids
         if step.move is not None:
             m, sizes = step.move, header.sizes
@@ -338,6 +342,7 @@ class SceneEncoder:
             texts.append(self._dumps(_entity("move", stamp, arrows=[_arrow(tail, tip, color)])))
             ids = self._ids_with_move
         gone = shown - ids
-        deletions = [{"timestamp": stamp, "type": 0, "id": name} for name in sorted(gone)] if gone else []
-        text = '{"deletions":' + self._dumps(deletions) + ',"entities":[' + ",".join(texts) + "]}"
+        deletions = [{"timestamp": stamp, "type": 0, "id": name} for name in sorted(gone)]
+        text = '{"deletions":' + (self._dumps(deletions) if gone else "[]")
+        text += ',"entities":[' + ",".join(texts) + "]}"
         return text.encode(), ids

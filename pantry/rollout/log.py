@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Callable, Iterator
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -85,7 +86,7 @@ class RolloutLogWriter:
         self._next_tick = 0  # first tick free for the next episode
         self._last_step = -1
         self._chunk_bytes = 0
-        self._shown: set[str] = set()
+        self._shown: AbstractSet[str] = frozenset()
         self._scenes = SceneEncoder()
 
     def __enter__(self) -> RolloutLogWriter:

@@ -1,0 +1,187 @@
+"""Cost of a planning step of the gnn policies at n = 15, and the overhead of MCAP logging.
+
+    python benchmarks/rollout.py [--run DIR] [--episodes 20] [--repeats 5]
+
+Without --run it trains its own tiny gnn (2 epochs on 200 states of 5 objects) in
+a temporary folder. Prints
+
+- the median cost of one decision (features in, move out: the forward pass and
+  the choice; for `masked` the legality of every move as well) over the states
+  of expert episodes at n = 15, for the `model` and `masked` policies; the
+  expert's caches are warm, so intermediate-pose scans are not in it (they are
+  the world's cost, printed below with the expert's labels);
+- the wall time of the same masked rollout with log=true and log=false, in
+  interleaved repetitions, and their ratio (the logging overhead).
+
+Goals: <= 0.3 ms per model step, <= 10 % logging overhead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import contextlib  # noqa: E402
+import dataclasses  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from hydra.core.config_store import ConfigStore  # noqa: E402
+
+from pantry import keys  # noqa: E402
+from pantry.cli.app import compose_config, to_schema  # noqa: E402
+from pantry.config import STAGE_SCHEMAS  # noqa: E402
+from pantry.dataset import write_dataset  # noqa: E402
+from pantry.expert import NoIntermediatePose, analyse, intermediate_pose, solve  # noqa: E402
+from pantry.rollout.config import PolicyConfig, RolloutConfig  # noqa: E402
+from pantry.rollout.expert_cache import ExpertCache  # noqa: E402
+from pantry.rollout.log import RolloutLogWriter, read_rollout_log  # noqa: E402
+from pantry.rollout.runner import build_policy, resolve_config, rollout  # noqa: E402
+from pantry.rollout.trained_run import TrainedRun  # noqa: E402
+from pantry.train.loop import train  # noqa: E402
+from pantry.world import Scene, apply_move, sample_scene  # noqa: E402
+
+N_OBJECTS = 15
+
+
+def tiny_run(root: Path) -> Path:
+    """A gnn trained for 2 epochs on 200 states of 5 objects."""
+    data, run = root / "data", root / "run"
+    write_dataset(data, to_schema(compose_config("generate", ["n_graphs=200", "seed=5"])))
+    train(to_schema(compose_config("train", [f"data={data}", f"out={run}", "epochs=2", "progress=false"])))
+    return run
+
+
+def expert_states(cfg: RolloutConfig, scenes: int) -> list[tuple[Scene, list[Scene]]]:
+    """(scene, the states of its expert episode) for the first `scenes` scenes of the rollout seed."""
+    out = []
+    for k in range(scenes):
+        scene = sample_scene(np.random.default_rng([cfg.seed, k]), N_OBJECTS, cfg.world)
+        states, state = [], scene.copy()
+        for step in solve(scene, cfg.expert.intermediate, cfg.expert.grid_step):
+            states.append(state)
+            state = apply_move(state, step.move.node, step.move.dest)
+        out.append((scene, states))
+    return out
+
+
+def step_cost(cfg: RolloutConfig, run: TrainedRun, episodes: list, passes: int) -> dict[str, float]:
+    """Median µs of one `decide` per policy, over every state and `passes` passes."""
+    medians = {}
+    for name in ("model", "masked"):
+        policy = build_policy(dataclasses.replace(cfg, policy=PolicyConfig(name)), run)
+        samples = []
+        for scene, states in episodes:
+            cache = ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step)
+            policy.reset(scene, np.random.default_rng(0))
+            for state in states:
+                policy.decide(state, cache)  # warm the cache: pose scans are not the policy's cost
+            for _ in range(passes):
+                for state in states:
+                    start = time.perf_counter_ns()
+                    policy.decide(state, cache)
+                    samples.append(time.perf_counter_ns() - start)
+        medians[name] = float(np.median(samples)) / 1e3
+    return medians
+
+
+def world_costs(cfg: RolloutConfig, episodes: list) -> dict[str, float]:
+    """Median µs of the expert's labels and of an intermediate-pose scan, per state."""
+    labels, poses = [], []
+    for _, states in episodes:
+        for state in states[:6]:
+            start = time.perf_counter_ns()
+            analyse(state)
+            labels.append(time.perf_counter_ns() - start)
+            node = int(np.argmax(state.free()))
+            start = time.perf_counter_ns()
+            with contextlib.suppress(NoIntermediatePose):  # a scan that finds nothing costs the same
+                intermediate_pose(state, node, cfg.expert.intermediate, cfg.expert.grid_step)
+            poses.append(time.perf_counter_ns() - start)
+    return {"labels": float(np.median(labels)) / 1e3, "pose": float(np.median(poses)) / 1e3}
+
+
+def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict[bool, list[float]]:
+    """CPU seconds of the same masked rollout with and without its MCAP log, interleaved.
+
+    CPU time of this process, not wall time, so that other work on the machine does
+    not land on one side of the ratio.
+    """
+    times: dict[bool, list[float]] = {True: [], False: []}
+    for rep in range(repeats):
+        for log in (True, False) if rep % 2 == 0 else (False, True):
+            overrides = [f"run={run}", "policy=masked", f"n_objects={N_OBJECTS}", f"episodes={episodes}"]
+            overrides += [f"log={str(log).lower()}", f"out={root}/log_{log}", "progress=false"]
+            cfg = to_schema(compose_config("rollout", overrides))
+            start = time.process_time()
+            rollout(cfg)
+            times[log].append(time.process_time() - start)
+    return times
+
+
+def writer_cost(path: Path, root: Path) -> tuple[float, int]:
+    """(CPU µs per step, steps) of writing the episodes of log `path` again (the writer alone)."""
+    log = read_rollout_log(path)
+    steps = sum(len(e.steps) for e in log.episodes)
+    best = float("inf")
+    for _ in range(3):
+        start = time.process_time()
+        with RolloutLogWriter(root / "again.mcap", config_yaml=log.config_yaml or "", provenance=log.provenance) as w:
+            for e in log.episodes:
+                w.write_header(e.header)
+                for step in e.steps:
+                    w.write_step(step)
+                w.write_outcome(e.outcome)
+        best = min(best, time.process_time() - start)
+    return best / steps * 1e6, steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", type=Path, help="a `pantry train` folder (default: train a tiny gnn)")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per logging-overhead rollout")
+    parser.add_argument("--repeats", type=int, default=6, help="rollouts per logging setting")
+    parser.add_argument("--scenes", type=int, default=20, help="expert episodes whose states time a step")
+    parser.add_argument("--passes", type=int, default=10, help="timed passes over those states")
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    torch.set_num_threads(1)
+    if "rollout" not in STAGE_SCHEMAS:  # until pantry.config lists the stage
+        ConfigStore.instance().store(name="rollout_schema", node=RolloutConfig)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        run_dir = args.run or tiny_run(root)
+        overrides = [f"run={run_dir}", "policy=masked", f"n_objects={N_OBJECTS}"]
+        cfg, run = resolve_config(to_schema(compose_config("rollout", overrides)))
+        episodes = expert_states(cfg, args.scenes)
+        n_states = sum(len(s) for _, s in episodes)
+        steps = step_cost(cfg, run, episodes, args.passes)
+        world = world_costs(cfg, episodes)
+        print(f"{run.model_config.name} from {run_dir}; n = {N_OBJECTS}; {n_states} states x {args.passes} passes")
+        for name, us in steps.items():
+            print(f"  {name:<7} decision (features in, move out)  median {us:7.1f} us   goal <= 300 us")
+        print(f"  expert labels (analyse), per state     median {world['labels']:7.1f} us")
+        print(f"  intermediate-pose scan ({cfg.expert.intermediate}), per call median {world['pose']:7.1f} us")
+        times = logging_overhead(run_dir, root, args.episodes, args.repeats)
+        logged, unlogged = float(np.median(times[True])), float(np.median(times[False]))
+        print(
+            f"masked rollout, {args.episodes} episodes at n = {N_OBJECTS}, {args.repeats} interleaved repeats "
+            f"(CPU s): log=true {logged:.3f}, log=false {unlogged:.3f}"
+        )
+        print(f"  logging overhead {100 * (logged / unlogged - 1):+.1f} %   goal <= 10 %")
+        per_step, n_steps = writer_cost(root / "log_True" / keys.ROLLOUT_MCAP, root)
+        print(
+            f"  the writer alone: {per_step:.1f} us per step, against {unlogged / n_steps * 1e6:.1f} us "
+            f"per unlogged rollout step ({n_steps} steps)"
+        )
+
+
+if __name__ == "__main__":
+    main()

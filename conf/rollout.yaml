@@ -1,0 +1,19 @@
+# pantry rollout run=runs/gnn_s0 policy=masked n_objects=15 episodes=100 out=runs/gnn_s0/rollout
+defaults:
+  - rollout_schema
+  - policy: expert
+  - world: table  # used without a run (or with world_from_run=false)
+  - expert: staging
+  - hydra: pantry
+  - _self_
+
+run: ""
+n_objects: 15
+episodes: 100
+seed: 2000
+step_budget_factor: 3
+out: ${rollout_root:${run}}/rollout_${policy.name}_n${n_objects}
+log: true
+progress: true
+threads: 1
+world_from_run: true

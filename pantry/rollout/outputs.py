@@ -1,0 +1,142 @@
+"""What a rollout leaves in OUT: the episodes table and the headline metrics (DESIGN.md section 7).
+
+`rollouts.mcap` is written by `pantry.rollout.log` while the episodes run; this
+module checks OUT before any work and writes `episodes.parquet` and then
+`metrics.json`, each atomically, the metrics last so their presence marks a
+finished rollout.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pantry import __version__, keys
+from pantry.atomic import remove_stale_partials, write_bytes, write_text
+from pantry.errors import PantryError
+from pantry.rollout.config import RolloutConfig
+
+if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
+    from pantry.rollout.runner import EpisodeResult
+    from pantry.rollout.trained_run import TrainedRun
+
+EPISODES_SCHEMA = pa.schema(
+    [
+        ("episode", pa.int32()),
+        ("scene", pa.int32()),  # scene index k: drawn from default_rng([seed, k])
+        ("n_objects", pa.int16()),
+        ("policy", pa.string()),
+        ("success", pa.bool_()),
+        ("steps", pa.int32()),
+        ("expert_steps", pa.int32()),
+        ("illegal_moves", pa.int32()),
+        ("reason", pa.string()),
+    ]
+)
+
+
+@dataclass
+class RolloutSummary:
+    """Where a rollout wrote, and its metrics.json."""
+
+    out: Path
+    metrics: dict
+
+    def line(self) -> str:
+        """The one line the command prints."""
+        m = self.metrics
+        ratio = "n/a" if m["mean_steps_ratio"] is None else f"{m['mean_steps_ratio']:.3f}"
+        return (
+            f"wrote {self.out}: policy {m['policy']}, {m['episodes']} episodes of {m['n_objects']} objects: "
+            f"success {m['success_rate']:.1%}, steps/expert {ratio}, illegal moves "
+            f"{m['illegal_move_rate']:.1%} of steps ({m['scenes_skipped']} scenes skipped)"
+        )
+
+
+def prepare_out(cfg: RolloutConfig) -> Path:
+    """OUT, checked before any work: a folder (or nothing yet) that holds no training run."""
+    out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise PantryError(f"out={cfg.out!r} exists and is not a folder")
+    if (out / keys.CHECKPOINT_FILE).exists():
+        # Its metrics.json is the run's own: a rollout in there would replace it.
+        raise PantryError(
+            f"out={cfg.out!r} holds a training run ({keys.CHECKPOINT_FILE}); write the rollout to a "
+            "folder of its own, e.g. out=RUN/rollout"
+        )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise PantryError(f"cannot create out={cfg.out!r}: {err.strerror or err}") from None
+    remove_stale_partials(out / keys.ROLLOUT_MCAP)
+    return out
+
+
+def episodes_table(results: list[EpisodeResult], cfg: RolloutConfig) -> pa.Table:
+    """One row per episode (EPISODES_SCHEMA)."""
+    columns = {
+        "episode": [r.episode for r in results],
+        "scene": [r.scene for r in results],
+        "n_objects": [cfg.n_objects] * len(results),
+        "policy": [cfg.policy.name] * len(results),
+        "success": [r.success for r in results],
+        "steps": [r.steps for r in results],
+        "expert_steps": [r.expert_steps for r in results],
+        "illegal_moves": [r.illegal_moves for r in results],
+        "reason": [r.reason for r in results],
+    }
+    return pa.table(columns, schema=EPISODES_SCHEMA)
+
+
+def metrics(
+    results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run: TrainedRun | None
+) -> dict:
+    """metrics.json: the headline rates and what they were measured on."""
+    steps = sum(r.steps for r in results)
+    # Over solved episodes only: a failure's length says nothing about efficiency.
+    ratios = [r.steps / r.expert_steps for r in results if r.success and r.expert_steps > 0]
+    scored = sum(r.nodes_scored for r in results)
+    summary = {
+        "policy": cfg.policy.name,
+        "n_objects": cfg.n_objects,
+        "episodes": len(results),
+        "seed": cfg.seed,
+        "success_rate": float(np.mean([r.success for r in results])),
+        "mean_steps_ratio": float(np.mean(ratios)) if ratios else None,
+        "illegal_move_rate": sum(r.illegal_moves for r in results) / steps if steps else 0.0,
+        "mean_steps": steps / len(results),
+        "mean_expert_steps": float(np.mean([r.expert_steps for r in results])),
+        "outcomes": {reason: sum(r.reason == reason for r in results) for reason in keys.OUTCOME_REASONS},
+        # How often the model's argmax class matched the expert's label on the states it visited
+        # (off the expert's trajectory, unlike test accuracy); null without a model.
+        "label_accuracy": sum(r.nodes_agreed for r in results) / scored if scored else None,
+        "scenes_skipped": skipped,
+        "step_budget": cfg.step_budget,
+        "log": keys.ROLLOUT_MCAP if cfg.log else None,
+        "pantry_version": __version__,
+    }
+    if run is not None:
+        summary |= {
+            "run": cfg.run,
+            "model": run.model_config.name,
+            "checkpoint_sha256": run.checkpoint_sha256,
+        }
+    return summary
+
+
+def write_outputs(
+    out: Path, cfg: RolloutConfig, results: list[EpisodeResult], skipped: int, run: TrainedRun | None
+) -> RolloutSummary:
+    """Write episodes.parquet, then metrics.json (last: it marks a finished rollout)."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(episodes_table(results, cfg), sink, compression="zstd")  # fixed options: same bytes
+    write_bytes(out / keys.EPISODES_FILE, sink.getvalue().to_pybytes())
+    summary = metrics(results, cfg, skipped, run)
+    write_text(out / keys.METRICS_JSON, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    return RolloutSummary(out, summary)

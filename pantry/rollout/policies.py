@@ -1,0 +1,194 @@
+"""The policies a rollout can run: the expert, a trained model (raw or masked), and chance.
+
+Each policy sees a state and returns a `Decision`: one object, a kind (target or
+intermediate) and a destination, or None when it finds no move at all. The loop
+that applies decisions and ends episodes is `pantry.rollout.runner`.
+
+- `expert`: DESIGN.md section 3, labels by `analyse`, move by `expert_move`.
+- `model`: the paper's iterative planner: the (object, kind) with the highest
+  predicted probability over `target` and `intermediate` (`leave` is no move);
+  the world may refuse it, which ends the episode.
+- `masked`: the same probabilities, but only among the moves the world allows
+  now (`pantry.rollout.legal`), best first: a learned heuristic inside a symbolic check.
+- `random`: a uniformly random move among the same candidates (seeded): the floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from pantry.expert import expert_move
+from pantry.keys import INTERMEDIATE, TARGET
+from pantry.rollout.expert_cache import ExpertCache
+from pantry.rollout.legal import LegalMoves
+from pantry.world import Scene
+
+KINDS = (TARGET, INTERMEDIATE)  # the move kinds, in the column order of a (n, 2) move array
+
+
+@dataclass
+class Decision:
+    """A policy's move in a state; `legal` False when the world refuses it.
+
+    `dest` is where the object should go; for an intermediate move with no
+    qualifying pose it is the object's own pose (nowhere to go).
+    """
+
+    node: int
+    kind: int
+    dest: np.ndarray  # (3,)
+    legal: bool = True
+    probs: np.ndarray | None = None  # (n, N_CLASSES) the model's class probabilities
+
+
+class Policy:
+    """Chooses moves for the states of one episode at a time."""
+
+    name = "policy"
+    uses_model = False
+
+    def reset(self, scene: Scene, rng: np.random.Generator) -> None:
+        """Start an episode on `scene`; `rng` is the episode's own random stream."""
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
+        raise NotImplementedError
+
+
+class ExpertPolicy(Policy):
+    """The labelling planner of DESIGN.md section 3."""
+
+    name = "expert"
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision:
+        move = expert_move(scene, expert.labels(scene), expert.strategy, expert.grid_step)
+        return Decision(move.node, move.kind, move.dest)
+
+
+class ModelScorer:
+    """A trained network as a per-step function: poses in, class probabilities (n, C) out.
+
+    The feature buffer (pos, goal[, sizes]) and the one-graph batch vector are built
+    once per episode; a step copies the poses into the buffer and runs the network
+    under `torch.inference_mode` (no autograd bookkeeping at all: about half the
+    time of `no_grad` for a network this small).
+    """
+
+    def __init__(self, model: torch.nn.Module, include_sizes: bool) -> None:
+        self.model = model.eval()
+        self.include_sizes = include_sizes
+        self._x = torch.empty(0)
+        self._pos = np.empty((0, 3), dtype=np.float32)
+        self._batch = torch.empty(0, dtype=torch.int64)
+
+    def reset(self, scene: Scene) -> None:
+        parts = [scene.pos, scene.goal] + ([scene.sizes] if self.include_sizes else [])
+        features = np.concatenate(parts, axis=1).astype(np.float32)  # (n, 6) or (n, 9)
+        self._x = torch.from_numpy(features)
+        self._pos = features[:, :3]  # a view: writing it updates the tensor the model reads
+        self._batch = torch.zeros(scene.n, dtype=torch.int64)  # one complete graph
+
+    def probabilities(self, pos: np.ndarray) -> np.ndarray:
+        """(n, C) float32 softmax of the model's logits with the objects at `pos`."""
+        self._pos[:] = pos  # float64 -> float32, as the datasets are read for training
+        with torch.inference_mode():
+            logits = self.model(self._x, self._batch, 1)  # (n, C)
+            return torch.softmax(logits, dim=1).numpy()
+
+
+class ModelPolicy(Policy):
+    """The most probable target or intermediate move; illegal ones are not filtered, only judged."""
+
+    name = "model"
+    uses_model = True
+
+    def __init__(self, scorer: ModelScorer) -> None:
+        self.scorer = scorer
+
+    def reset(self, scene: Scene, rng: np.random.Generator) -> None:
+        self.scorer.reset(scene)
+        self.legal = LegalMoves(scene)
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision:
+        probs = self.scorer.probabilities(scene.pos)
+        node, kind = best_move(probs)
+        # move_violation for just this object, at a fraction of its cost (see pantry.rollout.legal)
+        target, free = self.legal.targets(scene.pos, np.array([node]))
+        if kind == TARGET:
+            return Decision(node, kind, scene.goal[node], bool(target[0]), probs)
+        dest = expert.intermediate(scene, node)
+        if dest is None:  # nowhere to park it: refused, and the arrow points nowhere
+            return Decision(node, kind, scene.pos[node], False, probs)
+        # A qualifying pose is legal for a free object (intermediate.qualifying checks the rest;
+        # apply_move checks everything again and raises, as for a bug, if it ever were not).
+        return Decision(node, kind, dest, bool(free[0]), probs)
+
+
+class MaskedPolicy(ModelPolicy):
+    """The model's best move among those the world allows now, falling back down its ranking."""
+
+    name = "masked"
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
+        probs = self.scorer.probabilities(scene.pos)
+        candidates = self.legal.candidates(scene.pos)
+        return first_feasible(scene, expert, ranked_moves(probs, candidates), probs)
+
+
+class RandomPolicy(Policy):
+    """A uniformly random move among the legal candidates, from the episode's own stream."""
+
+    name = "random"
+
+    def reset(self, scene: Scene, rng: np.random.Generator) -> None:
+        self.legal = LegalMoves(scene)
+        self.rng = rng
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
+        flat = np.flatnonzero(self.legal.candidates(scene.pos))
+        # The first feasible move of a uniform shuffle is uniform over the feasible moves.
+        return first_feasible(scene, expert, self.rng.permutation(flat), None)
+
+
+def best_move(probs: np.ndarray) -> tuple[int, int]:
+    """(node, kind) of the highest probability over target and intermediate (ties: lowest node)."""
+    node, column = divmod(int(np.argmax(probs[:, KINDS])), len(KINDS))
+    return node, KINDS[column]
+
+
+def ranked_moves(probs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """Flat (node * 2 + column) indices of the (n, 2) `candidates`, most probable first."""
+    scores = np.where(candidates, probs[:, KINDS], -1.0).ravel()  # probabilities are >= 0
+    order = np.argsort(-scores, kind="stable")  # ties: lowest node, target before intermediate
+    return order[: int(np.count_nonzero(candidates))]
+
+
+def first_feasible(
+    scene: Scene, expert: ExpertCache, order: np.ndarray, probs: np.ndarray | None
+) -> Decision | None:
+    """The first move in `order` (flat candidate indices) that can be made, or None."""
+    for flat in order:
+        node, column = divmod(int(flat), len(KINDS))
+        if KINDS[column] == TARGET:
+            return Decision(node, TARGET, scene.goal[node], True, probs)
+        dest = expert.intermediate(scene, node)  # the only check left: a free object needs a pose
+        if dest is not None:
+            return Decision(node, INTERMEDIATE, dest, True, probs)
+    return None
+
+
+def make_policy(name: str, scorer: ModelScorer | None = None) -> Policy:
+    """The policy called `name` (conf/policy/); model policies need a scorer."""
+    if name == "expert":
+        return ExpertPolicy()
+    if name == "random":
+        return RandomPolicy()
+    if scorer is None:
+        raise ValueError(f"policy {name!r} needs a trained model")
+    if name == "model":
+        return ModelPolicy(scorer)
+    if name == "masked":
+        return MaskedPolicy(scorer)
+    raise ValueError(f"unknown policy {name!r}")

@@ -1,0 +1,230 @@
+"""The closed loop (the paper's section 3.2 iterative planner): observe, choose one move, apply, repeat.
+
+    summary = rollout(config)   # writes OUT/rollouts.mcap, OUT/episodes.parquet, OUT/metrics.json
+
+Scene k of a rollout is drawn from `numpy.random.default_rng([seed, k])`, so it
+depends on nothing but the seed and k, and every policy meets the same scenes
+(results pair up episode by episode). A scene the expert cannot solve (no
+intermediate pose) is skipped for every policy alike and counted. An episode ends
+when the scene is solved, when the policy makes an illegal move (`model` only),
+or when the step budget is spent; a policy that finds no move at all in a state
+would stay there until the budget ran out, so that ends it as `step_budget` too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from pantry import __version__, keys
+from pantry.errors import PantryError
+from pantry.expert import NoIntermediatePose, Step, solve
+from pantry.rollout import records
+from pantry.rollout.config import MODEL_POLICIES, RolloutConfig
+from pantry.rollout.expert_cache import ExpertCache
+from pantry.rollout.log import RolloutLogWriter
+from pantry.rollout.outputs import RolloutSummary, prepare_out, write_outputs
+from pantry.rollout.policies import ModelScorer, Policy, make_policy
+from pantry.rollout.trained_run import TrainedRun, load_run
+from pantry.world import Scene, apply_move, sample_scene
+
+RANDOM_STREAM = 1  # the random policy's choices in scene k: default_rng([seed, k, RANDOM_STREAM])
+MIN_SCENES_FOR_SKIP_CHECK = 20  # judge the skip rate only once it means something
+
+
+@dataclass
+class EpisodeResult:
+    """One row of episodes.parquet, and what the metrics sum over."""
+
+    episode: int
+    scene: int  # the scene index k it was drawn with
+    success: bool
+    steps: int  # moves made, the refused one included
+    expert_steps: int  # len(solve(scene))
+    illegal_moves: int
+    reason: str  # keys.OUTCOME_REASONS
+    nodes_scored: int = 0  # objects whose model prediction was compared with the expert's label
+    nodes_agreed: int = 0
+
+
+@dataclass
+class SceneStream:
+    """Scenes for the episodes, in order, skipping those the expert cannot solve."""
+
+    cfg: RolloutConfig
+    drawn: int = 0
+    skipped: int = 0
+
+    def __iter__(self) -> Iterator[tuple[int, Scene, list[Step]]]:
+        cfg = self.cfg
+        while True:
+            k = self.drawn
+            self.drawn += 1
+            scene = sample_scene(np.random.default_rng([cfg.seed, k]), cfg.n_objects, cfg.world)
+            try:
+                solution = solve(scene, cfg.expert.intermediate, cfg.expert.grid_step)
+            except NoIntermediatePose:
+                self.skipped += 1
+                judged = self.drawn >= MIN_SCENES_FOR_SKIP_CHECK
+                if judged and self.skipped > cfg.max_skip_fraction * self.drawn:
+                    raise PantryError(
+                        f"the table is too crowded for {cfg.n_objects} objects: {self.skipped} of "
+                        f"{self.drawn} scenes had no intermediate pose (limit {cfg.max_skip_fraction:.0%}); "
+                        "use fewer objects or a larger table"
+                    ) from None
+                continue
+            yield k, scene, solution
+
+
+def run_episode(
+    episode: int,
+    scene: Scene,
+    solution: list[Step],
+    policy: Policy,
+    cfg: RolloutConfig,
+    rng: np.random.Generator,
+    log: RolloutLogWriter | None,
+    scene_index: int = 0,
+) -> EpisodeResult:
+    """Run `policy` on `scene` until solved, an illegal move, or the step budget; log every state."""
+    expert = ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution)
+    result = EpisodeResult(episode, scene_index, False, 0, len(solution), 0, "step_budget")
+    # Labels go to the log, and for a model to the agreement metric; otherwise skip them.
+    want_labels = log is not None or policy.uses_model or policy.name == "expert"
+    if log is not None:
+        log.write_header(_header(episode, scene, policy.name, cfg.seed))
+    policy.reset(scene, rng)
+    state = scene.copy()
+    while True:
+        if state.solved():
+            result.success, result.reason = True, "solved"
+            break
+        if result.steps >= cfg.step_budget:
+            break
+        labels = expert.labels(state) if want_labels else None
+        decision = policy.decide(state, expert)
+        if decision is None:  # no move at all: the state would stay put until the budget ran out
+            break
+        if decision.probs is not None and labels is not None:
+            result.nodes_scored += len(labels)
+            result.nodes_agreed += int(np.count_nonzero(decision.probs.argmax(axis=1) == labels))
+        if log is not None:
+            move = records.Move(decision.node, decision.kind, decision.dest)
+            record = records.StepRecord(
+                episode, result.steps, state.pos, labels, decision.probs, move, decision.legal
+            )
+            log.write_step(record)
+        result.steps += 1
+        if not decision.legal:
+            result.illegal_moves += 1
+            result.reason = "illegal_move"
+            break
+        state = apply_move(state, decision.node, decision.dest)  # a refusal here is a bug: it raises
+    if log is not None:
+        if result.reason != "illegal_move":  # the final state; a refused move left the last one as is
+            log.write_step(records.StepRecord(episode, result.steps, state.pos, expert.labels(state)))
+        log.write_outcome(
+            records.Outcome(
+                episode,
+                result.success,
+                result.steps,
+                result.expert_steps,
+                result.illegal_moves,
+                result.reason,
+            )
+        )
+    return result
+
+
+def _header(episode: int, scene: Scene, policy: str, seed: int) -> records.EpisodeHeader:
+    t = scene.table
+    return records.EpisodeHeader(
+        episode,
+        seed,
+        scene.n,
+        policy,
+        scene.object_types,
+        scene.sizes,
+        scene.pos,
+        scene.goal,
+        records.Table(t.width, t.depth, t.staging_depth),
+    )
+
+
+def build_policy(cfg: RolloutConfig, run: TrainedRun | None) -> Policy:
+    """The configured policy, with the run's network for the model policies."""
+    scorer = None
+    if cfg.policy.name in MODEL_POLICIES:
+        assert run is not None  # RolloutConfig requires a run for these
+        model_cfg = run.model_config
+        if model_cfg.name == "mlp" and model_cfg.n_objects != cfg.n_objects:
+            raise PantryError(
+                f"run {str(run.path)!r} is an mlp built for exactly {model_cfg.n_objects} objects; "
+                f"it cannot plan scenes of n_objects={cfg.n_objects}"
+            )
+        scorer = ModelScorer(run.model, model_cfg.include_sizes)
+    return make_policy(cfg.policy.name, scorer)
+
+
+def resolve_config(cfg: RolloutConfig) -> tuple[RolloutConfig, TrainedRun | None]:
+    """The config as the rollout runs it (the run's world and expert where asked) and the run."""
+    if not cfg.run:
+        return cfg, None
+    run = load_run(cfg.run)
+    if cfg.world_from_run:
+        world, expert = run.world()
+        cfg = dataclasses.replace(cfg, world=world, expert=expert)
+    return cfg, run
+
+
+def provenance(cfg: RolloutConfig, run: TrainedRun | None) -> dict[str, str]:
+    """The log's metadata record: what made these episodes (no clock, no host: same run, same bytes)."""
+    facts = {
+        "pantry_version": __version__,
+        "torch_version": torch.__version__,
+        "policy": cfg.policy.name,
+        "seed": str(cfg.seed),
+        "n_objects": str(cfg.n_objects),
+        "episodes": str(cfg.episodes),
+    }
+    if run is not None:
+        facts |= {
+            "run": str(cfg.run),
+            "model": run.model_config.name,
+            "checkpoint": str(run.path / keys.CHECKPOINT_FILE),
+            "checkpoint_sha256": run.checkpoint_sha256,
+        }
+    return facts
+
+
+def rollout(cfg: RolloutConfig) -> RolloutSummary:
+    """Run `cfg.episodes` episodes of the configured policy and write OUT's three files."""
+    torch.set_num_threads(cfg.threads)
+    cfg, run = resolve_config(cfg)
+    policy = build_policy(cfg, run)
+    out = prepare_out(cfg)
+    config_yaml = OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(cfg)))
+    scenes = SceneStream(cfg)
+    results: list[EpisodeResult] = []
+    desc = f"rollout {policy.name} n={cfg.n_objects}"
+    bar = tqdm(total=cfg.episodes, desc=desc, unit="episode", disable=not cfg.progress, leave=False)
+    log = None
+    if cfg.log:
+        facts = provenance(cfg, run)
+        log = RolloutLogWriter(out / keys.ROLLOUT_MCAP, config_yaml=config_yaml, provenance=facts)
+    # The log is renamed into place when the block ends; a crash leaves only its partial file.
+    with log or contextlib.nullcontext():
+        for episode, (k, scene, solution) in zip(range(cfg.episodes), scenes):
+            rng = np.random.default_rng([cfg.seed, k, RANDOM_STREAM])
+            results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k))
+            bar.update()
+            bar.set_postfix(success=f"{np.mean([r.success for r in results]):.2f}")
+    bar.close()
+    return write_outputs(out, cfg, results, scenes.skipped, run)
