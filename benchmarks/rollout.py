@@ -36,10 +36,13 @@ from hydra.core.config_store import ConfigStore  # noqa: E402
 
 from pantry import keys  # noqa: E402
 from pantry.cli.app import compose_config, to_schema  # noqa: E402
-from pantry.config import STAGE_SCHEMAS  # noqa: E402
+from pantry.config import (  # noqa: E402
+    STAGE_SCHEMAS,  # noqa: E402
+    PolicyConfig,
+    RolloutConfig,
+)
 from pantry.dataset import write_dataset  # noqa: E402
 from pantry.expert import NoIntermediatePose, analyse, intermediate_pose, solve  # noqa: E402
-from pantry.rollout.config import PolicyConfig, RolloutConfig  # noqa: E402
 from pantry.rollout.expert_cache import ExpertCache  # noqa: E402
 from pantry.rollout.log import RolloutLogWriter, read_rollout_log  # noqa: E402
 from pantry.rollout.runner import build_policy, resolve_config, rollout  # noqa: E402

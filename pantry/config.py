@@ -272,10 +272,74 @@ class ReportConfig:
         _require(bool(self.out), "out must name a folder, got an empty string")
 
 
+POLICIES = ("expert", "model", "masked", "random")
+MODEL_POLICIES = ("model", "masked")  # the policies that need a trained run
+
+
+@dataclass
+class PolicyConfig:
+    """Who picks the moves (conf/policy/): the expert, a trained run, or chance."""
+
+    name: str = "expert"  # expert | model | masked | random
+
+    def __post_init__(self) -> None:
+        _require(self.name in POLICIES, f"policy.name must be one of {POLICIES}, got {self.name!r}")
+
+
+@dataclass
+class RolloutConfig:
+    """`pantry rollout`: run a policy closed-loop on fresh scenes and log every episode."""
+
+    run: str = ""  # a `pantry train` output folder; empty is fine for the expert and random policies
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    n_objects: int = 15  # the paper's hardest scenes; the models train on 5
+    episodes: int = 100
+    seed: int = 2000  # scene k is drawn from default_rng([seed, k]); keep it apart from dataset seeds
+    step_budget_factor: int = 3  # an episode ends unsolved after this many moves per object (expert: <= 2)
+    out: str = "runs/rollout_expert_n15"
+    log: bool = True  # write rollouts.mcap (off only to measure what logging costs)
+    progress: bool = True
+    threads: int = 1  # torch intra-op threads; one scene at a time runs fastest on one
+    # Scenes must match what the model was trained on: with a run, the table, catalog
+    # and expert come from its training dataset's info.json; false uses world/expert below.
+    world_from_run: bool = True
+    max_skip_fraction: float = 0.5  # more scenes without an intermediate pose: the table is too crowded
+    world: WorldConfig = field(default_factory=WorldConfig)  # replaced by the run's when world_from_run
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+
+    def __post_init__(self) -> None:
+        name = self.policy.name
+        _require(
+            bool(self.run) or name not in MODEL_POLICIES,
+            f"policy={name} needs run=DIR, a `pantry train` output folder",
+        )
+        _require(self.n_objects >= 1, f"n_objects must be >= 1, got {self.n_objects!r}")
+        _require(self.n_objects <= 1000, f"n_objects must be <= 1000, got {self.n_objects!r}")
+        _require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes!r}")
+        _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
+        _require(
+            self.step_budget_factor >= 1,
+            f"step_budget_factor must be >= 1 (moves per object), got {self.step_budget_factor!r}",
+        )
+        _require(bool(self.out), "out must name a folder, got an empty string")
+        _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        _require(
+            0 <= self.max_skip_fraction < 1,
+            f"max_skip_fraction must be in [0, 1), got {self.max_skip_fraction!r}",
+        )
+        _require(len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb")
+
+    @property
+    def step_budget(self) -> int:
+        """Moves an episode may take before it ends unsolved."""
+        return self.step_budget_factor * self.n_objects
+
+
 STAGE_SCHEMAS: dict[str, Any] = {
     "generate": GenerateConfig,
     "train": TrainConfig,
     "evaluate": EvaluateConfig,
+    "rollout": RolloutConfig,
     "report": ReportConfig,
     "reproduce": ReproduceConfig,
 }
@@ -285,6 +349,8 @@ def register_configs() -> None:
     """Register every stage schema under `<stage>_schema` for the root configs' defaults."""
     # `${parent:${out}}` puts a sweep's multirun.yaml beside the runs it launched.
     OmegaConf.register_new_resolver("parent", lambda path: os.path.dirname(str(path)) or ".", replace=True)
+    # `${rollout_root:${run}}`: a rollout's default `out` sits in its run's folder, else runs/.
+    OmegaConf.register_new_resolver("rollout_root", lambda run: str(run) if run else "runs", replace=True)
     store = ConfigStore.instance()
     for stage, schema in STAGE_SCHEMAS.items():
         store.store(name=f"{stage}_schema", node=schema)

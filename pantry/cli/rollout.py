@@ -9,7 +9,7 @@ from __future__ import annotations
 from omegaconf import DictConfig
 
 from pantry.cli.app import to_schema
-from pantry.rollout.config import RolloutConfig
+from pantry.config import RolloutConfig
 from pantry.rollout.runner import rollout
 
 

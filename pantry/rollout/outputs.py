@@ -19,8 +19,8 @@ import pyarrow.parquet as pq
 
 from pantry import __version__, keys
 from pantry.atomic import remove_stale_partials, write_bytes, write_text
+from pantry.config import RolloutConfig
 from pantry.errors import PantryError
-from pantry.rollout.config import RolloutConfig
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
     from pantry.rollout.runner import EpisodeResult

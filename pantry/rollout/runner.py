@@ -24,10 +24,10 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from pantry import __version__, keys
+from pantry.config import MODEL_POLICIES, RolloutConfig
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, Step, solve
 from pantry.rollout import records
-from pantry.rollout.config import MODEL_POLICIES, RolloutConfig
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter
 from pantry.rollout.outputs import RolloutSummary, prepare_out, write_outputs

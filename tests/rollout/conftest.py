@@ -1,22 +1,16 @@
-"""Shared set-up of the rollout tests: the stage's schema, and a tiny trained run."""
+"""Shared set-up of the rollout tests: a quiet config and a tiny trained run."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-from hydra.core.config_store import ConfigStore
 
 from pantry.cli.app import compose_config, to_schema
-from pantry.config import STAGE_SCHEMAS
+from pantry.config import RolloutConfig
 from pantry.dataset import write_dataset
-from pantry.rollout.config import RolloutConfig
 from pantry.train.loop import train
 from tests.conftest import generate_config
-
-# Until pantry.config lists the stage, register its schema the way register_configs would.
-if "rollout" not in STAGE_SCHEMAS:
-    ConfigStore.instance().store(name="rollout_schema", node=RolloutConfig)
 
 TRAIN_WIDTH = 0.9  # the run's table differs from conf/world/table.yaml: rollouts must take the run's
 

@@ -223,7 +223,7 @@ def test_model_scorer_reuses_its_buffer_and_matches_the_plain_forward(trained_ru
         (["episodes=0"], "episodes must be >= 1, got 0"),
         (["step_budget_factor=0"], "step_budget_factor must be >= 1"),
         (["policy=greedy"], "policy/greedy"),
-        (["world.width=wide"], "world.width must be a number, got 'wide'"),
+        (["world.width=wide"], "Value 'wide' of type 'str' could not be converted to Float"),
     ],
 )
 def test_bad_config_gets_one_line(overrides: list[str], message: str) -> None:

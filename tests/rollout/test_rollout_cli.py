@@ -10,19 +10,9 @@ from pathlib import Path
 import pytest
 
 from pantry import keys
-from pantry.config import STAGE_SCHEMAS
 
 ROOT = Path(__file__).resolve().parents[2]
-if "rollout" in STAGE_SCHEMAS:
-    COMMAND = [str(Path(sys.executable).parent / "pantry"), "rollout"]
-else:  # until pantry.config lists the stage: register its schema, then run the same entry point
-    BOOT = (
-        "import sys; from hydra.core.config_store import ConfigStore; "
-        "from pantry.rollout.config import RolloutConfig; "
-        "ConfigStore.instance().store(name='rollout_schema', node=RolloutConfig); "
-        "from pantry.cli.main import main; sys.exit(main(['rollout', *sys.argv[1:]]))"
-    )
-    COMMAND = [sys.executable, "-c", BOOT]
+COMMAND = [str(Path(sys.executable).parent / "pantry"), "rollout"]
 
 
 def pantry_rollout(*args: str) -> subprocess.CompletedProcess:
