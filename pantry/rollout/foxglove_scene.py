@@ -9,11 +9,12 @@ Colours per label code are shared with the Rerun replay.
 
 from __future__ import annotations
 
-import json
+import math
 from collections.abc import Set as AbstractSet
 from typing import Any
 
 import numpy as np
+import orjson
 
 from pantry import keys
 from pantry.rollout.records import EpisodeHeader, StepRecord, Table
@@ -252,10 +253,32 @@ def scene_update(
     return {"deletions": deletions, "entities": entities}, ids
 
 
+def json_text(obj: Any) -> str:
+    """Compact JSON of a log message (orjson: the log's hot path formats thousands of floats).
+
+    NaN and infinity are not JSON, and orjson would write them as null: a policy or
+    pose producing them is a bug worth failing on, so they are refused here.
+    """
+    text = orjson.dumps(obj).decode()
+    if "null" in text and _has_non_finite(obj):
+        raise ValueError("log message holds NaN or infinity, which JSON cannot carry")
+    return text
+
+
+def _has_non_finite(obj: Any) -> bool:
+    if isinstance(obj, float):
+        return not math.isfinite(obj)
+    if isinstance(obj, dict):
+        return any(_has_non_finite(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return any(_has_non_finite(v) for v in obj)
+    return False
+
+
 class SceneEncoder:
     """`scene_update` already serialised, reusing the text of every entity that did not change.
 
-    The log stores JSON as `json.dumps(msg, separators=(",", ":"))`, which is
+    The log stores JSON as compact `json_text(msg)`, which is
     compositional: a list's text is its items' texts joined by commas. Within an
     episode the table, the staging strip and the goals never change, and an object
     only when it moves or changes class, so each entity's text is kept and only
@@ -272,9 +295,7 @@ class SceneEncoder:
         self._ids_with_move: frozenset[str] = frozenset()
         self._objects: dict[tuple[int, bytes, int | None], str] = {}
 
-    @staticmethod
-    def _dumps(obj: Any) -> str:
-        return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+    _dumps = staticmethod(lambda obj: json_text(obj))
 
     def _tail(self, entity: dict[str, Any]) -> str:
         """An entity's text after `{"timestamp":<stamp>` (its first key)."""

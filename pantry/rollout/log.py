@@ -34,7 +34,7 @@ from pantry import __version__, keys
 from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
-from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder
+from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_text
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
 
 STEP_NS = 1_000_000_000  # one step per second of log time: Foxglove plays a step a second
@@ -51,8 +51,7 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSO
 
 
 def _json_bytes(obj: Any) -> bytes:
-    # NaN / inf are not JSON; a policy producing them is a bug worth failing on.
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+    return json_text(obj).encode()
 
 
 class RolloutLogWriter:
