@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pantry.keys import INTERMEDIATE, LEAVE, TARGET
-from pantry.world.geometry import TOL, intersects, rests_on, supporters, surrounded
+from pantry.world.geometry import intersects, rests_on, side_cover, surrounded
 from pantry.world.scene import Scene
-from pantry.world.transition import move_violation
+from pantry.world.transition import goal_moves_legal
 
 
 @dataclass
@@ -48,12 +48,7 @@ def analyse(scene: Scene) -> Analysis:
     on = rests_on(lo, hi)  # (n, n): [j, i] says j rests on i
     free = ~on.any(axis=0) & ~surrounded(lo, hi, clearance)
 
-    surrounds = np.zeros((n, n), dtype=bool)
-    for k in np.flatnonzero(is_open):
-        lo_k, hi_k = lo.copy(), hi.copy()
-        lo_k[k], hi_k[k] = goal_lo[k], goal_hi[k]
-        surrounds[k] = surrounded(lo_k, hi_k, clearance) & is_open
-        surrounds[k, k] = False
+    surrounds = surrounds_matrix(lo, hi, goal_lo, goal_hi, clearance) & is_open[:, None] & is_open[None]
 
     # (a): [k, i] says open k's goal box intersects i's current box.
     goal_hits = intersects(goal_lo[:, None], goal_hi[:, None], lo[None], hi[None])
@@ -69,34 +64,37 @@ def analyse(scene: Scene) -> Analysis:
         blocks[i] = blocks_a[i] or blocks_b[i] or (below >= 0 and must_move[below])
         must_move[i] = is_open[i] or blocks[i]
 
+    # target: open, free, its goal move legal now, that move surrounds no one, and (for a
+    # goal above the table) the carrier there is at its own goal and stays.
+    legal, goal_carrier = goal_moves_legal(scene)
+    carrier_settled = np.ones(n, dtype=bool)
+    raised = goal_carrier >= 0
+    carrier_settled[raised] = ~is_open[goal_carrier[raised]] & ~must_move[goal_carrier[raised]]
+    target = is_open & legal & ~surrounds.any(axis=1) & carrier_settled
     labels = np.full(n, LEAVE, dtype=np.int8)
-    for i in range(n):
-        if is_open[i] and free[i] and _goal_move_ready(scene, i, lo, hi, is_open, must_move, surrounds):
-            labels[i] = TARGET
-        elif free[i] and blocks[i]:
-            labels[i] = INTERMEDIATE
+    labels[free & blocks] = INTERMEDIATE
+    labels[target] = TARGET
     return Analysis(labels, is_open, free, blocks, must_move, surrounds)
 
 
-def _goal_move_ready(
-    scene: Scene,
-    i: int,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    is_open: np.ndarray,
-    must_move: np.ndarray,
-    surrounds: np.ndarray,
-) -> bool:
-    """Whether open, free object i can go to its goal now and stay there for good."""
-    if surrounds[i].any() or move_violation(scene, i, scene.goal[i]) is not None:
-        return False
-    if scene.goal[i, 2] > TOL:
-        carriers = supporters(scene.goal[i], lo, hi)
-        carriers[i] = False
-        j = int(np.flatnonzero(carriers)[0])  # the legal move guarantees exactly one
-        if is_open[j] or must_move[j]:
-            return False
-    return True
+def surrounds_matrix(
+    lo: np.ndarray, hi: np.ndarray, goal_lo: np.ndarray, goal_hi: np.ndarray, clearance: float
+) -> np.ndarray:
+    """(n, n): [k, m] says m would be surrounded if k stood at its goal and the rest stayed.
+
+    Computed for every k at once: a side of m is blocked with k moved when some
+    object other than k blocks it now, or k's goal box would. The diagonal is False.
+    """
+    n = len(lo)
+    idx = np.arange(n)
+    now = side_cover(lo, hi, lo, hi, clearance)  # (m, j, 4)
+    now[idx, idx] = False
+    blockers = now.sum(axis=1)  # (m, 4) how many objects block each side now
+    without_k = blockers[None] - now.transpose(1, 0, 2)  # (k, m, 4) ... once k has left
+    by_goal = side_cover(lo, hi, goal_lo, goal_hi, clearance).transpose(1, 0, 2)  # (k, m, 4)
+    result = np.all((without_k > 0) | by_goal, axis=-1)  # (k, m)
+    result[idx, idx] = False
+    return result
 
 
 def label_state(scene: Scene) -> np.ndarray:

@@ -66,6 +66,32 @@ def move_violation(scene: Scene, i: int, pose: np.ndarray) -> str | None:
     return None
 
 
+def goal_moves_legal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """(legal, carrier): for every object at once, whether `move(i, goal_i)` is legal now.
+
+    The batch form of `move_violation(scene, i, scene.goal[i])` (tests check they
+    agree); `carrier[i]` is the object that would carry i at its goal (-1 on the table).
+    """
+    n = scene.n
+    lo, hi = scene.corners()
+    goal_lo, goal_hi = scene.goal_corners()
+    others = ~np.eye(n, dtype=bool)
+    on = scene.rests_on()
+    free = ~on.any(axis=0) & ~scene.surrounded()
+    hits = intersects(goal_lo[:, None], goal_hi[:, None], lo[None], hi[None]) & others  # (i, j)
+    goal = scene.goal
+    level = np.abs(hi[None, :, 2] - goal[:, None, 2]) <= TOL  # (i, j): j's top is at i's goal height
+    inside = np.all(
+        (goal[:, None, :2] >= lo[None, :, :2] - TOL) & (goal[:, None, :2] <= hi[None, :, :2] + TOL), -1
+    )
+    carriers = level & inside & others  # (i, j)
+    raised = np.abs(goal[:, 2]) > TOL
+    supported = ~raised | (carriers.sum(axis=1) == 1)
+    legal = free & on_table(goal_lo, goal_hi, scene.table) & ~hits.any(axis=1) & supported
+    carrier = np.where(raised & (carriers.sum(axis=1) == 1), carriers.argmax(axis=1), -1)
+    return legal, carrier
+
+
 def apply_move(scene: Scene, i: int, pose: np.ndarray) -> Scene:
     """The state after `move(i, pose)`; raises IllegalMoveError for an illegal move."""
     reason = move_violation(scene, i, pose)

@@ -69,3 +69,32 @@ def test_many_small_episodes() -> None:
     rng = np.random.default_rng(123)
     for _ in range(30):
         check_episode(sample_scene(rng, 5, cfg), "staging")
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 15))
+def test_batch_predicates_match_their_one_at_a_time_definitions(seed: int, n: int) -> None:
+    """The vectorised goal-move legality and `surrounds` equal the definitions applied per object."""
+    from pantry.expert.labels import surrounds_matrix
+    from pantry.world.geometry import surrounded
+    from pantry.world.transition import goal_moves_legal
+
+    scene = sample_scene(np.random.default_rng(seed), n, world_config())
+    try:
+        states = [step.pos for step in solve(scene)]
+    except NoIntermediatePose:
+        return
+    for pos in states:
+        state = scene.copy()
+        state.pos = pos
+        legal, _ = goal_moves_legal(state)
+        assert legal.tolist() == [move_violation(state, i, state.goal[i]) is None for i in range(n)]
+        lo, hi = state.corners()
+        goal_lo, goal_hi = state.goal_corners()
+        fast = surrounds_matrix(lo, hi, goal_lo, goal_hi, state.table.gripper_clearance)
+        for k in range(n):
+            lo_k, hi_k = lo.copy(), hi.copy()
+            lo_k[k], hi_k[k] = goal_lo[k], goal_hi[k]
+            slow = surrounded(lo_k, hi_k, state.table.gripper_clearance)
+            slow[k] = False
+            assert fast[k].tolist() == slow.tolist()
