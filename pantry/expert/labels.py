@@ -66,7 +66,7 @@ def analyse(scene: Scene) -> Analysis:
 
     # target: open, free, its goal move legal now, that move surrounds no one, and (for a
     # goal above the table) the carrier there is at its own goal and stays.
-    legal, goal_carrier = goal_moves_legal(scene)
+    legal, _, goal_carrier = goal_moves_legal(scene)
     carrier_settled = np.ones(n, dtype=bool)
     raised = goal_carrier >= 0
     carrier_settled[raised] = ~is_open[goal_carrier[raised]] & ~must_move[goal_carrier[raised]]

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from pantry.world.geometry import TOL, box_corners, intersects, pairwise_intersects, supporters
+from pantry.world.geometry import (
+    TOL,
+    box_corners,
+    intersects,
+    pairwise_intersects,
+    rests_on,
+    supporters,
+    surrounded,
+)
 from pantry.world.scene import Scene, Table
 
 
@@ -66,30 +74,28 @@ def move_violation(scene: Scene, i: int, pose: np.ndarray) -> str | None:
     return None
 
 
-def goal_moves_legal(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """(legal, carrier): for every object at once, whether `move(i, goal_i)` is legal now.
+def goal_moves_legal(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(legal, free, carrier): for every object at once, whether `move(i, goal_i)` is legal now.
 
     The batch form of `move_violation(scene, i, scene.goal[i])` (tests check they
-    agree); `carrier[i]` is the object that would carry i at its goal (-1 on the table).
+    agree) for planners' hot paths: `free[i]` is `Scene.free`, and `carrier[i]` the
+    object that would carry i at its goal (-1 for a goal on the table).
     """
-    n = scene.n
     lo, hi = scene.corners()
     goal_lo, goal_hi = scene.goal_corners()
-    others = ~np.eye(n, dtype=bool)
-    on = scene.rests_on()
-    free = ~on.any(axis=0) & ~scene.surrounded()
+    others = ~np.eye(scene.n, dtype=bool)
+    free = ~rests_on(lo, hi).any(axis=0) & ~surrounded(lo, hi, scene.table.gripper_clearance)
     hits = intersects(goal_lo[:, None], goal_hi[:, None], lo[None], hi[None]) & others  # (i, j)
     goal = scene.goal
-    level = np.abs(hi[None, :, 2] - goal[:, None, 2]) <= TOL  # (i, j): j's top is at i's goal height
-    inside = np.all(
-        (goal[:, None, :2] >= lo[None, :, :2] - TOL) & (goal[:, None, :2] <= hi[None, :, :2] + TOL), -1
-    )
+    level = np.abs(hi[None, :, 2] - goal[:, None, 2]) <= TOL  # (i, j): j's top at i's goal height
+    centre = goal[:, None, :2]
+    inside = np.all((centre >= lo[None, :, :2] - TOL) & (centre <= hi[None, :, :2] + TOL), axis=-1)
     carriers = level & inside & others  # (i, j)
+    count = carriers.sum(axis=1)
     raised = np.abs(goal[:, 2]) > TOL
-    supported = ~raised | (carriers.sum(axis=1) == 1)
-    legal = free & on_table(goal_lo, goal_hi, scene.table) & ~hits.any(axis=1) & supported
-    carrier = np.where(raised & (carriers.sum(axis=1) == 1), carriers.argmax(axis=1), -1)
-    return legal, carrier
+    legal = free & on_table(goal_lo, goal_hi, scene.table) & ~hits.any(axis=1) & (~raised | (count == 1))
+    carrier = np.where(raised & (count == 1), carriers.argmax(axis=1), -1)
+    return legal, free, carrier
 
 
 def apply_move(scene: Scene, i: int, pose: np.ndarray) -> Scene:

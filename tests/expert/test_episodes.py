@@ -87,7 +87,8 @@ def test_batch_predicates_match_their_one_at_a_time_definitions(seed: int, n: in
     for pos in states:
         state = scene.copy()
         state.pos = pos
-        legal, _ = goal_moves_legal(state)
+        legal, free, _ = goal_moves_legal(state)
+        assert free.tolist() == state.free().tolist()
         assert legal.tolist() == [move_violation(state, i, state.goal[i]) is None for i in range(n)]
         lo, hi = state.corners()
         goal_lo, goal_hi = state.goal_corners()
