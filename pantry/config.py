@@ -220,47 +220,6 @@ class EvaluateConfig:
 
 
 @dataclass
-class ReproduceConfig:
-    """`pantry reproduce`: the paper's protocol end to end (conf/profile/: paper, smoke)."""
-
-    out: str = "runs/paper"
-    data_root: str = "datasets"  # training and evaluation datasets go here (DVC outputs)
-    train_objects: int = 5  # the paper trains on 5-object scenes ...
-    train_graphs: int = 1000  # ... 1000 of them
-    train_seed: int = 0
-    eval_objects: list[int] = field(default_factory=lambda: list(range(1, 16)))
-    eval_graphs: int = 1000
-    eval_seed: int = 1000
-    models: list[str] = field(default_factory=lambda: ["gnn", "mlp", "baseline"])
-    seeds: int = 10  # the paper's curves: min, mean and max over 10 seeds
-    epochs: int = 100
-    batch_size: int = 32
-    lr: float = 3e-3
-    split: str = "graph"
-    jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
-    progress: bool = True
-    world: WorldConfig = field(default_factory=WorldConfig)
-    expert: ExpertConfig = field(default_factory=ExpertConfig)
-
-    def __post_init__(self) -> None:
-        _require(self.train_objects >= 1, f"train_objects must be >= 1, got {self.train_objects!r}")
-        _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
-        _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")
-        _require(self.eval_seed != self.train_seed, "eval_seed must differ from train_seed")
-        _require(
-            all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}"
-        )
-        for name in self.models:
-            ModelConfig(name=name)  # names the bad model
-        _require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds!r}")
-        _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
-        _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
-        _require(
-            len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
-        )
-
-
-@dataclass
 class ReportConfig:
     """`pantry report`: tables, figures and REPORT.md for every run under a sweep folder."""
 
@@ -327,12 +286,68 @@ class RolloutConfig:
             0 <= self.max_skip_fraction < 1,
             f"max_skip_fraction must be in [0, 1), got {self.max_skip_fraction!r}",
         )
-        _require(len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb")
+        _require(
+            len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
+        )
 
     @property
     def step_budget(self) -> int:
         """Moves an episode may take before it ends unsolved."""
         return self.step_budget_factor * self.n_objects
+
+
+@dataclass
+class ReproduceConfig:
+    """`pantry reproduce`: the paper's protocol end to end (conf/profile/: paper, smoke)."""
+
+    out: str = "runs/paper"
+    data_root: str = "datasets"  # training and evaluation datasets go here (DVC outputs)
+    train_objects: int = 5  # the paper trains on 5-object scenes ...
+    train_graphs: int = 1000  # ... 1000 of them
+    train_seed: int = 0
+    eval_objects: list[int] = field(default_factory=lambda: list(range(1, 16)))
+    eval_graphs: int = 1000
+    eval_seed: int = 1000
+    models: list[str] = field(default_factory=lambda: ["gnn", "mlp", "baseline"])
+    seeds: int = 10  # the paper's curves: min, mean and max over 10 seeds
+    epochs: int = 100
+    batch_size: int = 32
+    lr: float = 3e-3
+    split: str = "graph"
+    jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
+    progress: bool = True
+    # Closed-loop rollouts of the first seed's run of `rollout_model` (the paper's section 3.2 loop).
+    rollout_model: str = "gnn"
+    rollout_policies: list[str] = field(default_factory=lambda: ["expert", "model", "masked", "random"])
+    rollout_objects: list[int] = field(default_factory=lambda: [5, 15])
+    rollout_episodes: int = 100
+    rollout_seed: int = 2000
+    world: WorldConfig = field(default_factory=WorldConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
+
+    def __post_init__(self) -> None:
+        for name in self.rollout_policies:
+            PolicyConfig(name=name)  # names the bad policy
+        _require(
+            not self.rollout_policies or self.rollout_model in self.models,
+            f"rollout_model={self.rollout_model!r} must be one of the trained models {self.models}",
+        )
+        _require(self.rollout_episodes >= 1, f"rollout_episodes must be >= 1, got {self.rollout_episodes!r}")
+        _require(self.train_objects >= 1, f"train_objects must be >= 1, got {self.train_objects!r}")
+        _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
+        _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")
+        _require(self.eval_seed != self.train_seed, "eval_seed must differ from train_seed")
+        _require(
+            all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}"
+        )
+        for name in self.models:
+            ModelConfig(name=name)  # names the bad model
+        _require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds!r}")
+        _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
+        _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
+        _require(
+            len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
+        )
 
 
 STAGE_SCHEMAS: dict[str, Any] = {

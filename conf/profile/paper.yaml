@@ -10,3 +10,6 @@ eval_graphs: 1000
 models: [gnn, mlp, baseline]
 seeds: 10
 epochs: 100
+rollout_policies: [expert, model, masked, random]
+rollout_objects: [5, 15]
+rollout_episodes: 100

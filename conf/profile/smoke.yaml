@@ -10,3 +10,6 @@ models: [gnn, mlp, baseline]
 seeds: 2
 epochs: 3
 jobs: 1
+rollout_policies: [expert, masked]
+rollout_objects: [5]
+rollout_episodes: 3

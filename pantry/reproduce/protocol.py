@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import concurrent.futures as futures
 import dataclasses
+import hashlib
+import json
 import multiprocessing
 import time
 from collections.abc import Callable, Iterable
@@ -16,8 +18,17 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from pantry import keys
 from pantry.atomic import write_text
-from pantry.config import EvaluateConfig, GenerateConfig, ModelConfig, ReproduceConfig, TrainConfig
+from pantry.config import (
+    EvaluateConfig,
+    GenerateConfig,
+    ModelConfig,
+    PolicyConfig,
+    ReproduceConfig,
+    RolloutConfig,
+    TrainConfig,
+)
 from pantry.dataset import ensure_dataset
 from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generator_config
 
@@ -59,6 +70,48 @@ def train_configs(cfg: ReproduceConfig, train_data: str) -> list[TrainConfig]:
                 )
             )
     return runs
+
+
+def rollout_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
+    """Every policy at every object count, on the first seed's run of `rollout_model`."""
+    run = f"{cfg.out}/train/{cfg.rollout_model}_s0"
+    return [
+        RolloutConfig(
+            run=run,
+            policy=PolicyConfig(name=policy),
+            n_objects=n,
+            episodes=cfg.rollout_episodes,
+            seed=cfg.rollout_seed,
+            out=f"{run}/rollout_{policy}_n{n}",
+            progress=False,
+            world=cfg.world,
+            expert=cfg.expert,
+        )
+        for n in cfg.rollout_objects
+        for policy in cfg.rollout_policies
+    ]
+
+
+def _rollout(job: RolloutConfig) -> dict:
+    """Roll out `job`, unless OUT already holds this rollout of this very checkpoint."""
+    out = Path(job.out)
+    try:
+        done = json.loads((out / keys.METRICS_JSON).read_text())
+        checkpoint = hashlib.sha256((Path(job.run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+        same = (
+            done["policy"],
+            done["n_objects"],
+            done["episodes"],
+            done["seed"],
+            done["checkpoint_sha256"],
+        ) == (job.policy.name, job.n_objects, job.episodes, job.seed, checkpoint)
+        if same and (out / keys.EPISODES_FILE).is_file() and (out / keys.ROLLOUT_MCAP).is_file():
+            return done
+    except (OSError, ValueError, KeyError):
+        pass
+    from pantry.rollout.runner import rollout
+
+    return rollout(job).metrics
 
 
 def _ensure(gen: GenerateConfig) -> str:
@@ -113,6 +166,9 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         for run in runs
     ]
     _timed(f"evaluate {len(eval_jobs)} runs", log, lambda: _pool_map(_evaluate, eval_jobs, cfg.jobs))
+
+    rollouts = rollout_configs(cfg)
+    _timed(f"rollout {len(rollouts)} configs", log, lambda: _pool_map(_rollout, rollouts, cfg.jobs))
 
     from pantry.report import write_report  # the last stage: imports everything above it
 

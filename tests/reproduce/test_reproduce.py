@@ -33,7 +33,7 @@ def test_smoke_protocol_writes_every_artifact(smoke) -> None:
     out, lines = smoke
     stages = [line.split("]")[0][1:] for line in lines]
     assert stages[0] == "generate training data" and stages[-1] == "total"
-    assert {"train 6 runs", "evaluate 6 runs", "report"} <= set(stages)
+    assert {"train 6 runs", "evaluate 6 runs", "rollout 2 configs", "report"} <= set(stages)
     results = pq.read_table(out / "report" / keys.RESULTS_FILE).to_pylist()
     # one row per run and evaluated object count: 3 models x 2 seeds x 4 counts
     assert len(results) == 3 * 2 * 4
@@ -44,6 +44,10 @@ def test_smoke_protocol_writes_every_artifact(smoke) -> None:
     assert mlp_other and not any(r["applicable"] for r in mlp_other)
     for name in ("fig5_zero_shot.png", "fig6_test_accuracy.png"):
         assert (out / "report" / "figures" / name).read_bytes()[:8] == PNG
+    rollouts = pq.read_table(out / "report" / "rollouts.parquet").to_pylist()
+    assert {(r["policy"], r["n_objects"]) for r in rollouts} == {("expert", 5), ("masked", 5)}
+    assert [r["success_rate"] for r in rollouts if r["policy"] == "expert"] == [1.0]
+    assert (out / "report" / "figures" / "rollout_success.png").read_bytes()[:8] == PNG
     report = (out / "report" / keys.REPORT_FILE).read_text()
     gnn_test = sorted({r["test_accuracy"] for r in results if r["model"] == "gnn"})
     assert f"{100 * sum(gnn_test) / len(gnn_test):.1f} %" in report
