@@ -43,6 +43,7 @@ EVALUATION_FILE = "evaluation.parquet"
 ROLLOUT_MCAP = "rollouts.mcap"
 EPISODES_FILE = "episodes.parquet"
 RESULTS_FILE = "results.parquet"
+ROLLOUTS_FILE = "rollouts.parquet"  # the report's rollout table
 REPORT_FILE = "REPORT.md"
 TRAIN_RRD = "train.rrd"
 
@@ -52,7 +53,7 @@ ENTITY_METRICS = "metrics"
 
 # --- rollout log (MCAP) and replay (Rerun); DESIGN.md section 6 ---------------
 # (appended by the rollout-log / replay work: pantry/rollout/log.py, pantry/replay/)
-OUTCOME_REASONS = ("solved", "illegal_move", "step_budget")
+OUTCOME_REASONS = ("solved", "illegal_move", "step_budget", "no_move")  # no_move: no legal move exists
 
 # MCAP: one file holds every episode; our own messages are JSON with JSON Schemas.
 TOPIC_EPISODE = "/pantry/episode"  # one EpisodeHeader per episode, first

@@ -21,7 +21,6 @@ from pantry.report.tables import (
     to_table,
 )
 
-ROLLOUTS_FILE = "rollouts.parquet"  # the report's own table; no other stage reads or writes it
 FIGURES_DIR = "figures"
 FIGURE_FILES = {
     "fig6": "fig6_test_accuracy.png",
@@ -70,9 +69,9 @@ def write_report(sweep: str | Path, out: str | Path) -> dict:
 
     written = [write_bytes(out / keys.RESULTS_FILE, _parquet_bytes(results_table))]
     if rollouts:
-        written.append(write_bytes(out / ROLLOUTS_FILE, _parquet_bytes(rollouts_table)))
+        written.append(write_bytes(out / keys.ROLLOUTS_FILE, _parquet_bytes(rollouts_table)))
     else:
-        (out / ROLLOUTS_FILE).unlink(missing_ok=True)  # an older report's table would now be wrong
+        (out / keys.ROLLOUTS_FILE).unlink(missing_ok=True)  # an older report's table would now be wrong
     for key, png in pngs.items():
         path = out / FIGURES_DIR / FIGURE_FILES[key]
         if png is None:

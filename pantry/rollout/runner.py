@@ -8,7 +8,7 @@ depends on nothing but the seed and k, and every policy meets the same scenes
 intermediate pose) is skipped for every policy alike and counted. An episode ends
 when the scene is solved, when the policy makes an illegal move (`model` only),
 or when the step budget is spent; a policy that finds no move at all in a state
-would stay there until the budget ran out, so that ends it as `step_budget` too.
+would stay there until the budget ran out, so that ends it at once as `no_move`.
 """
 
 from __future__ import annotations
@@ -110,7 +110,8 @@ def run_episode(
             break
         labels = expert.labels(state) if want_labels else None
         decision = policy.decide(state, expert)
-        if decision is None:  # no move at all: the state would stay put until the budget ran out
+        if decision is None:  # no legal move at all: the state would stay put until the budget ran out
+            result.reason = "no_move"
             break
         if decision.probs is not None and labels is not None:
             result.nodes_scored += len(labels)

@@ -21,7 +21,7 @@ from pantry.evaluate.zero_shot import evaluate_run
 from pantry.report import collect_sweep, write_report
 from pantry.report import figures as draw
 from pantry.report.markdown import percent
-from pantry.report.write import FIGURE_FILES, ROLLOUTS_FILE
+from pantry.report.write import FIGURE_FILES
 from pantry.train.loop import train
 from tests.conftest import generate_config
 
@@ -196,7 +196,7 @@ def test_label_mix_of_training_and_evaluation_datasets(sweep: Path, report) -> N
 
 
 def test_rollouts_table_and_section(sweep: Path, report) -> None:
-    rows = pq.read_table(report[0] / ROLLOUTS_FILE).to_pylist()
+    rows = pq.read_table(report[0] / keys.ROLLOUTS_FILE).to_pylist()
     assert [(r["run"], r["policy"], r["n_objects"], r["episodes"]) for r in rows] == [
         ("train/gnn_s0", "masked", 5, 6),
         ("train/gnn_s0", "masked", 8, 6),
@@ -218,7 +218,7 @@ def test_sweep_without_evaluations_skips_their_figures_and_says_so(sweep: Path, 
     summary = write_report(small, out)
     assert set(summary["skipped"]) == {"fig5", "confusion", "rollout"}
     assert not stale.exists() and (out / "figures" / FIGURE_FILES["fig6"]).is_file()
-    assert not (out / ROLLOUTS_FILE).exists()
+    assert not (out / keys.ROLLOUTS_FILE).exists()
     text = (out / keys.REPORT_FILE).read_text()
     assert "No run of the sweep has a zero-shot evaluation" in text
     assert "Zero-shot accuracy per object count (paper figure 5): not drawn" in text

@@ -44,7 +44,7 @@ def test_smoke_protocol_writes_every_artifact(smoke) -> None:
     assert mlp_other and not any(r["applicable"] for r in mlp_other)
     for name in ("fig5_zero_shot.png", "fig6_test_accuracy.png"):
         assert (out / "report" / "figures" / name).read_bytes()[:8] == PNG
-    rollouts = pq.read_table(out / "report" / "rollouts.parquet").to_pylist()
+    rollouts = pq.read_table(out / "report" / keys.ROLLOUTS_FILE).to_pylist()
     assert {(r["policy"], r["n_objects"]) for r in rollouts} == {("expert", 5), ("masked", 5)}
     assert [r["success_rate"] for r in rollouts if r["policy"] == "expert"] == [1.0]
     assert (out / "report" / "figures" / "rollout_success.png").read_bytes()[:8] == PNG
