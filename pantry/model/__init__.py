@@ -12,8 +12,14 @@ from pantry.model.baseline import Baseline
 from pantry.model.gnn import GNN
 from pantry.model.graph_conv import GraphConv
 from pantry.model.mlp import MLP
+from pantry.model.relational import Relational
 
-MODELS: dict[str, type[nn.Module]] = {"gnn": GNN, "mlp": MLP, "baseline": Baseline}
+MODELS: dict[str, type[nn.Module]] = {
+    "gnn": GNN,
+    "mlp": MLP,
+    "baseline": Baseline,
+    "relational": Relational,
+}
 
 
 def build_model(name: str, **kwargs: object) -> nn.Module:
@@ -23,4 +29,4 @@ def build_model(name: str, **kwargs: object) -> nn.Module:
     return MODELS[name](**kwargs)
 
 
-__all__ = ["MLP", "GNN", "MODELS", "Baseline", "GraphConv", "build_model"]
+__all__ = ["MLP", "GNN", "MODELS", "Baseline", "GraphConv", "Relational", "build_model"]
