@@ -52,10 +52,17 @@ class Run:
     curves: list[dict]  # metrics.parquet: one row per epoch and split
     evaluations: list[Output] = field(default_factory=list)
     rollouts: list[Output] = field(default_factory=list)
+    variant: str = ""  # the settings that tell apart runs of one model in this sweep, e.g. "aggr=mean"
+
+    @property
+    def base_model(self) -> str:
+        """The model's name (gnn, mlp, ...), whatever its settings."""
+        return str(self.config["model"]["name"])
 
     @property
     def model(self) -> str:
-        return str(self.config["model"]["name"])
+        """What the report groups by: the name, plus the variant where one model runs in several."""
+        return f"{self.base_model} {self.variant}" if self.variant else self.base_model
 
     @property
     def seed(self) -> int:
@@ -113,15 +120,34 @@ def collect_sweep(sweep: str | Path) -> Sweep:
         output = _read_output(table, root, EPISODE_COLUMNS, "rollout")
         run = owner.of(output)
         (orphans if run is None else run.rollouts).append(output)
+    _label_variants(list(runs.values()))
     rank = {name: i for i, name in enumerate(ordered_models(r.model for r in runs.values()))}
     ordered = sorted(runs.values(), key=lambda r: (rank[r.model], r.seed, _natural(r.path)))
     return Sweep(root, ordered, orphans, unmatched, _datasets(ordered, root))
 
 
+def _label_variants(runs: list[Run]) -> None:
+    """Name the model settings (aggr, hidden, ...) that differ between runs of one model."""
+    by_model: dict[str, list[Run]] = {}
+    for run in runs:
+        by_model.setdefault(run.base_model, []).append(run)
+    for group in by_model.values():
+        settings = [run.config["model"] for run in group]
+        varying = sorted(k for k in settings[0] if len({repr(s.get(k)) for s in settings}) > 1)
+        for run in group:
+            run.variant = " ".join(f"{k}={run.config['model'].get(k)}" for k in varying)
+
+
+def base_name(model: str) -> str:
+    """`gnn` of a variant label such as `gnn aggr=mean`."""
+    return model.split(" ", 1)[0]
+
+
 def ordered_models(names: Iterable[str]) -> list[str]:
-    """Model names in the paper's order, unknown ones after, alphabetically."""
+    """Model names in the paper's order (variants beside their model), unknown ones after."""
     names = set(names)
-    return [m for m in MODEL_ORDER if m in names] + sorted(names - set(MODEL_ORDER))
+    rank = {m: i for i, m in enumerate(MODEL_ORDER)}
+    return sorted(names, key=lambda m: (rank.get(base_name(m), len(rank)), base_name(m), m))
 
 
 def resolve_recorded(path: str, root: Path) -> Path:

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 
 from pantry import keys
 from pantry.report import paper
-from pantry.report.collect import ordered_models
+from pantry.report.collect import base_name, ordered_models
 from pantry.report.tables import CONFUSION_COLUMNS, model_label, plural, summary_stats
 
 FIGSIZE = (6.4, 4.0)  # inches; at DPI this is 768 x 480 pixels, readable inline in REPORT.md
@@ -63,7 +63,7 @@ def fig6_test_accuracy(curves: list[dict]) -> bytes | None:
             groups.setdefault(r["epoch"], []).append(r["accuracy"])
         seeds = len({r["run"] for r in rows})
         _band(ax, groups, f"{model_label(name)} ({plural(seeds, 'seed')})", colour(name, i), None)
-        claim = paper.TEST_ACCURACY.get(name)
+        claim = paper.TEST_ACCURACY.get(base_name(name))
         if claim is not None:  # the paper's level, for comparison
             ax.axhline(100 * claim.value, color=colour(name, i), linestyle=":", linewidth=1)
     ax.set_xlabel("epoch")

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 
 from pantry import __version__, keys
 from pantry.report import paper
-from pantry.report.collect import Sweep, ordered_models
+from pantry.report.collect import Sweep, base_name, ordered_models
 from pantry.report.figures import confusion_matrices, row_normalised
 from pantry.report.tables import dataset_rows, model_label, plural, summary_stats
 
@@ -62,7 +62,7 @@ def final_accuracy_rows(results: list[dict]) -> list[list[object]]:
     for name in ordered_models(r["model"] for r in runs):
         mine = [r for r in runs if r["model"] == name]
         stats = summary_stats(r["test_accuracy"] for r in mine)
-        claim = paper.TEST_ACCURACY.get(name)
+        claim = paper.TEST_ACCURACY.get(base_name(name))
         agrees = "" if claim is None or stats is None else ("yes" if claim.agrees(stats[1]) else "no")
         lo, mean, hi = stats if stats else (None, None, None)
         rows.append(
@@ -90,7 +90,7 @@ def zero_shot_rows(results: list[dict], model: str) -> list[list[object]]:
         stats = summary_stats(r["accuracy"] for r in at_n)
         lo, mean, hi = stats if stats else (None, None, None)
         note, agrees = "", ""
-        if model == "gnn":
+        if base_name(model) == "gnn":
             note = paper.zero_shot_note(n)
             if n in paper.ZERO_SHOT_RANGE and mean is not None:
                 agrees = "yes" if paper.ZERO_SHOT_CLAIM.agrees(mean) else "no"

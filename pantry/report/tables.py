@@ -64,7 +64,9 @@ ROLLOUTS_SCHEMA = pa.schema(
 
 
 def model_label(name: str) -> str:
-    return MODEL_LABELS.get(name, name)
+    base, _, variant = name.partition(" ")
+    label = MODEL_LABELS.get(base, base)
+    return f"{label} ({variant})" if variant else label
 
 
 def plural(count: int, noun: str) -> str:
@@ -89,7 +91,7 @@ def train_n_objects(run: Run, sweep: Sweep) -> int | None:
             counts.add(None)
         else:
             counts.add(info.get("config", {}).get("n_objects"))
-    if run.model == "mlp" and None in counts:
+    if run.base_model == "mlp" and None in counts:
         counts = {run.config["model"].get("n_objects")}  # the mlp only trains on its fixed count
     return counts.pop() if len(counts) == 1 and None not in counts else None
 

@@ -265,3 +265,25 @@ def test_stage_prints_where_it_wrote(sweep: Path, tmp_path, capsys) -> None:
     assert (out / keys.REPORT_FILE).is_file()
     with pytest.raises(PantryError, match="does not exist"):
         stage.run(compose_config("report", [f"sweep={tmp_path / 'nope'}"]))
+
+
+def test_runs_of_one_model_with_other_settings_are_reported_apart(sweep: Path, tmp_path) -> None:
+    """A sweep over model.aggr is two gnn variants, not one band mixing both."""
+    mixed = tmp_path / "mixed"
+    data = sweep.parent / "data" / "n5"
+    for aggr in ("add", "mean"):
+        out = mixed / f"gnn_{aggr}"
+        overrides = [
+            "model=gnn",
+            f"model.aggr={aggr}",
+            "epochs=2",
+            f"data={data}",
+            f"out={out}",
+            "progress=false",
+        ]
+        train(to_schema(compose_config("train", overrides)))
+    write_report(mixed, tmp_path / "out")
+    rows = pq.read_table(tmp_path / "out" / keys.RESULTS_FILE).to_pylist()
+    assert sorted(r["model"] for r in rows) == ["gnn aggr=add", "gnn aggr=mean"]
+    report = (tmp_path / "out" / keys.REPORT_FILE).read_text()
+    assert "| GNN (aggr=add) |" in report and "| GNN (aggr=mean) |" in report
