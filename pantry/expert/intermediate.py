@@ -21,6 +21,9 @@ from pantry.world.geometry import (
 from pantry.world.scene import Scene
 
 
+SCAN_CHUNK = 128  # candidate poses checked per vectorised batch
+
+
 class NoIntermediatePose(RuntimeError):
     """No pose on the table qualifies: the scene is too dense for this strategy."""
 
@@ -90,19 +93,32 @@ def qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray:
     return ok
 
 
+def _first_qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray | None:
+    """The first of `centres` (in their order) that qualifies, checked a chunk at a time.
+
+    Usually one of the first candidates qualifies, so scanning in chunks costs a
+    fraction of checking the whole grid, with the same answer.
+    """
+    for start in range(0, len(centres), SCAN_CHUNK):
+        chunk = centres[start : start + SCAN_CHUNK]
+        ok = qualifying(scene, i, chunk)
+        if ok.any():
+            return np.array([*chunk[int(np.argmax(ok))], 0.0])
+    return None
+
+
 def intermediate_pose(scene: Scene, i: int, strategy: str, step: float) -> np.ndarray:
     """The pose the expert moves object i to; raises NoIntermediatePose if none qualifies."""
+    pose = None
     if strategy == "nearest_free":
         centres = table_grid(scene, i, step)
-        ok = qualifying(scene, i, centres)
-        if ok.any():
-            dist = np.linalg.norm(centres - scene.pos[i, :2], axis=1)
-            dist[~ok] = np.inf
-            return np.array([*centres[int(np.argmin(dist))], 0.0])
+        # nearest first; a stable sort keeps scan order among equally near poses
+        order = np.argsort(np.linalg.norm(centres - scene.pos[i, :2], axis=1), kind="stable")
+        pose = _first_qualifying(scene, i, centres[order])
     elif strategy != "staging":
         raise ValueError(f"unknown intermediate strategy {strategy!r}")
-    centres = staging_grid(scene, i, step)
-    ok = qualifying(scene, i, centres)
-    if not ok.any():
+    if pose is None:
+        pose = _first_qualifying(scene, i, staging_grid(scene, i, step))
+    if pose is None:
         raise NoIntermediatePose(f"no intermediate pose on the table for object {i}")
-    return np.array([*centres[int(np.argmax(ok))], 0.0])
+    return pose
