@@ -89,6 +89,52 @@ def compose_config(stage: str, overrides: list[str]) -> DictConfig:
     return cfg
 
 
+FLAGS_WITH_VALUE = {"-c", "--cfg", "-p", "--package", "-cp", "--config-path", "-cn", "--config-name",
+                    "-cd", "--config-dir"}  # fmt: skip
+INFO_TOPICS = {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}
+CHECKED_SWEEP_VALUES = 20  # each value of a sweep this short is checked; longer sweeps: the first
+
+
+def job_overrides(argv: list[str]) -> list[list[str]]:
+    """Override lists that cover every value of every sweep in `argv` (Hydra flags dropped).
+
+    The first list is the sweep's first job; each further one changes one sweep to
+    another of its values, so every value is composed once without the full product.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    plain, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in FLAGS_WITH_VALUE:
+            skip = True
+        elif not arg.startswith("-") and not (plain == [] and arg in INFO_TOPICS and "--info" in argv):
+            plain.append(arg)
+    try:
+        parsed = OverridesParser.create().parse_overrides(plain)
+    except hydra.errors.HydraException as err:
+        raise PantryError(_one_line(err)) from None
+    base: list[str] = []
+    sweeps: list[tuple[int, list[str]]] = []
+    for override in parsed:
+        if override.is_hydra_override():
+            continue  # launcher and sweeper settings: Hydra's own config, not the stage's
+        if not override.is_sweep_override():
+            base.append(override.input_line)
+            continue
+        values = list(override.sweep_string_iterator())
+        if not values:
+            raise PantryError(f"sweep {override.input_line!r} has no values")
+        key = override.get_key_element()
+        sweeps.append((len(base), [f"{key}={v}" for v in values[:CHECKED_SWEEP_VALUES]]))
+        base.append(f"{key}={values[0]}")
+    jobs = [base]
+    for position, options in sweeps:
+        jobs += [base[:position] + [option] + base[position + 1 :] for option in options[1:]]
+    return jobs
+
+
 def to_schema(cfg: DictConfig):
     """The typed dataclass for `cfg`, running every `__post_init__` check."""
     try:
@@ -102,6 +148,10 @@ def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None]) -
     if not any(arg.split("=")[0] in HYDRA_FLAGS for arg in argv):
         task(compose_config(stage, argv))
         return 0
+    # Check the first job of a sweep (or the config that --help/--cfg prints) here, so that
+    # a bad value gets our one-line error rather than Hydra's multi-line report.
+    for overrides in job_overrides(argv):
+        to_schema(compose_config(stage, overrides))
     register_configs()
 
     @hydra.main(config_path=str(find_config_dir()), config_name=stage, version_base="1.3")

@@ -122,3 +122,19 @@ def test_killed_run_leaves_nothing_that_reads_as_a_dataset(tmp_path) -> None:
     assert result.returncode == 0, result.stderr
     assert read_tables(out)[1].num_rows == 20
     assert not list(tmp_path.glob(".ds.partial-*"))  # the next run cleared the leftovers
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["-m", "n_objects=1,0"], "n_objects must be >= 1, got 0"),
+        (["-m", "world/objects=ycb,nope"], "world/objects/nope"),
+        (["--cfg", "job", "n_objects=x"], "could not be converted to Integer"),
+    ],
+)
+def test_sweeps_and_hydra_flags_check_every_value_first(tmp_path, args, message) -> None:
+    result = pantry("generate", "n_graphs=5", "progress=false", f"out={tmp_path}/n${{n_objects}}", *args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert not list(tmp_path.iterdir())  # nothing ran: the sweep was refused before its first job
