@@ -20,7 +20,6 @@ from pantry.world.geometry import (
 )
 from pantry.world.scene import Scene
 
-
 SCAN_CHUNK = 128  # candidate poses checked per vectorised batch
 
 
