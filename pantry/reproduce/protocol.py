@@ -22,7 +22,6 @@ from pantry import keys
 from pantry.atomic import write_text
 from pantry.config import (
     EvaluateConfig,
-    GenerateConfig,
     ModelConfig,
     PolicyConfig,
     ReproduceConfig,
@@ -114,19 +113,15 @@ def _rollout(job: RolloutConfig) -> dict:
     return rollout(job).metrics
 
 
-def _ensure(gen: GenerateConfig) -> str:
-    ensure_dataset(gen)
-    return gen.out
-
-
 def _train(run: TrainConfig) -> dict:
     from pantry.train.loop import train  # imported in the worker: keeps spawn start-up lean
 
     return train(run)
 
 
-def _evaluate(job: EvaluateConfig) -> list[dict]:
-    return evaluate_run(job)
+def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:
+    evaluation, train_data = job
+    return evaluation_datasets(evaluation, [train_data])
 
 
 def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
@@ -137,7 +132,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     gen = generator_config(
         base, cfg.train_objects, cfg.train_graphs, cfg.train_seed, train_data, cfg.progress
     )
-    _timed("generate training data", log, lambda: _ensure(gen))
+    _timed("generate training data", log, lambda: ensure_dataset(gen))
 
     evaluation = EvaluateConfig(
         run="",
@@ -165,7 +160,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))
         for run in runs
     ]
-    _timed(f"evaluate {len(eval_jobs)} runs", log, lambda: _pool_map(_evaluate, eval_jobs, cfg.jobs))
+    _timed(f"evaluate {len(eval_jobs)} runs", log, lambda: _pool_map(evaluate_run, eval_jobs, cfg.jobs))
 
     rollouts = rollout_configs(cfg)
     _timed(f"rollout {len(rollouts)} configs", log, lambda: _pool_map(_rollout, rollouts, cfg.jobs))
@@ -183,11 +178,6 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         "finals": finals,
         "report": str(report_dir),
     }
-
-
-def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:
-    evaluation, train_data = job
-    return evaluation_datasets(evaluation, [train_data])
 
 
 def summarise_finals(finals: Iterable[dict]) -> dict[str, list[float]]:
