@@ -14,6 +14,7 @@ import pyarrow as pa
 
 from pantry import keys
 from pantry.report.collect import Output, Run, Sweep, resolve_recorded
+from pantry.rollout.outputs import headline_rates
 
 MODEL_LABELS = {"gnn": "GNN", "mlp": "NN (MLP)", "baseline": "baseline"}
 RECALL_COLUMNS = [f"recall_{name}" for name in keys.LABEL_NAMES]
@@ -191,9 +192,12 @@ def rollout_rows(sweep: Sweep) -> list[dict]:
         for episode in output.rows:
             groups.setdefault((str(episode["policy"]), int(episode["n_objects"])), []).append(episode)
         for (policy, n), episodes in sorted(groups.items()):
-            solved = [e for e in episodes if e["success"] and (e.get("expert_steps") or 0) > 0]
-            steps = sum(int(e["steps"] or 0) for e in episodes)
-            illegal = sum(int(e.get("illegal_moves") or 0) for e in episodes)
+            rates = headline_rates(
+                [bool(e["success"]) for e in episodes],
+                [int(e["steps"] or 0) for e in episodes],
+                [int(e.get("expert_steps") or 0) for e in episodes],
+                [int(e.get("illegal_moves") or 0) for e in episodes],
+            )
             rows.append(
                 {
                     "rollout": sweep.relative(output.path),
@@ -203,11 +207,7 @@ def rollout_rows(sweep: Sweep) -> list[dict]:
                     "policy": policy,
                     "n_objects": n,
                     "episodes": len(episodes),
-                    "success_rate": float(np.mean([bool(e["success"]) for e in episodes])),
-                    "mean_steps_ratio": (
-                        float(np.mean([e["steps"] / e["expert_steps"] for e in solved])) if solved else None
-                    ),
-                    "illegal_move_rate": illegal / steps if steps else 0.0,
+                    **rates,
                 }
             )
     return rows

@@ -94,22 +94,38 @@ def episodes_table(results: list[EpisodeResult], cfg: RolloutConfig) -> pa.Table
     return pa.table(columns, schema=EPISODES_SCHEMA)
 
 
-def metrics(
-    results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run: TrainedRun | None
+def headline_rates(
+    success: list[bool], steps: list[int], expert_steps: list[int], illegal_moves: list[int]
 ) -> dict:
+    """success_rate, mean_steps_ratio and illegal_move_rate of episodes, column by column.
+
+    The one definition: metrics.json and the report's rollout table both use it.
+    """
+    total = sum(steps)
+    # Over solved episodes only: a failure's length says nothing about efficiency.
+    ratios = [s / e for ok, s, e in zip(success, steps, expert_steps) if ok and e > 0]
+    return {
+        "success_rate": float(np.mean(success)),
+        "mean_steps_ratio": float(np.mean(ratios)) if ratios else None,
+        "illegal_move_rate": sum(illegal_moves) / total if total else 0.0,
+    }
+
+
+def metrics(results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run: TrainedRun | None) -> dict:
     """metrics.json: the headline rates and what they were measured on."""
     steps = sum(r.steps for r in results)
-    # Over solved episodes only: a failure's length says nothing about efficiency.
-    ratios = [r.steps / r.expert_steps for r in results if r.success and r.expert_steps > 0]
     scored = sum(r.nodes_scored for r in results)
     summary = {
         "policy": cfg.policy.name,
         "n_objects": cfg.n_objects,
         "episodes": len(results),
         "seed": cfg.seed,
-        "success_rate": float(np.mean([r.success for r in results])),
-        "mean_steps_ratio": float(np.mean(ratios)) if ratios else None,
-        "illegal_move_rate": sum(r.illegal_moves for r in results) / steps if steps else 0.0,
+        **headline_rates(
+            [r.success for r in results],
+            [r.steps for r in results],
+            [r.expert_steps for r in results],
+            [r.illegal_moves for r in results],
+        ),
         "mean_steps": steps / len(results),
         "mean_expert_steps": float(np.mean([r.expert_steps for r in results])),
         "outcomes": {reason: sum(r.reason == reason for r in results) for reason in keys.OUTCOME_REASONS},
