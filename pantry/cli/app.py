@@ -90,7 +90,9 @@ def compose_config(stage: str, overrides: list[str]) -> DictConfig:
 
 
 FLAGS_WITH_VALUE = {"-c", "--cfg", "-p", "--package", "-cp", "--config-path", "-cn", "--config-name",
-                    "-cd", "--config-dir"}  # fmt: skip
+                    "-cd", "--config-dir", "-sc", "--shell-completion"}  # fmt: skip
+MULTIRUN_FLAGS = {"-m", "--multirun"}
+HELP_FLAGS = {"-h", "--help"}
 INFO_TOPICS = {"all", "config", "defaults", "defaults-tree", "plugins", "searchpath"}
 CHECKED_SWEEP_VALUES = 20  # each value of a sweep this short is checked; longer sweeps: the first
 
@@ -103,14 +105,9 @@ def job_overrides(argv: list[str]) -> list[list[str]]:
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    plain, skip = [], False
-    for arg in argv:
-        if skip:
-            skip = False
-        elif arg in FLAGS_WITH_VALUE:
-            skip = True
-        elif not arg.startswith("-") and not (plain == [] and arg in INFO_TOPICS and "--info" in argv):
-            plain.append(arg)
+    plain = plain_overrides(argv)
+    if plain and plain[0] in INFO_TOPICS and "--info" in argv:
+        plain = plain[1:]  # `--info defaults`: a topic, not an override
     try:
         parsed = OverridesParser.create().parse_overrides(plain)
     except hydra.errors.HydraException as err:
@@ -143,15 +140,60 @@ def to_schema(cfg: DictConfig):
         raise PantryError(_one_line(err)) from None
 
 
-def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None]) -> int:
+def plain_overrides(argv: list[str]) -> list[str]:
+    """The key=value / group=option arguments of `argv`, Hydra's flags and their values dropped."""
+    plain, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg in FLAGS_WITH_VALUE:
+            skip = True
+        elif not arg.startswith("-"):
+            plain.append(arg)
+    return plain
+
+
+def print_stage_help(stage: str, argv: list[str], summary: str) -> None:
+    from hydra import compose as hydra_compose
+
+    from pantry.cli.stage_help import stage_help
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    config_dir = find_config_dir()
+    try:
+        with initialize_config_dir(str(config_dir), version_base="1.3"):
+            cfg = hydra_compose(stage, overrides=plain_overrides(argv))
+    except (OmegaConfBaseException, hydra.errors.HydraException, ValueError) as err:
+        raise PantryError(_one_line(err)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    print(stage_help(config_dir, stage, summary, OmegaConf.to_yaml(cfg)))
+
+
+def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None], summary: str = "") -> int:
     """Run `task` on the config of `stage` built from `argv` (Hydra overrides and flags)."""
     if not any(arg.split("=")[0] in HYDRA_FLAGS for arg in argv):
         task(compose_config(stage, argv))
         return 0
-    # Check the first job of a sweep (or the config that --help/--cfg prints) here, so that
-    # a bad value gets our one-line error rather than Hydra's multi-line report.
-    for overrides in job_overrides(argv):
-        to_schema(compose_config(stage, overrides))
+    if any(arg in HELP_FLAGS for arg in argv):
+        print_stage_help(stage, argv, summary)
+        return 0
+    # Check every value of a sweep (or the config that --cfg prints) here, so that a bad
+    # value gets our one-line error rather than Hydra's multi-line report after some jobs ran.
+    jobs = job_overrides(argv)
+    if any(arg in MULTIRUN_FLAGS for arg in argv):
+        from pantry.cli.sweep import MAX_CHECKED_JOBS, refuse_shared_outputs, sweep_jobs
+
+        every_job = sweep_jobs(str(find_config_dir()), stage, plain_overrides(argv))
+        # a small sweep is checked job by job; a large one on a set that covers every value
+        jobs = every_job if len(every_job) <= MAX_CHECKED_JOBS else jobs
+        configs = [compose_config(stage, overrides) for overrides in jobs]
+        refuse_shared_outputs(jobs, configs)
+    else:
+        configs = [compose_config(stage, overrides) for overrides in jobs]
+    for cfg in configs:
+        to_schema(cfg)
     register_configs()
 
     @hydra.main(config_path=str(find_config_dir()), config_name=stage, version_base="1.3")
@@ -163,7 +205,9 @@ def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None]) -
             sys.exit(2)
 
     saved = sys.argv
-    sys.argv = [f"pantry {stage}", *argv]
+    # Hydra's completion script registers itself for the basename of argv[0].
+    completing = any(arg in ("-sc", "--shell-completion") for arg in argv)
+    sys.argv = ["pantry" if completing else f"pantry {stage}", *argv]
     try:
         hydra_app()
     finally:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 from pantry.errors import PantryError
@@ -20,14 +21,54 @@ STAGES = {
 NOT_HYDRA = {"replay"}  # takes a path and plain flags rather than config overrides
 
 USAGE = "usage: pantry <stage> [overrides ...]   (pantry <stage> --help shows the stage's config)"
+COMPLETION_FLAGS = ("-sc", "--shell-completion")
 
 
 def _help() -> str:
     width = max(map(len, STAGES))
     lines = [USAGE, "", "stages:"]
     lines += [f"  {name:<{width}}  {summary}" for name, (_, summary) in STAGES.items()]
-    lines += ["", "Overrides are Hydra's: key=value, group=option, -m for sweeps (a=1,2,3)."]
+    lines += [
+        "",
+        "Overrides are Hydra's: key=value, group=option, -m for sweeps (a=1,2,3).",
+        'pantry --version prints the version; eval "$(pantry -sc install=bash)" enables tab completion.',
+    ]
     return "\n".join(lines)
+
+
+def _version() -> str:
+    import hydra
+
+    import pantry
+
+    return f"pantry {pantry.__version__} (Hydra {hydra.__version__})"
+
+
+def _shell_completion(argv: list[str]) -> int:
+    """Hydra's shell completion for the `pantry` command as a whole.
+
+    Hydra completes one app; pantry is one app per stage. The script that
+    `pantry -sc install=bash` prints calls back `pantry -sc query=bash` with the
+    line typed so far in $COMP_LINE: a stage name is completed here, anything after
+    it by Hydra with the stage's config (the line handed on starts at the stage).
+    """
+    from pantry.cli.app import run_stage
+
+    action = next((a for a in argv if "=" in a), "")
+    if not action.startswith("query="):  # install= / uninstall=: the script does not depend on the stage
+        return run_stage("generate", list(argv), lambda cfg: None)
+    line = os.environ.get("COMP_LINE", "")
+    words = line.split()
+    typing_stage = len(words) < 2 or (len(words) == 2 and not line.endswith(" "))
+    if typing_stage:
+        prefix = words[1] if len(words) == 2 else ""
+        print(" ".join(name for name in STAGES if name.startswith(prefix)))
+        return 0
+    stage = words[1]
+    if stage not in STAGES or stage in NOT_HYDRA:
+        return 0  # nothing to offer: the shell falls back to completing file names
+    os.environ["COMP_LINE"] = line[line.index(stage) :]
+    return run_stage(stage, list(argv), importlib.import_module(STAGES[stage][0]).run)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,6 +76,15 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(_help())
         return 0
+    if argv[0] in ("-V", "--version"):
+        print(_version())
+        return 0
+    if argv[0] in COMPLETION_FLAGS or (argv[0] in STAGES and any(a in COMPLETION_FLAGS for a in argv)):
+        try:
+            return _shell_completion([a for a in argv if a not in STAGES])
+        except PantryError as err:
+            print(f"pantry: error: {err}", file=sys.stderr)
+            return 2
     stage, rest = argv[0], argv[1:]
     if stage not in STAGES:
         print(f"pantry: error: unknown stage {stage!r}; choose one of {', '.join(STAGES)}", file=sys.stderr)
@@ -45,13 +95,16 @@ def main(argv: list[str] | None = None) -> int:
             return module.main(rest)
         from pantry.cli.app import run_stage
 
-        return run_stage(stage, rest, module.run)
+        return run_stage(stage, rest, module.run, summary=STAGES[stage][1])
     except PantryError as err:
         print(f"pantry {stage}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"pantry {stage}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `pantry train --help | head`: the reader left; nothing to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

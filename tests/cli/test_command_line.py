@@ -1,0 +1,88 @@
+"""The `pantry` command line itself: version, per-stage help, shell completion, sweep checks."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PANTRY = str(Path(sys.executable).parent / "pantry")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def pantry(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([PANTRY, *args], cwd=ROOT, capture_output=True, text=True, timeout=180, env=env)
+
+
+def test_version_is_the_installed_distributions() -> None:
+    result = pantry("--version")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split()[:2] == ["pantry", importlib.metadata.version("pantry")]
+
+
+@pytest.mark.parametrize(
+    ("stage", "listed", "absent"),
+    [
+        ("generate", ["world", "world/objects", "expert"], ["experiment", "profile", "model", "policy"]),
+        ("train", ["model", "experiment"], ["profile", "policy", "expert"]),
+        ("rollout", ["policy", "world", "expert"], ["profile", "experiment", "model"]),
+        ("reproduce", ["profile", "world"], ["experiment", "policy"]),
+    ],
+)
+def test_stage_help_names_the_stage_and_only_its_groups(stage, listed, absent) -> None:
+    result = pantry(stage, "--help")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"pantry {stage}: ")
+    groups = result.stdout.split("config groups (group=option):\n", 1)[1].split("\n\n", 1)[0]
+    names = {line.split()[0] for line in groups.splitlines()}
+    assert set(listed) <= names
+    assert not names & set(absent)
+    assert "--cfg job --resolve" in result.stdout
+
+
+def test_cfg_job_resolve_prints_the_resolved_out() -> None:
+    result = pantry("train", "model=mlp", "seed=7", "--cfg", "job", "--resolve")
+    assert result.returncode == 0, result.stderr
+    assert "out: runs/mlp_s7" in result.stdout
+
+
+@pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
+@pytest.mark.parametrize(
+    ("line", "expected"),
+    [("pantry tr", {"train"}), ("pantry re", {"replay", "report", "reproduce"}),
+     ("pantry train model=g", {"model=gnn"}), ("pantry generate expert=n", {"expert=nearest_free"})],
+)  # fmt: skip
+def test_bash_completion_through_the_installed_script(line, expected) -> None:
+    install = pantry("train", "-sc", "install=bash")
+    assert install.returncode == 0, install.stderr
+    words = line.split()
+    script = (
+        f"{install.stdout}\n"
+        f"COMP_LINE={line!r}; COMP_WORDS=({line}); COMP_CWORD={len(words) - 1}; "
+        f"COMP_POINT={len(line)}; hydra_bash_completion; printf '%s\\n' \"${{COMPREPLY[@]}}\"\n"
+    )
+    env = {**os.environ, "PATH": f"{Path(PANTRY).parent}{os.pathsep}{os.environ['PATH']}"}
+    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, env=env, timeout=180)
+    assert result.returncode == 0, result.stderr
+    assert set(result.stdout.split()) == expected
+
+
+def test_sweep_sharing_one_out_is_refused_before_any_job(tmp_path) -> None:
+    out = tmp_path / "same"
+    result = pantry("generate", "-m", "n_objects=1,3", "n_graphs=10", f"out={out}")
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "would both write to" in result.stderr
+    assert not out.exists()
+
+
+def test_sweep_declared_by_an_experiment_is_checked_too(tmp_path) -> None:
+    # paper_fig6 sweeps model and seed in its own hydra.sweeper.params, not on the command line
+    result = pantry("train", "-m", "experiment=paper_fig6", f"out={tmp_path}/one")
+    assert result.returncode == 2
+    assert "model=gnn seed=0" in result.stderr and "model=gnn seed=1" in result.stderr
+    assert not (tmp_path / "one").exists()
