@@ -38,3 +38,14 @@ def generate_config(*overrides: str):
 
 def world_config(catalog: str = "ycb", *overrides: str):
     return generate_config(f"world/objects={catalog}", *overrides).world
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # --runslow multiplies the examples of the property tests that use `examples`
+    if config.getoption("--runslow"):
+        os.environ["PANTRY_TEST_EXAMPLES_SCALE"] = "10"
+
+
+def examples(n: int) -> int:
+    """`n` hypothesis examples in the fast suite, ten times as many under --runslow."""
+    return n * int(os.environ.get("PANTRY_TEST_EXAMPLES_SCALE", "1"))
