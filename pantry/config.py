@@ -168,6 +168,9 @@ class TrainConfig:
     rerun_url: str = "rerun+http://127.0.0.1:9876/proxy"  # for rerun=connect
     progress: bool = True
     threads: int = 1  # torch intra-op threads; small graphs run fastest on one
+    score_every: int = 10  # train and val scored every k epochs (and first, last); test every epoch
+    checkpoint_every: int = 10  # checkpoint and metrics.parquet every k epochs, and at the end
+    fused: bool = False  # Adam's fused kernel: faster steps, last-bit differences in the weights
     model: ModelConfig = field(default_factory=ModelConfig)
     evaluate: ZeroShotConfig = field(default_factory=ZeroShotConfig)  # zero-shot after training
 
@@ -192,6 +195,10 @@ class TrainConfig:
         modes = ("off", "save", "spawn", "connect")
         _require(self.rerun in modes, f"rerun must be one of {modes}, got {self.rerun!r}")
         _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        _require(self.score_every >= 1, f"score_every must be >= 1, got {self.score_every!r}")
+        _require(
+            self.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {self.checkpoint_every!r}"
+        )
 
 
 @dataclass

@@ -1,15 +1,17 @@
 """The training loop: datasets in, checkpoint and per-epoch metrics out.
 
-Reads top to bottom: load the data once, split it, build the model, then per
-epoch shuffle, step through mini-batches of graphs, score every split, and
-checkpoint, so an interrupted run resumes exactly where it stopped.
+`train` reads as its steps: decide the run's state (new, resume or done), load
+and split the data, build the model and optimiser (or restore them from the
+checkpoint), then per epoch take the optimiser steps, score the splits, and
+every `checkpoint_every` epochs write metrics.parquet and the checkpoint, so an
+interrupted run resumes exactly where it stopped; last the final metrics.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
@@ -24,18 +26,35 @@ from pantry.atomic import write_bytes, write_text
 from pantry.config import TrainConfig
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
+from pantry.train.batches import Batches, Scored
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
-from pantry.train.metrics import predict, summarise
+from pantry.train.metrics import summarise
 from pantry.train.rerun_metrics import MetricsStream
 from pantry.train.split import split_indices
 
 # Keys that change how a run is executed or shown, not what it computes.
-NOT_CONTENT = ("out", "resume", "overwrite", "rerun", "rerun_url", "progress", "threads", "evaluate")
+NOT_CONTENT = (
+    "out",
+    "resume",
+    "overwrite",
+    "rerun",
+    "rerun_url",
+    "progress",
+    "threads",
+    "evaluate",
+    "checkpoint_every",
+)
 METRIC_NAMES = ["loss", "accuracy", *(f"recall_{name}" for name in keys.LABEL_NAMES)]
 
 
 def content_config(cfg: TrainConfig, drop: tuple[str, ...] = ()) -> dict:
     return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT + drop}
+
+
+def _content(config: dict, drop: tuple[str, ...]) -> dict:
+    # a checkpoint from before a config key existed holds that key's default
+    defaults = content_config(TrainConfig(data=config.get("data") or ["-"]))
+    return {k: config.get(k, defaults.get(k)) for k in defaults if k not in drop}
 
 
 def run_state(cfg: TrainConfig) -> str:
@@ -63,12 +82,216 @@ def run_state(cfg: TrainConfig) -> str:
     raise PantryError(f"out={cfg.out!r} already holds a run with another config or state; pass {hint}")
 
 
-def _content(config: dict, drop: tuple[str, ...]) -> dict:
-    return {k: v for k, v in config.items() if k not in NOT_CONTENT + drop}
+@dataclass
+class RunData:
+    """The loaded data of one run: its splits as index sets and as ready-to-score tensors."""
+
+    data: GraphDataset
+    splits: dict[str, torch.Tensor]  # split name -> graph indices
+    scored: dict[str, Scored]  # the non-empty splits, features built once
+    batches: Batches  # the training split, for mini-batches
+
+    @property
+    def split_sizes(self) -> dict[str, int]:
+        return {s: len(i) for s, i in self.splits.items()}
 
 
-def _score(model: torch.nn.Module, part: GraphDataset, include_sizes: bool) -> dict[str, float]:
-    return summarise(predict(model, part.features(include_sizes), part.batch, part.n_graphs), part.y)
+@dataclass
+class RunState:
+    """What an epoch changes: weights, optimiser moments, the batch-order generator, the rows."""
+
+    model: torch.nn.Module
+    optimiser: torch.optim.Optimizer
+    batch_order: torch.Generator
+    rows: list[dict] = field(default_factory=list)  # one per (epoch, scored split)
+    first_epoch: int = 1
+
+
+def load_run_data(cfg: TrainConfig) -> RunData:
+    """Read the datasets, check them against the model, and split them by `cfg.seed`."""
+    data = load_datasets(cfg.data)
+    if cfg.model.name == "mlp" and bool((data.n_objects != cfg.model.n_objects).any()):
+        raise PantryError(
+            f"model=mlp is built for exactly {cfg.model.n_objects} objects per scene, but the data "
+            f"holds scenes of {sorted(set(data.n_objects.tolist()))} objects"
+        )
+    splits = split_indices(data, cfg.split, cfg.train_fraction, cfg.test_fraction, cfg.seed)
+    include_sizes = cfg.model.include_sizes
+    parts = {name: data.subset(idx) for name, idx in splits.items() if len(idx)}
+    scored = {name: Scored.of(part, include_sizes) for name, part in parts.items()}
+    return RunData(data, splits, scored, Batches.of(parts["train"], include_sizes))
+
+
+def new_state(cfg: TrainConfig) -> RunState:
+    """The untrained model and a fresh optimiser, both seeded by `cfg.seed`."""
+    torch.manual_seed(cfg.seed)
+    model = model_from_config(cfg.model)
+    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=cfg.fused or None)
+    return RunState(model, optimiser, torch.Generator().manual_seed(cfg.seed))
+
+
+def resume_state(cfg: TrainConfig, state: RunState, fingerprints: list[str]) -> None:
+    """Load the checkpoint's weights, moments and generator into `state`, and its metric rows."""
+    out = Path(cfg.out)
+    payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
+    if payload["fingerprints"] != fingerprints:
+        raise PantryError(f"resume=true but the data in {cfg.data} changed since the checkpoint")
+    state.model.load_state_dict(payload["model"])
+    state.optimiser.load_state_dict(payload["optimiser"])
+    state.batch_order.set_state(payload["batch_order"])
+    epoch = int(payload["epoch"])
+    # metrics.parquet is written just before each checkpoint, so it may run ahead of it
+    try:
+        rows = pq.read_table(out / keys.METRICS_PARQUET).to_pylist()
+    except (OSError, pa.ArrowException):
+        rows = []
+    rows = [r for r in rows if r["epoch"] <= epoch]
+    if not rows or rows[-1]["epoch"] != epoch:
+        raise PantryError(
+            f"resume=true but {str(out / keys.METRICS_PARQUET)!r} does not hold the metrics up to "
+            f"the checkpoint's epoch {epoch}; pass overwrite=true to start over"
+        )
+    state.rows = rows
+    state.first_epoch = epoch + 1
+
+
+def train_epoch(cfg: TrainConfig, state: RunState, batches: Batches) -> None:
+    """One pass over the training split in mini-batches, in the order the generator draws."""
+    model, optimiser = state.model, state.optimiser
+    model.train()
+    order = torch.randperm(batches.n_graphs, generator=state.batch_order)
+    for start in range(0, len(order), cfg.batch_size):
+        x, batch, n_graphs, y = batches.take(order[start : start + cfg.batch_size])
+        loss = F.cross_entropy(model(x, batch, n_graphs), y)  # logits (N, C)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+
+
+def scored_splits(cfg: TrainConfig, epoch: int, splits: dict[str, Scored]) -> list[str]:
+    """The splits scored after `epoch`: test always (the paper's figure 6 is per epoch),
+    train and val every `score_every` epochs and at the start and the end."""
+    every = epoch % cfg.score_every == 0 or epoch == cfg.epochs
+    return [s for s in splits if s == "test" or every]
+
+
+@torch.no_grad()
+def score(model: torch.nn.Module, part: Scored) -> dict[str, float]:
+    model.eval()
+    return summarise(model(part.x, part.batch, part.n_graphs), part.y)
+
+
+def score_epoch(cfg: TrainConfig, state: RunState, epoch: int, run: RunData, stream: MetricsStream) -> None:
+    for split in scored_splits(cfg, epoch, run.scored):
+        row = score(state.model, run.scored[split])
+        state.rows.append({"epoch": epoch, "split": split, **row})
+        stream.log_epoch(epoch, split, row)
+
+
+def checkpoint_due(cfg: TrainConfig, epoch: int) -> bool:
+    return epoch % cfg.checkpoint_every == 0 or epoch == cfg.epochs
+
+
+def write_checkpoint(cfg: TrainConfig, state: RunState, epoch: int, run: RunData) -> None:
+    """metrics.parquet (every row so far), then the checkpoint: weights, moments, generator.
+
+    The rows live only in metrics.parquet, so a checkpoint stays the same size
+    however long the run; resume trims the rows to the checkpoint's epoch.
+    """
+    out = Path(cfg.out)
+    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(state.rows)))
+    save_checkpoint(
+        out / keys.CHECKPOINT_FILE,
+        {
+            "model": state.model.state_dict(),
+            "optimiser": state.optimiser.state_dict(),
+            "batch_order": state.batch_order.get_state(),
+            "epoch": epoch,
+            "config": dataclasses.asdict(cfg),
+            "fingerprints": list(run.data.fingerprints),
+            "split_sizes": run.split_sizes,
+        },
+    )
+
+
+def final_metrics(cfg: TrainConfig, state: RunState, run: RunData) -> dict:
+    """metrics.json's content: the last epoch's accuracy and loss per split, and provenance."""
+    last = [r for r in state.rows if r["epoch"] == cfg.epochs]
+    final = {f"{r['split']}_accuracy": r["accuracy"] for r in last}
+    final |= {f"{r['split']}_loss": r["loss"] for r in last}
+    return final | {
+        "epochs": cfg.epochs,
+        "model": cfg.model.name,
+        "seed": cfg.seed,
+        "split": cfg.split,
+        "split_sizes": run.split_sizes,
+        "data": cfg.data,
+        "fingerprints": list(run.data.fingerprints),
+        "pantry_version": __version__,
+    }
+
+
+def write_final(cfg: TrainConfig, final: dict) -> None:
+    out = Path(cfg.out)
+    write_text(out / keys.CONFIG_YAML, OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(cfg))))
+    write_text(
+        out / keys.METRICS_JSON, json.dumps(final, indent=2, sort_keys=True) + "\n"
+    )  # last: marks done
+
+
+def train(cfg: TrainConfig) -> dict:
+    """Train per `cfg` into `cfg.out` and return the final metrics (metrics.json)."""
+    status = run_state(cfg)
+    out = Path(cfg.out)
+    if status == "done":
+        return json.loads((out / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
+    torch.set_num_threads(cfg.threads)
+    run = load_run_data(cfg)
+    state = new_state(cfg)
+    if status == "resume":
+        resume_state(cfg, state, list(run.data.fingerprints))
+    else:  # epoch 0: the untrained model, so curves show where learning starts
+        state.rows = [{"epoch": 0, "split": s, **score(state.model, p)} for s, p in run.scored.items()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise PantryError(f"cannot create out={cfg.out!r}: {err.strerror or err}") from None
+
+    stream = MetricsStream(
+        cfg.rerun,
+        out / keys.TRAIN_RRD,
+        METRIC_NAMES,
+        cfg.rerun_url,
+        recording_id=f"train-{out.name}-{cfg.seed}",
+    )
+    for row in state.rows:  # a resumed run's recording still holds every epoch
+        stream.log_epoch(row["epoch"], row["split"], {k: row[k] for k in METRIC_NAMES})
+    bar = tqdm(
+        range(state.first_epoch, cfg.epochs + 1),
+        desc=f"train {cfg.model.name} s{cfg.seed}",
+        unit="epoch",
+        disable=not cfg.progress,
+        leave=False,
+    )
+    for epoch in bar:
+        train_epoch(cfg, state, run.batches)
+        score_epoch(cfg, state, epoch, run, stream)
+        if cfg.progress:
+            bar.set_postfix(_progress(state.rows, epoch))
+        if checkpoint_due(cfg, epoch):
+            write_checkpoint(cfg, state, epoch, run)
+    bar.close()
+    stream.close()
+
+    final = final_metrics(cfg, state, run)
+    write_final(cfg, final)
+    return final
+
+
+def _progress(rows: list[dict], epoch: int) -> dict[str, str]:
+    latest = {r["split"]: r for r in rows if r["epoch"] == epoch}
+    shown = {f"{s}_acc": f"{r['accuracy']:.3f}" for s, r in latest.items()}
+    return ({"loss": f"{latest['train']['loss']:.3f}"} if "train" in latest else {}) | shown
 
 
 def _metrics_table(rows: list[dict]) -> pa.Table:
@@ -83,118 +306,3 @@ def _parquet_bytes(table: pa.Table) -> bytes:
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
     return sink.getvalue().to_pybytes()
-
-
-def train(cfg: TrainConfig) -> dict:
-    """Train per `cfg` into `cfg.out` and return the final metrics (metrics.json)."""
-    state = run_state(cfg)
-    out = Path(cfg.out)
-    if state == "done":
-        return json.loads((out / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
-    torch.set_num_threads(cfg.threads)
-    include_sizes = cfg.model.include_sizes
-    data = load_datasets(cfg.data)
-    if cfg.model.name == "mlp" and bool((data.n_objects != cfg.model.n_objects).any()):
-        raise PantryError(
-            f"model=mlp is built for exactly {cfg.model.n_objects} objects per scene, but the data "
-            f"holds scenes of {sorted(set(data.n_objects.tolist()))} objects"
-        )
-    splits = split_indices(data, cfg.split, cfg.train_fraction, cfg.test_fraction, cfg.seed)
-    parts = {name: data.subset(idx) for name, idx in splits.items() if len(idx)}
-    fingerprints = list(data.fingerprints)
-
-    torch.manual_seed(cfg.seed)
-    model = model_from_config(cfg.model)
-    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
-    batch_order = torch.Generator().manual_seed(cfg.seed)
-    rows: list[dict] = []
-    first_epoch = 1
-    if state == "resume":
-        payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
-        if payload["fingerprints"] != fingerprints:
-            raise PantryError(f"resume=true but the data in {cfg.data} changed since the checkpoint")
-        model.load_state_dict(payload["model"])
-        optimiser.load_state_dict(payload["optimiser"])
-        batch_order.set_state(payload["batch_order"])
-        rows = list(payload["metrics"])
-        first_epoch = payload["epoch"] + 1
-    else:
-        # epoch 0: the untrained model, so curves show where learning starts
-        rows = [{"epoch": 0, "split": s, **_score(model, p, include_sizes)} for s, p in parts.items()]
-
-    config_dict = dataclasses.asdict(cfg)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise PantryError(f"cannot create out={cfg.out!r}: {err.strerror or err}") from None
-    stream = MetricsStream(
-        cfg.rerun,
-        out / keys.TRAIN_RRD,
-        METRIC_NAMES,
-        cfg.rerun_url,
-        recording_id=f"train-{out.name}-{cfg.seed}",
-    )
-    for row in rows:  # a resumed run's recording still holds every epoch
-        stream.log_epoch(row["epoch"], row["split"], {k: row[k] for k in METRIC_NAMES})
-
-    train_part = parts["train"]
-    epochs = range(first_epoch, cfg.epochs + 1)
-    bar = tqdm(
-        epochs,
-        desc=f"train {cfg.model.name} s{cfg.seed}",
-        unit="epoch",
-        disable=not cfg.progress,
-        leave=False,
-    )
-    for epoch in bar:
-        model.train()
-        order = torch.randperm(train_part.n_graphs, generator=batch_order)
-        for start in range(0, len(order), cfg.batch_size):
-            batch = train_part.subset(order[start : start + cfg.batch_size])
-            logits = model(batch.features(include_sizes), batch.batch, batch.n_graphs)  # (N, C)
-            loss = F.cross_entropy(logits, batch.y)
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            optimiser.step()
-        for split, part in parts.items():
-            row = _score(model, part, include_sizes)
-            rows.append({"epoch": epoch, "split": split, **row})
-            stream.log_epoch(epoch, split, row)
-        test_row = rows[-len(parts) + 1] if "test" in parts else rows[-1]
-        bar.set_postfix(loss=f"{rows[-len(parts)]['loss']:.3f}", test_acc=f"{test_row['accuracy']:.3f}")
-        save_checkpoint(
-            out / keys.CHECKPOINT_FILE,
-            {
-                "model": model.state_dict(),
-                "optimiser": optimiser.state_dict(),
-                "batch_order": batch_order.get_state(),
-                "epoch": epoch,
-                "metrics": rows,
-                "config": config_dict,
-                "fingerprints": fingerprints,
-                "split_sizes": {s: len(i) for s, i in splits.items()},
-            },
-        )
-    bar.close()
-    stream.close()
-
-    final = {f"{r['split']}_accuracy": r["accuracy"] for r in rows if r["epoch"] == cfg.epochs}
-    final |= {f"{r['split']}_loss": r["loss"] for r in rows if r["epoch"] == cfg.epochs}
-    final |= {
-        "epochs": cfg.epochs,
-        "model": cfg.model.name,
-        "seed": cfg.seed,
-        "split": cfg.split,
-        "split_sizes": {s: len(i) for s, i in splits.items()},
-        "data": cfg.data,
-        "fingerprints": fingerprints,
-        "pantry_version": __version__,
-    }
-    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(rows)))
-    buffer = io.StringIO()
-    buffer.write(OmegaConf.to_yaml(OmegaConf.create(config_dict)))
-    write_text(out / keys.CONFIG_YAML, buffer.getvalue())
-    write_text(
-        out / keys.METRICS_JSON, json.dumps(final, indent=2, sort_keys=True) + "\n"
-    )  # last: marks done
-    return final

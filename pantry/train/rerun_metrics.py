@@ -5,13 +5,15 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-
-import rerun as rr
-import rerun.blueprint as rrb
+from typing import TYPE_CHECKING
 
 from pantry.errors import PantryError
 from pantry.keys import ENTITY_METRICS as METRICS_ROOT
 from pantry.keys import TIMELINE_EPOCH as EPOCH_TIMELINE
+
+if TYPE_CHECKING:
+    import rerun as rr
+    import rerun.blueprint as rrb
 
 APPLICATION_ID = "pantry_train"
 
@@ -22,6 +24,8 @@ def metric_path(split: str, name: str) -> str:
 
 def blueprint(metric_names: list[str]) -> rrb.Blueprint:
     """One time-series view per metric, each showing every split."""
+    import rerun.blueprint as rrb
+
     views = [
         rrb.TimeSeriesView(name=name, origin=f"/{METRICS_ROOT}", contents=f"/{METRICS_ROOT}/*/{name}")
         for name in metric_names
@@ -40,7 +44,9 @@ class MetricsStream:
         self.mode, self.path = mode, path
         self.rec: rr.RecordingStream | None = None
         if mode == "off":
-            return
+            return  # rerun is imported only here: a run with rerun=off never loads it
+        import rerun as rr
+
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
         bp = blueprint(metric_names)
         self._tmp = path.with_name(f".{path.name}.partial-{os.getpid()}")
@@ -59,6 +65,8 @@ class MetricsStream:
     def log_epoch(self, epoch: int, split: str, row: dict[str, float]) -> None:
         if self.rec is None:
             return
+        import rerun as rr
+
         self.rec.set_time(EPOCH_TIMELINE, sequence=epoch)
         for name, value in row.items():
             if not math.isnan(value):

@@ -65,7 +65,18 @@ def test_outputs_and_same_seed_same_metrics(data: Path, tmp_path) -> None:
         tmp_path / "b" / keys.METRICS_PARQUET
     ).read_bytes()
     table = pq.read_table(tmp_path / "a" / keys.METRICS_PARQUET)
-    assert table.num_rows == 4 * 3  # epochs 0..3 x train/test/val
+    # test every epoch; train and val at epoch 0 and the last (score_every=10)
+    assert table.column("split").to_pylist() == [
+        "train",
+        "test",
+        "val",
+        "test",
+        "test",
+        "train",
+        "test",
+        "val",
+    ]
+    assert table.column("epoch").to_pylist() == [0, 0, 0, 1, 2, 3, 3, 3]
     assert {
         "epoch",
         "split",
@@ -96,9 +107,10 @@ def test_resume_after_interruption_matches_uninterrupted(data: Path, tmp_path, m
 
     monkeypatch.setattr(loop, "save_checkpoint", save_then_die)
     with pytest.raises(KeyboardInterrupt):
-        train(train_config(data, tmp_path / "cut", "epochs=5"))
+        train(train_config(data, tmp_path / "cut", "epochs=5", "checkpoint_every=2"))
     monkeypatch.setattr(loop, "save_checkpoint", real_save)
     assert not (tmp_path / "cut" / keys.METRICS_JSON).exists()
+    assert load_checkpoint(tmp_path / "cut")["epoch"] == 4  # checkpoints at 2 and 4
     with pytest.raises(PantryError, match="resume=true"):
         train(train_config(data, tmp_path / "cut", "epochs=5"))
     resumed = train(train_config(data, tmp_path / "cut", "epochs=5", "resume=true"))
@@ -150,7 +162,7 @@ def test_episode_split_keeps_episodes_apart(data: Path) -> None:
 
 
 def test_rerun_save_writes_one_row_per_epoch_per_metric(data: Path, tmp_path) -> None:
-    train(train_config(data, tmp_path, "epochs=3", "rerun=save"))
+    train(train_config(data, tmp_path, "epochs=3", "rerun=save", "score_every=1"))
     rows: dict[str, int] = {}
     for chunk in RrdReader(tmp_path / keys.TRAIN_RRD).stream():
         if chunk.entity_path.startswith("/metrics/") and not chunk.is_static:
@@ -159,3 +171,47 @@ def test_rerun_save_writes_one_row_per_epoch_per_metric(data: Path, tmp_path) ->
     # a recall with no examples of its class is skipped, never logged as NaN
     assert {"/metrics/train/loss", "/metrics/test/accuracy"} <= set(rows) <= expected
     assert all(count == 4 for count in rows.values())  # epochs 0..3
+
+
+def test_checkpoint_does_not_grow_with_the_epochs(data: Path, tmp_path) -> None:
+    short = train_config(data, tmp_path / "short", "epochs=2")
+    long = train_config(data, tmp_path / "long", "epochs=30")
+    train(short)
+    train(long)
+    sizes = [(Path(c.out) / keys.CHECKPOINT_FILE).stat().st_size for c in (short, long)]
+    assert abs(sizes[0] - sizes[1]) < 64  # epoch and config numbers differ, the history is not there
+    assert "metrics" not in load_checkpoint(long.out)
+    rows = pq.read_table(Path(long.out) / keys.METRICS_PARQUET).to_pylist()
+    assert [r["epoch"] for r in rows if r["split"] == "train"] == [0, 10, 20, 30]
+    assert [r["epoch"] for r in rows if r["split"] == "test"] == list(range(31))
+
+
+def test_resume_trims_metrics_written_after_the_last_checkpoint(data: Path, tmp_path, monkeypatch) -> None:
+    whole = train(train_config(data, tmp_path / "whole", "epochs=4"))
+    real_save = loop.save_checkpoint
+
+    def die_at_epoch_4(path, payload):
+        if payload["epoch"] == 4:  # metrics.parquet of epoch 4 is written, its checkpoint is not
+            raise KeyboardInterrupt
+        real_save(path, payload)
+
+    monkeypatch.setattr(loop, "save_checkpoint", die_at_epoch_4)
+    with pytest.raises(KeyboardInterrupt):
+        train(train_config(data, tmp_path / "cut", "epochs=4", "checkpoint_every=2"))
+    monkeypatch.setattr(loop, "save_checkpoint", real_save)
+    assert max(pq.read_table(tmp_path / "cut" / keys.METRICS_PARQUET).column("epoch").to_pylist()) == 4
+    resumed = train(train_config(data, tmp_path / "cut", "epochs=4", "checkpoint_every=2", "resume=true"))
+    assert resumed == whole
+
+
+def test_dense_batches_match_subset(data: Path) -> None:
+    from pantry.train.batches import Batches
+
+    dataset = load_dataset(data)
+    batches = Batches.of(dataset, include_sizes=True)
+    assert batches.x is not None
+    graphs = torch.tensor([7, 3, 11, 0])
+    x, batch, n_graphs, y = batches.take(graphs)
+    sub = dataset.subset(graphs)
+    assert n_graphs == 4 and torch.equal(batch, sub.batch) and torch.equal(y, sub.y)
+    assert torch.equal(x, torch.cat([sub.pos, sub.goal, sub.sizes], dim=1))
