@@ -14,11 +14,29 @@ LABEL_NAMES = ("target", "leave", "intermediate")
 N_CLASSES = len(LABEL_NAMES)
 
 # --- dataset files and schema (DESIGN.md section 4) ---------------------------
-SCHEMA_VERSION = 1
+# Version 2: files under data/ and meta/, a dataset card, features and stats in info.json,
+# non-null fields with per-field metadata. Version 1 (the flat layout) is still read.
+SCHEMA_VERSION = 2
+READABLE_SCHEMA_VERSIONS = (1, 2)
 SCHEMA_VERSION_KEY = b"pantry.schema_version"
-NODES_FILE = "nodes.parquet"
-GRAPHS_FILE = "graphs.parquet"
-INFO_FILE = "info.json"
+DATA_DIR = "data"  # Parquet files only: pyarrow.dataset, duckdb and `datasets` open them here
+META_DIR = "meta"
+NODES_FILE = "data/nodes.parquet"  # paths relative to the dataset folder
+GRAPHS_FILE = "data/graphs.parquet"
+INFO_FILE = "meta/info.json"
+CARD_FILE = "README.md"  # the dataset card: Hugging Face `configs:` for the nodes and graphs tables
+LEGACY_FILES = {  # schema version 1 kept everything at the top of the folder
+    NODES_FILE: "nodes.parquet",
+    GRAPHS_FILE: "graphs.parquet",
+    INFO_FILE: "info.json",
+}
+CONFIG_NODES = "nodes"  # dataset-card config names (datasets.load_dataset(folder, CONFIG_NODES))
+CONFIG_GRAPHS = "graphs"
+ACTION_KIND_NAMES = {TARGET: "target", INTERMEDIATE: "intermediate"}  # action_kind codes
+# Parquet field metadata keys (the same facts as info.json's `features`).
+FIELD_UNIT = b"unit"
+FIELD_MEANING = b"meaning"
+FIELD_CLASSES = b"classes"
 
 GRAPH_ID = "graph_id"
 EPISODE_ID = "episode_id"

@@ -5,6 +5,15 @@ imported here, so the generator starts without it.
 """
 
 from pantry.dataset.generate import ensure_dataset, generate_tables, write_dataset
-from pantry.dataset.reader import fingerprint, read_info, read_tables
+from pantry.dataset.reader import dataset_file, fingerprint, is_dataset, read_info, read_tables
 
-__all__ = ["ensure_dataset", "fingerprint", "generate_tables", "read_info", "read_tables", "write_dataset"]
+__all__ = [
+    "dataset_file",
+    "ensure_dataset",
+    "fingerprint",
+    "generate_tables",
+    "is_dataset",
+    "read_info",
+    "read_tables",
+    "write_dataset",
+]

@@ -16,8 +16,10 @@ from tqdm import tqdm
 from pantry import __version__, keys
 from pantry.atomic import atomic_folder
 from pantry.config import GenerateConfig
-from pantry.dataset.reader import read_info
-from pantry.dataset.schema import GRAPHS_SCHEMA, NODES_SCHEMA, with_version
+from pantry.dataset.card import dataset_card
+from pantry.dataset.features import GRAPH_FEATURES, NODE_FEATURES, column_stats, features_json
+from pantry.dataset.reader import is_dataset, read_info
+from pantry.dataset.schema import GRAPHS_SCHEMA, GRAPHS_SORTING, NODES_SCHEMA, NODES_SORTING, with_version
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, solve
 from pantry.world import sample_scene
@@ -108,14 +110,23 @@ def _check_drop_rate(stats: GenerationStats, cfg: GenerateConfig, final: bool) -
         )
 
 
-def _parquet_bytes(table: pa.Table) -> bytes:
+def _parquet_bytes(table: pa.Table, sorting: tuple[pq.SortingColumn, ...]) -> bytes:
     sink = pa.BufferOutputStream()
     # Fixed writer options: same table, same bytes.
-    pq.write_table(table, sink, compression="zstd", write_statistics=True, use_dictionary=[keys.OBJECT_TYPE])
+    pq.write_table(
+        table,
+        sink,
+        compression="zstd",
+        write_statistics=True,
+        use_dictionary=[keys.OBJECT_TYPE],
+        sorting_columns=sorting,
+    )
     return sink.getvalue().to_pybytes()
 
 
-def build_info(cfg: GenerateConfig, nodes: pa.Table, stats: GenerationStats, digests: dict[str, str]) -> dict:
+def build_info(
+    cfg: GenerateConfig, nodes: pa.Table, graphs: pa.Table, stats: GenerationStats, digests: dict[str, str]
+) -> dict:
     labels = nodes.column(keys.LABEL).to_numpy()
     counts = np.bincount(labels, minlength=keys.N_CLASSES)
     lengths = np.array(stats.episode_lengths)
@@ -136,6 +147,12 @@ def build_info(cfg: GenerateConfig, nodes: pa.Table, stats: GenerationStats, dig
         "label_fraction": {
             name: round(float(c) / len(labels), 6) for name, c in zip(keys.LABEL_NAMES, counts)
         },
+        "features": features_json(),
+        "stats": {
+            keys.CONFIG_NODES: column_stats(nodes, NODE_FEATURES),
+            keys.CONFIG_GRAPHS: column_stats(graphs, GRAPH_FEATURES),
+        },
+        "splits": {},  # a dataset is one pool; each training run saves its split in split.parquet
         "sha256": digests,
     }
 
@@ -145,12 +162,18 @@ def write_dataset(out: str | Path, cfg: GenerateConfig, progress: bool = False) 
     # Claim the destination first, so an unwritable `out` fails before the work.
     with atomic_folder(out) as tmp:
         nodes, graphs, stats = generate_tables(cfg, progress)
-        blobs = {keys.NODES_FILE: _parquet_bytes(nodes), keys.GRAPHS_FILE: _parquet_bytes(graphs)}
+        blobs = {
+            keys.NODES_FILE: _parquet_bytes(nodes, NODES_SORTING),
+            keys.GRAPHS_FILE: _parquet_bytes(graphs, GRAPHS_SORTING),
+        }
         digests = {name: hashlib.sha256(blob).hexdigest() for name, blob in blobs.items()}
-        info = build_info(cfg, nodes, stats, digests)
+        info = build_info(cfg, nodes, graphs, stats, digests)
+        (tmp / keys.DATA_DIR).mkdir()
+        (tmp / keys.META_DIR).mkdir()
         for name, blob in blobs.items():
             (tmp / name).write_bytes(blob)
         (tmp / keys.INFO_FILE).write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
+        (tmp / keys.CARD_FILE).write_text(dataset_card(info))
     return info
 
 
@@ -169,7 +192,7 @@ def _existing_dataset_matches(cfg: GenerateConfig) -> bool:
         return False
     if not out.is_dir():
         raise PantryError(f"out={cfg.out!r} exists and is not a folder")
-    if not (out / keys.INFO_FILE).exists():
+    if not is_dataset(out):
         if any(out.iterdir()):
             raise PantryError(
                 f"out={cfg.out!r} is a non-empty folder that is not a pantry dataset; refusing to replace it"

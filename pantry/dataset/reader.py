@@ -15,6 +15,23 @@ from pantry.dataset.schema import GRAPHS_SCHEMA, NODES_SCHEMA
 from pantry.errors import PantryError
 
 
+def dataset_file(folder: str | Path, name: str) -> Path:
+    """Where file `name` (keys.NODES_FILE, ...) of a dataset folder is, in either layout.
+
+    Schema version 2 keeps the tables in data/ and info.json in meta/; version 1
+    kept all three at the top. The layout is told by where info.json is.
+    """
+    folder = Path(folder)
+    if not (folder / keys.INFO_FILE).is_file() and (folder / keys.LEGACY_FILES[keys.INFO_FILE]).is_file():
+        return folder / keys.LEGACY_FILES[name]
+    return folder / name
+
+
+def is_dataset(path: str | Path) -> bool:
+    """True when `path` is a folder with a dataset's info.json (either layout); nothing is read."""
+    return dataset_file(path, keys.INFO_FILE).is_file()
+
+
 def read_info(path: str | Path) -> dict:
     """The `info.json` of dataset folder `path`, after checking it is one pantry can read."""
     path = Path(path)
@@ -22,7 +39,7 @@ def read_info(path: str | Path) -> dict:
         raise PantryError(f"dataset {str(path)!r} does not exist")
     if not path.is_dir():
         raise PantryError(f"dataset {str(path)!r} is not a folder")
-    info_path = path / keys.INFO_FILE
+    info_path = dataset_file(path, keys.INFO_FILE)
     if not info_path.is_file():
         raise PantryError(f"{str(path)!r} is not a pantry dataset: it has no {keys.INFO_FILE}")
     try:
@@ -36,9 +53,10 @@ def read_info(path: str | Path) -> dict:
 
 
 def _check_version(version: object, where: str) -> None:
-    if str(version) != str(keys.SCHEMA_VERSION):
+    if str(version) not in {str(v) for v in keys.READABLE_SCHEMA_VERSIONS}:
+        readable = ", ".join(str(v) for v in keys.READABLE_SCHEMA_VERSIONS)
         raise PantryError(
-            f"{where} has schema version {version!r}; this pantry reads schema version {keys.SCHEMA_VERSION}"
+            f"{where} has schema version {version!r}; this pantry reads schema versions {readable}"
         )
 
 
@@ -68,8 +86,8 @@ def read_tables(path: str | Path) -> tuple[pa.Table, pa.Table, dict]:
     """(nodes, graphs, info) of dataset folder `path`; PantryError on anything foreign."""
     path = Path(path)
     info = read_info(path)
-    nodes = _read_parquet(path / keys.NODES_FILE, NODES_SCHEMA)
-    graphs = _read_parquet(path / keys.GRAPHS_FILE, GRAPHS_SCHEMA)
+    nodes = _read_parquet(dataset_file(path, keys.NODES_FILE), NODES_SCHEMA)
+    graphs = _read_parquet(dataset_file(path, keys.GRAPHS_FILE), GRAPHS_SCHEMA)
     n_nodes = int(np.sum(graphs.column(keys.N_OBJECTS).to_numpy()))
     if n_nodes != nodes.num_rows:
         raise PantryError(
@@ -83,5 +101,5 @@ def fingerprint(path: str | Path) -> str:
     """sha256 over the dataset's two Parquet files: names the exact data a model saw."""
     digest = hashlib.sha256()
     for name in (keys.NODES_FILE, keys.GRAPHS_FILE):
-        digest.update((Path(path) / name).read_bytes())
+        digest.update(dataset_file(path, name).read_bytes())
     return digest.hexdigest()

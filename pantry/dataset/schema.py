@@ -1,36 +1,35 @@
-"""The Parquet contract of DESIGN.md section 4: column names and types, once."""
+"""The Parquet contract of DESIGN.md section 4: column names and types, once.
+
+Every field is non-null (no row ever lacks a value) and carries its unit, meaning
+and class names as field metadata (pantry.dataset.features).
+"""
 
 from __future__ import annotations
 
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from pantry import keys
+from pantry.dataset.features import GRAPH_FEATURES, NODE_FEATURES, Feature, field_metadata
 
-NODES_SCHEMA = pa.schema(
-    [
-        (keys.GRAPH_ID, pa.int32()),
-        (keys.EPISODE_ID, pa.int32()),
-        (keys.STEP, pa.int16()),
-        (keys.NODE, pa.int16()),
-        (keys.OBJECT_TYPE, pa.string()),
-        *[(name, pa.float64()) for name in keys.SIZE],
-        *[(name, pa.float64()) for name in keys.POS],
-        *[(name, pa.float64()) for name in keys.GOAL],
-        (keys.LABEL, pa.int8()),
-    ]
-)
 
-GRAPHS_SCHEMA = pa.schema(
-    [
-        (keys.GRAPH_ID, pa.int32()),
-        (keys.EPISODE_ID, pa.int32()),
-        (keys.STEP, pa.int16()),
-        (keys.N_OBJECTS, pa.int16()),
-        (keys.ACTION_NODE, pa.int16()),
-        (keys.ACTION_KIND, pa.int8()),
-        *[(name, pa.float64()) for name in keys.DEST],
-    ]
+def _schema(features: dict[str, Feature]) -> pa.Schema:
+    return pa.schema(
+        [
+            pa.field(name, pa.type_for_alias(f.dtype), nullable=False, metadata=field_metadata(f))
+            for name, f in features.items()
+        ]
+    )
+
+
+NODES_SCHEMA = _schema(NODE_FEATURES)
+GRAPHS_SCHEMA = _schema(GRAPH_FEATURES)
+
+# Rows are written in this order; Parquet records it so engines can skip a sort.
+NODES_SORTING = pq.SortingColumn.from_ordering(
+    NODES_SCHEMA, [(keys.GRAPH_ID, "ascending"), (keys.NODE, "ascending")]
 )
+GRAPHS_SORTING = pq.SortingColumn.from_ordering(GRAPHS_SCHEMA, [(keys.GRAPH_ID, "ascending")])
 
 
 def with_version(schema: pa.Schema) -> pa.Schema:

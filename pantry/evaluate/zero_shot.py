@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 from pantry import keys
 from pantry.atomic import write_bytes, write_text
 from pantry.config import EvaluateConfig, GenerateConfig, ModelConfig
-from pantry.dataset import ensure_dataset, fingerprint, read_info
+from pantry.dataset import ensure_dataset, fingerprint, is_dataset, read_info
 from pantry.dataset.tensors import load_dataset
 from pantry.errors import PantryError
 from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
@@ -42,10 +42,10 @@ def expand_datasets(entries: list[str]) -> list[str]:
     paths: list[str] = []
     for entry in entries:
         path = Path(entry)
-        if (path / keys.INFO_FILE).is_file() or not path.is_dir():
+        if is_dataset(path) or not path.is_dir():
             paths.append(entry)  # a dataset, or a bad path that the reader names
             continue
-        inner = sorted(str(p.parent) for p in path.glob(f"*/{keys.INFO_FILE}"))
+        inner = sorted(str(p) for p in path.iterdir() if is_dataset(p))
         if not inner:
             raise PantryError(f"data entry {entry!r} is neither a dataset nor a folder of datasets")
         paths.extend(inner)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -91,9 +92,7 @@ def test_reader_tensors(dataset) -> None:
 def test_unknown_schema_version_is_refused(dataset, tmp_path) -> None:
     out, _ = dataset
     bad = tmp_path / "v99"
-    bad.mkdir()
-    for name in (keys.NODES_FILE, keys.GRAPHS_FILE):
-        (bad / name).write_bytes((out / name).read_bytes())
+    shutil.copytree(out, bad)
     info = json.loads((out / keys.INFO_FILE).read_text())
     info["schema_version"] = 99
     (bad / keys.INFO_FILE).write_text(json.dumps(info))
@@ -113,7 +112,7 @@ def test_unknown_schema_version_is_refused(dataset, tmp_path) -> None:
     [
         (lambda p: None, "does not exist"),
         (lambda p: p.write_text("x"), "is not a folder"),
-        (lambda p: p.mkdir(), "no info.json"),
+        (lambda p: p.mkdir(), "no meta/info.json"),
         (lambda p: (p.mkdir(), (p / "info.json").write_text("{nope")), "not valid JSON"),
         (
             lambda p: (
