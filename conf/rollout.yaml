@@ -4,6 +4,7 @@ defaults:
   - policy: expert
   - world: table  # used without a run (or with world_from_run=false)
   - expert: staging
+  - sim: default  # used by perception=camera / executor=arm
   - hydra: pantry
   - _self_
 
@@ -17,3 +18,5 @@ log: true
 progress: true
 threads: 1
 world_from_run: true
+perception: truth  # truth | camera
+executor: teleport  # teleport | arm

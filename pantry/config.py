@@ -238,6 +238,88 @@ class ReportConfig:
         _require(bool(self.out), "out must name a folder, got an empty string")
 
 
+@dataclass
+class CameraConfig:
+    """A pinhole camera over the table (conf/sim/): image size, field of view, pose."""
+
+    width: int = 160  # pixels; small images keep a rendered step near 20 ms on the CPU
+    height: int = 120
+    fov_y: float = 50.0  # vertical field of view, degrees
+    near: float = 0.1  # clipping planes, metres: the depth buffer's range
+    far: float = 3.0
+    eye: list[float] = field(default_factory=lambda: [0.4, -0.55, 1.25])  # in front, above, looking down
+    target: list[float] = field(default_factory=lambda: [0.4, 0.45, 0.0])  # the table's centre
+    second_view: bool = False  # also render from the mirrored pose behind the table
+    # Depth noise: Gaussian, its std grows with distance (std = noise * depth); dropout: pixels lost.
+    depth_noise: float = 0.0
+    dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        _require(
+            self.width >= 8 and self.height >= 8,
+            f"sim.camera image must be >= 8 x 8, got {self.width} x {self.height}",
+        )
+        _require(0 < self.fov_y < 170, f"sim.camera.fov_y must be in (0, 170) degrees, got {self.fov_y!r}")
+        _require(
+            0 < self.near < self.far, f"sim.camera needs 0 < near < far, got {self.near!r}, {self.far!r}"
+        )
+        _require(len(self.eye) == 3 and len(self.target) == 3, "sim.camera.eye and target must be (x, y, z)")
+        _require(self.depth_noise >= 0, f"sim.camera.depth_noise must be >= 0, got {self.depth_noise!r}")
+        _require(0 <= self.dropout < 1, f"sim.camera.dropout must be in [0, 1), got {self.dropout!r}")
+
+
+@dataclass
+class SimConfig:
+    """The physics world of perception=camera / executor=arm (conf/sim/default.yaml)."""
+
+    gravity: float = 9.81  # m/s^2
+    time_step: float = 1 / 480  # half PyBullet's default: tall stacks on narrow boxes sway < 1 mm
+    solver_iterations: int = 20  # fewer lets tall stacks sway; more costs time
+    friction: float = 0.6  # cardboard on cardboard and wood
+    spinning_friction: float = 0.001
+    restitution: float = 0.0  # boxes do not bounce
+    density: float = 400.0  # kg/m^3: a cracker box (2 litres) weighs 0.8 kg
+    settle_steps: int = 240  # half a second of physics after every placement
+    # The Panda hangs from an overhead rail along x (a prismatic joint) above y = rail_y:
+    # no base pose beside the table reaches the whole 0.8 x 0.9 m top gripper-down.
+    rail_y: float = 0.45  # over the middle of work area + strip
+    mount_height: float = 1.1  # base above the table top: reaches z = 0.02 .. 0.9 everywhere
+    finger_stroke: float = 0.05  # per finger; the URDF's 0.04 cannot straddle the 85 mm tuna can
+    grasp_depth: float = 0.02  # how far below an object's top the fingertips close
+    clearance: float = 0.04  # transport height above everything under the path
+    approach: float = 0.08  # pre-grasp / pre-place height above the grasp pose
+    speed: float = 0.3  # hand speed along the path, m/s (durations come from it)
+    control_steps: int = 4  # physics steps per interpolated waypoint
+    waypoint_spacing: float = 0.01  # metres between interpolated hand targets
+    place_tol: float = 0.01  # a placed object settled further than this from its target: slipped
+    disturb_tol: float = 0.005  # another object moved more than this: disturbed
+    tilt_tol: float = 0.1  # radians; a box tilted more than this is no longer upright: unstable
+    camera: CameraConfig = field(default_factory=CameraConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("gravity", "time_step", "density", "mount_height", "speed", "waypoint_spacing"):
+            value = getattr(self, name)
+            _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
+        for name in ("friction", "spinning_friction", "restitution", "grasp_depth", "clearance", "approach"):
+            value = getattr(self, name)
+            _require(value >= 0, f"sim.{name} must be >= 0, got {value!r}")
+        for name in ("solver_iterations", "control_steps"):
+            value = getattr(self, name)
+            _require(value >= 1, f"sim.{name} must be >= 1, got {value!r}")
+        _require(self.settle_steps >= 0, f"sim.settle_steps must be >= 0, got {self.settle_steps!r}")
+        _require(
+            0 < self.finger_stroke <= 0.1,
+            f"sim.finger_stroke must be in (0, 0.1] m, got {self.finger_stroke!r}",
+        )
+        for name in ("place_tol", "disturb_tol", "tilt_tol"):
+            value = getattr(self, name)
+            _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
+
+
+PERCEPTIONS = ("truth", "camera")  # what the policy sees: the simulator's poses, or a depth camera's estimate
+EXECUTORS = ("teleport", "arm")  # how a move happens: the world's transition, or a simulated pick-and-place
+
+
 POLICIES = ("expert", "model", "masked", "random")
 MODEL_POLICIES = ("model", "masked")  # the policies that need a trained run
 
@@ -272,8 +354,17 @@ class RolloutConfig:
     max_skip_fraction: float = 0.5  # more scenes without an intermediate pose: the table is too crowded
     world: WorldConfig = field(default_factory=WorldConfig)  # replaced by the run's when world_from_run
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+    # The paper's whole pipeline in simulation (pantry.sim); the defaults are the plain loop.
+    perception: str = "truth"  # truth | camera (poses estimated from a rendered depth image)
+    executor: str = "teleport"  # teleport | arm (a simulated Panda picks and places)
+    sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self) -> None:
+        _require(
+            self.perception in PERCEPTIONS,
+            f"perception must be one of {PERCEPTIONS}, got {self.perception!r}",
+        )
+        _require(self.executor in EXECUTORS, f"executor must be one of {EXECUTORS}, got {self.executor!r}")
         name = self.policy.name
         _require(
             bool(self.run) or name not in MODEL_POLICIES,
@@ -296,6 +387,11 @@ class RolloutConfig:
         _require(
             len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
         )
+
+    @property
+    def simulated(self) -> bool:
+        """Whether the loop runs in the physics simulator (anything but the defaults)."""
+        return self.perception != "truth" or self.executor != "teleport"
 
     @property
     def step_budget(self) -> int:

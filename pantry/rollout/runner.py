@@ -205,13 +205,25 @@ def provenance(cfg: RolloutConfig, run: TrainedRun | None) -> dict[str, str]:
     return facts
 
 
+def logged_config(cfg: RolloutConfig) -> dict:
+    """The resolved config the log carries; the simulator's keys only when the loop uses it.
+
+    Without them a plain rollout's log is byte for byte what it was before pantry.sim existed.
+    """
+    config = dataclasses.asdict(cfg)
+    if not cfg.simulated:
+        for key in ("perception", "executor", "sim"):
+            config.pop(key)
+    return config
+
+
 def rollout(cfg: RolloutConfig) -> RolloutSummary:
     """Run `cfg.episodes` episodes of the configured policy and write OUT's three files."""
     torch.set_num_threads(cfg.threads)
     cfg, run = resolve_config(cfg)
     policy = build_policy(cfg, run)
     out = prepare_out(cfg)
-    config_yaml = OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(cfg)))
+    config_yaml = OmegaConf.to_yaml(OmegaConf.create(logged_config(cfg)))
     scenes = SceneStream(cfg)
     results: list[EpisodeResult] = []
     desc = f"rollout {policy.name} n={cfg.n_objects}"

@@ -1,0 +1,33 @@
+# The physics world of `pantry rollout perception=camera executor=arm` (pantry.config.SimConfig).
+# Override any key, e.g. sim.camera.depth_noise=0.01 sim.camera.dropout=0.05 sim.settle_steps=240
+gravity: 9.81
+time_step: 0.0020833333333333333  # 1/480 s
+solver_iterations: 20
+friction: 0.6
+spinning_friction: 0.001
+restitution: 0.0
+density: 400.0
+settle_steps: 240
+rail_y: 0.45
+mount_height: 1.1
+finger_stroke: 0.05
+grasp_depth: 0.02
+clearance: 0.04
+approach: 0.08
+speed: 0.3
+control_steps: 4
+waypoint_spacing: 0.01
+place_tol: 0.01
+disturb_tol: 0.005
+tilt_tol: 0.1
+camera:
+  width: 160
+  height: 120
+  fov_y: 50.0
+  near: 0.1
+  far: 3.0
+  eye: [0.4, -0.55, 1.25]
+  target: [0.4, 0.45, 0.0]
+  second_view: false
+  depth_noise: 0.0
+  dropout: 0.0
