@@ -106,3 +106,11 @@ ENTITY_MOVE = "world/move"
 ENTITY_LOG = "log"
 ENTITY_MOVE_LOG = "log/moves"
 ENTITY_PROBS = "metrics/probs"  # metrics/probs/<i>/<class name>
+
+# --- the simulated pipeline (perception=camera executor=arm; pantry.sim) -------
+SIM_COLLISION = "collision"  # the planned path cuts into another object: refused, nothing moved
+SIM_UNREACHABLE = "unreachable"  # IK cannot reach a waypoint gripper-down
+SIM_SLIPPED = "slipped"  # no grasp, or the box settled beyond place_tol of its destination
+SIM_UNSTABLE = "unstable"  # the placed box tipped over
+SIM_DISTURBED = "disturbed"  # "disturbed k": object k moved during the move
+SIM_FAILURES = (SIM_COLLISION, SIM_UNREACHABLE, SIM_SLIPPED, SIM_UNSTABLE, SIM_DISTURBED)

@@ -1,0 +1,234 @@
+"""The Franka Panda of pybullet_data, hung upside down from an overhead rail along x.
+
+No fixed base beside the 0.8 x 0.9 m table reaches all of it with the gripper
+pointing down (the Panda reaches about 0.85 m). Hung at `mount_height` above the
+middle line `y = rail_y`, on a prismatic joint along x, every footprint centre is
+at most 0.45 m off the arm's axis and every height from the table to 0.9 m is in
+reach (tests/sim/test_arm.py checks a grid of them).
+
+The model is the stock URDF with two edits, made on a copy at load time: a root
+link `rail` with the prismatic `rail_joint` above `panda_link0`, and a finger
+stroke of `finger_stroke` per finger (the stock 0.04 m cannot straddle the
+0.085 m tuna can).
+"""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from pantry.config import SimConfig
+
+RAIL_LIMITS = (-0.45, 1.25)  # metres along x: past both table edges, so the arm can park out of view
+PARK_X = -0.35  # the rail position while the camera looks: beside the table, out of the image
+ARM_REST = (0.0, 0.0, 0.0, -1.8, 0.0, 1.8, 0.785)  # a folded pose the IK starts from
+# Seeds for the hanging arm, (hand x - rail x, joints 1-7): PyBullet's IK ignores joint limits
+# and, from a poor seed, lands outside them; from one of these it reaches every point of a
+# grid over the table gripper-down (found by sampling joint space and a greedy set cover).
+HANGING_SEEDS = (
+    (0.2, (-1.443, -0.517, 1.031, -1.444, -2.824, 2.061, -0.109)),
+    (0.2, (0.169, 0.824, -1.337, -0.937, -2.272, 1.875, -1.671)),
+    (0.2, (-1.097, -1.07, 1.732, -2.457, -1.688, 1.146, -2.128)),
+    (0.2, (-1.697, 1.188, 1.131, -1.849, 1.859, 0.979, -0.075)),
+    (-0.3, (-2.103, -1.498, -0.217, -1.405, 1.497, 2.822, -0.954)),
+    (-0.3, (0.39, -0.834, 0.823, -2.342, -2.481, 1.59, -0.825)),
+    (-0.5, (1.287, 0.461, 0.548, -2.986, 0.894, 0.261, 0.631)),
+)
+GRIPPER_DOWN_YAW = 0.0  # hand yaw at which the fingers close along world y (checked in tests)
+SEED_MARGIN = 0.15  # radians: a seeded solution this clear of the joint limits is kept as is
+IK_TOLERANCE = 0.003  # metres: a hand target the solver misses by more is unreachable
+ARM_FORCE = 300.0  # N m per joint motor; the stock limits are 87 and 12
+FINGER_FORCE = 40.0  # N squeezing force per finger
+RAIL_FORCE = 2000.0
+
+
+@functools.cache
+def rail_panda_urdf(finger_stroke: float) -> str:
+    """Write the rail-mounted Panda URDF (absolute mesh paths) once per process; its path."""
+    folder = Path(pybullet_data.getDataPath()) / "franka_panda"
+    text = (folder / "panda.urdf").read_text().replace("package://meshes", str(folder / "meshes"))
+    lo, hi = RAIL_LIMITS
+    rail = (
+        '<link name="rail"><inertial><mass value="0"/>'
+        '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>\n'
+        '  <joint name="rail_joint" type="prismatic"><parent link="rail"/><child link="panda_link0"/>'
+        '<origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="1 0 0"/>'
+        f'<limit effort="{RAIL_FORCE}" lower="{lo}" upper="{hi}" velocity="2.0"/></joint>\n'
+        '  <link name="panda_link0">'
+    )
+    text = text.replace('<link name="panda_link0">', rail, 1)
+    text = text.replace('upper="0.04" velocity="0.2"', f'upper="{finger_stroke}" velocity="0.2"')
+    folder_out = Path(tempfile.mkdtemp(prefix="pantry-panda-"))
+    path = folder_out / "panda_rail.urdf"
+    path.write_text(text)
+    return str(path)
+
+
+class Panda:
+    """The arm in one physics client: joint indices, IK, and the motors' targets."""
+
+    def __init__(self, client: int, cfg: SimConfig) -> None:
+        self.client, self.cfg = client, cfg
+        flip = p.getQuaternionFromEuler([np.pi, 0.0, 0.0])
+        self.body = p.loadURDF(
+            rail_panda_urdf(cfg.finger_stroke),
+            [0.0, cfg.rail_y, cfg.mount_height],
+            flip,
+            useFixedBase=True,
+            physicsClientId=client,
+        )
+        names = [p.getJointInfo(self.body, j, physicsClientId=client)[1].decode() for j in range(self._n)]
+        self.rail = names.index("rail_joint")
+        self.arm = [names.index(f"panda_joint{k}") for k in range(1, 8)]
+        self.fingers = [names.index("panda_finger_joint1"), names.index("panda_finger_joint2")]
+        self.finger_links = list(self.fingers)  # a joint's child link has the joint's index
+        self.hand = names.index("panda_grasptarget_hand")  # the point between the fingertips
+        self.movable = [self.rail, *self.arm, *self.fingers]  # the order IK returns them in
+        self.down = p.getQuaternionFromEuler([np.pi, 0.0, GRIPPER_DOWN_YAW])
+        # The rail stands under the target; a stiff damping keeps the solver from sliding it.
+        self._damping = [1e3] + [0.01] * (len(self.movable) - 1)
+        self.down_x = p.getQuaternionFromEuler([np.pi, 0.0, GRIPPER_DOWN_YAW + np.pi / 2])
+        limits = [p.getJointInfo(self.body, j, physicsClientId=client)[8:10] for j in self.arm]
+        self._lower, self._upper = np.array(limits).T
+
+        self.set_joints(self.park_pose())
+
+    @property
+    def _n(self) -> int:
+        return p.getNumJoints(self.body, physicsClientId=self.client)
+
+    def park_pose(self) -> np.ndarray:
+        """Rail beside the table, arm folded, fingers open: out of the camera's view."""
+        return np.array([PARK_X, *ARM_REST, self.cfg.finger_stroke, self.cfg.finger_stroke])
+
+    def joints(self) -> np.ndarray:
+        states = p.getJointStates(self.body, self.movable, physicsClientId=self.client)
+        return np.array([s[0] for s in states])
+
+    def set_joints(self, q: np.ndarray) -> None:
+        """Teleport the joints (planning, and the start of an episode); motors hold them there."""
+        for j, value in zip(self.movable, q):
+            p.resetJointState(self.body, j, float(value), 0.0, physicsClientId=self.client)
+        self.drive(q)
+
+    def drive(self, q: np.ndarray) -> None:
+        """Position-control targets for rail, arm and fingers."""
+        c = self.client
+        p.setJointMotorControl2(
+            self.body, self.rail, p.POSITION_CONTROL, float(q[0]), force=RAIL_FORCE, physicsClientId=c
+        )
+        p.setJointMotorControlArray(
+            self.body,
+            self.arm,
+            p.POSITION_CONTROL,
+            targetPositions=[float(v) for v in q[1:8]],
+            forces=[ARM_FORCE] * 7,
+            physicsClientId=c,
+        )
+        p.setJointMotorControlArray(
+            self.body,
+            self.fingers,
+            p.POSITION_CONTROL,
+            targetPositions=[float(v) for v in q[8:10]],
+            forces=[FINGER_FORCE] * 2,
+            physicsClientId=c,
+        )
+
+    def hand_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """(position, quaternion xyzw) of the point between the fingertips."""
+        state = p.getLinkState(
+            self.body, self.hand, computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return np.array(state[4]), np.array(state[5])
+
+    def reach(
+        self,
+        target: np.ndarray,
+        seed: np.ndarray | None,
+        fingers: float,
+        across_x: bool = False,
+        rail: float | None = None,
+    ) -> tuple[np.ndarray, float]:
+        """Joints for the hand at `target` (gripper down): from `seed` first, else from HANGING_SEEDS.
+
+        `rail` is where the rail should stand for the seeded try (default: the seed's).
+        """
+        best_q, best, best_margin = np.zeros(len(self.movable)), np.inf, -np.inf
+        tries = [] if seed is None else [(seed, seed[0] if rail is None else rail)]
+        for offset, joints in HANGING_SEEDS:
+            tries.append((np.array([0.0, *joints, fingers, fingers]), target[0] - offset))
+        for k, (q0, rail_x) in enumerate(tries):
+            if not RAIL_LIMITS[0] <= rail_x <= RAIL_LIMITS[1]:
+                continue
+            q0 = np.array(q0, dtype=np.float64)
+            q0[0] = rail_x
+            q, miss = self.solve(target, q0, fingers, across_x, iterations=6)
+            if miss > 1e-3:
+                continue
+            margin = self.limit_margin(q)
+            if k == 0 and seed is not None and margin > SEED_MARGIN:
+                return q, miss  # continuous with the seed and clear of the limits: no jump
+            if margin > best_margin:
+                best_q, best, best_margin = q, miss, margin
+        if best == np.inf:  # nothing within a millimetre: say by how much the seeded try missed
+            return (
+                self.solve(target, tries[0][0], fingers, across_x, iterations=6) if tries else (best_q, best)
+            )
+        return best_q, best
+
+    def limit_margin(self, q: np.ndarray) -> float:
+        """Radians between the arm's joints and their nearest limit."""
+        arm = q[1:8]
+        return float(np.min(np.minimum(arm - self._lower, self._upper - arm)))
+
+    def solve(
+        self,
+        target: np.ndarray,
+        seed: np.ndarray,
+        fingers: float,
+        across_x: bool = False,
+        iterations: int = 8,
+    ) -> tuple[np.ndarray, float]:
+        """Joints that put the hand at `target` pointing down, starting from `seed`; and the miss in metres.
+
+        The fingers close along world y, or along x with `across_x`. A solution outside
+        the joint limits counts as a miss of infinity.
+
+        Leaves the robot at the solution (planning only: call `set_joints` to put it back).
+        PyBullet's damped least squares converges from a nearby seed in a few rounds; the
+        rail is one of its joints, so the solver also chooses where along x the arm stands.
+        """
+        q = np.array(seed, dtype=np.float64)
+        rail = q[0]
+        q[8:10] = fingers
+        self.set_joints(q)
+        miss = np.inf
+        for _ in range(iterations):
+            solution = p.calculateInverseKinematics(
+                self.body,
+                self.hand,
+                target.tolist(),
+                self.down_x if across_x else self.down,
+                maxNumIterations=100,
+                residualThreshold=1e-5,
+                jointDamping=self._damping,
+                physicsClientId=self.client,
+            )
+            q = np.array(solution)
+            q[8:10] = fingers
+            q[0] = rail
+            for j, value in zip(self.movable, q):
+                p.resetJointState(self.body, j, float(value), physicsClientId=self.client)
+            miss = float(np.linalg.norm(self.hand_pose()[0] - target))
+            if miss < 1e-4:
+                break
+        arm = q[1:8]  # the solver ignores limits: wrap whole turns back into them, then check
+        arm += 2 * np.pi * np.where(arm < self._lower, 1, 0) - 2 * np.pi * np.where(arm > self._upper, 1, 0)
+        if np.any(arm < self._lower - 1e-6) or np.any(arm > self._upper + 1e-6):
+            miss = np.inf
+        return q, miss

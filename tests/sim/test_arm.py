@@ -1,0 +1,85 @@
+"""The rail-mounted Panda reaches the whole table gripper-down, moves boxes, refuses collisions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from pantry import keys
+from pantry.sim.arm import Arm
+from pantry.sim.scene import SimScene
+from pantry.world import Scene, Table
+
+
+@pytest.fixture(scope="module")
+def sim(rollout_cfg):
+    with SimScene(rollout_cfg.sim) as sim:
+        sim.arm = Arm(sim)  # one Panda per physics client; loading a scene keeps it
+        yield sim
+
+
+def test_every_point_of_work_area_and_strip_is_reachable_gripper_down(sim, rollout_cfg):
+    arm = sim.arm
+    arm.go_home()
+    table = Table()
+    down = np.array([0.0, 0.0, -1.0])
+    for x in np.linspace(0.014, table.width - 0.014, 4):
+        for y in np.linspace(0.014, table.total_depth - 0.014, 5):
+            for z in (0.0165, 0.3, 0.9):  # the lowest grasp (tuna can) to the highest safe height
+                q, miss = arm.panda.reach(np.array([x, y, z]), None, 0.03)
+                assert miss < 1e-3, (x, y, z, miss)
+                hand, quat = arm.panda.hand_pose()  # the solver left the arm at its solution
+                axis = np.array(p.getMatrixFromQuaternion(quat.tolist())).reshape(3, 3)[:, 2]
+                assert axis @ down > 0.999
+                lower, upper = arm.panda._lower, arm.panda._upper
+                assert np.all(q[1:8] >= lower - 1e-6) and np.all(q[1:8] <= upper + 1e-6)
+
+
+def scene_of(sizes, pos) -> Scene:
+    sizes, pos = np.array(sizes, float), np.array(pos, float)
+    return Scene([f"box{i}" for i in range(len(sizes))], sizes, pos, pos.copy(), Table())
+
+
+def test_a_free_move_lands_where_asked(sim):
+    scene = scene_of([[0.05, 0.097, 0.082], [0.085, 0.085, 0.033]], [[0.2, 0.2, 0.0], [0.6, 0.3, 0.0]])
+    sim.load(scene)
+    arm = sim.arm
+    arm.go_home()
+    sim.settle()
+    dest = np.array([0.6, 0.3, 0.033])  # on top of the tuna can
+    result = arm.move(0, sim.poses(), dest)
+    assert result.ok, result.reason
+    assert np.abs(sim.poses()[0] - dest).max() < 2e-3
+    assert np.abs(sim.poses()[1] - scene.pos[1]).max() < 2e-3
+    assert result.path_length > 2 * np.linalg.norm(dest[:2] - scene.pos[0, :2])  # there and back home
+    assert result.duration == pytest.approx(result.path_length / sim.cfg.speed)
+    assert len(result.hand_path) > 10
+
+
+def test_a_move_whose_path_collides_is_refused_and_nothing_moves(sim):
+    # The box to pick has a taller neighbour 5 mm away on each of its four sides: on either
+    # closing axis a finger would have to pass through one of them.
+    centre = np.array([0.4, 0.3])
+    target = [0.04, 0.04, 0.08]
+    wall = 0.05
+    sizes = [target, [0.04, wall, 0.12], [0.04, wall, 0.12], [wall, 0.14, 0.12], [wall, 0.14, 0.12]]
+    off = 0.02 + 0.005 + wall / 2
+    pos = [
+        [*centre, 0.0],
+        [centre[0], centre[1] + off, 0.0],
+        [centre[0], centre[1] - off, 0.0],
+        [centre[0] + off, centre[1], 0.0],
+        [centre[0] - off, centre[1], 0.0],
+    ]
+    scene = scene_of(sizes, pos)
+    sim.load(scene)
+    arm = sim.arm
+    arm.go_home()
+    sim.settle()
+    before = sim.poses()
+    steps = sim.steps
+    result = arm.move(0, before, np.array([0.2, 0.75, 0.0]))
+    assert not result.ok and result.reason == keys.SIM_COLLISION
+    assert sim.steps == steps  # refused before any physics
+    np.testing.assert_allclose(sim.poses(), before, atol=1e-9)
