@@ -196,9 +196,7 @@ class TrainConfig:
         _require(self.rerun in modes, f"rerun must be one of {modes}, got {self.rerun!r}")
         _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
         _require(self.score_every >= 1, f"score_every must be >= 1, got {self.score_every!r}")
-        _require(
-            self.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {self.checkpoint_every!r}"
-        )
+        _require(self.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {self.checkpoint_every!r}")
 
 
 @dataclass
@@ -242,9 +240,9 @@ class ReportConfig:
 class CameraConfig:
     """A pinhole camera over the table (conf/sim/): image size, field of view, pose."""
 
-    width: int = 160  # pixels; small images keep a rendered step near 20 ms on the CPU
-    height: int = 120
-    fov_y: float = 50.0  # vertical field of view, degrees
+    width: int = 320  # pixels: 4 mm per pixel on the table; ER_TINY_RENDERER takes ~40 ms here
+    height: int = 240
+    fov_y: float = 35.0  # vertical field of view, degrees: the table and strip just fill the image
     near: float = 0.1  # clipping planes, metres: the depth buffer's range
     far: float = 3.0
     eye: list[float] = field(default_factory=lambda: [0.4, -0.55, 1.25])  # in front, above, looking down

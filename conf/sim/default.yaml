@@ -21,9 +21,9 @@ place_tol: 0.01
 disturb_tol: 0.005
 tilt_tol: 0.1
 camera:
-  width: 160
-  height: 120
-  fov_y: 50.0
+  width: 320
+  height: 240
+  fov_y: 35.0
   near: 0.1
   far: 3.0
   eye: [0.4, -0.55, 1.25]
