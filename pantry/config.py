@@ -210,6 +210,7 @@ class EvaluateConfig:
     data: list[str] = field(default_factory=list)  # explicit datasets instead of generating them
     data_root: str = "datasets/eval"  # where generated evaluation datasets are cached
     out: str = "${run}/eval"
+    overwrite: bool = False  # replace an evaluation made with another config
     progress: bool = True
     threads: int = 1
 
@@ -217,6 +218,8 @@ class EvaluateConfig:
         _require(
             len(self.n_objects) > 0 or len(self.data) > 0, "n_objects must list at least one object count"
         )
+        _require(bool(self.out), "out must name a folder, got an empty path")
+        _require(bool(self.data_root), "data_root must name a folder, got an empty path")
         for n in self.n_objects:
             _require(n >= 1, f"n_objects must all be >= 1, got {n!r}")
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
@@ -228,8 +231,9 @@ class EvaluateConfig:
 class ReportConfig:
     """`pantry report`: tables, figures and REPORT.md for every run under a sweep folder."""
 
-    sweep: str = "runs/paper"  # searched recursively for run folders (metrics.json + checkpoint.pt)
+    sweep: str = "runs/paper"  # searched recursively for run folders (their manifests say train)
     out: str = "${sweep}/report"  # beside the runs, so a sweep folder carries its own report
+    overwrite: bool = False  # replace a report of another sweep
 
     def __post_init__(self) -> None:
         _require(bool(self.sweep), "sweep must name a folder, got an empty string")
@@ -343,6 +347,7 @@ class RolloutConfig:
     seed: int = 2000  # scene k is drawn from default_rng([seed, k]); keep it apart from dataset seeds
     step_budget_factor: int = 3  # an episode ends unsolved after this many moves per object (expert: <= 2)
     out: str = "runs/rollout_expert_n15"
+    overwrite: bool = False  # replace a rollout made with another config
     log: bool = True  # write rollouts.mcap (off only to measure what logging costs)
     progress: bool = True
     threads: int = 1  # torch intra-op threads; one scene at a time runs fastest on one

@@ -64,6 +64,7 @@ RESULTS_FILE = "results.parquet"
 ROLLOUTS_FILE = "rollouts.parquet"  # the report's rollout table
 REPORT_FILE = "REPORT.md"
 TRAIN_RRD = "train.rrd"
+MANIFEST_FILE = ".pantry-output.json"  # in every output folder: stage, config, files (pantry/outputs.py)
 
 # --- Rerun: training metrics (metrics/<split>/<name> on the epoch timeline) ----
 TIMELINE_EPOCH = "epoch"

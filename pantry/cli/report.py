@@ -17,7 +17,7 @@ from pantry.report import write_report
 
 def run(cfg: DictConfig) -> None:
     config: ReportConfig = to_schema(cfg)
-    summary = write_report(config.sweep, config.out)
+    summary = write_report(config.sweep, config.out, overwrite=config.overwrite)
     figures = sum(path.endswith(".png") for path in summary["written"])
     print(
         f"wrote {config.out}/{keys.REPORT_FILE}: {summary['runs']} runs gathered from {config.sweep}, "

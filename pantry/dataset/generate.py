@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,7 +13,6 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from pantry import __version__, keys
-from pantry.atomic import atomic_folder
 from pantry.config import GenerateConfig
 from pantry.dataset.card import dataset_card
 from pantry.dataset.features import GRAPH_FEATURES, NODE_FEATURES, column_stats, features_json
@@ -22,6 +20,7 @@ from pantry.dataset.reader import is_dataset, read_info
 from pantry.dataset.schema import GRAPHS_SCHEMA, GRAPHS_SORTING, NODES_SCHEMA, NODES_SORTING, with_version
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, solve
+from pantry.outputs import check_out, commit_output, strict_json
 from pantry.world import sample_scene
 
 MIN_SCENES_FOR_DROP_CHECK = 20  # judge the drop rate early only once it means something
@@ -158,9 +157,9 @@ def build_info(
 
 
 def write_dataset(out: str | Path, cfg: GenerateConfig, progress: bool = False) -> dict:
-    """Generate the dataset for `cfg` into folder `out` atomically and return its info."""
-    # Claim the destination first, so an unwritable `out` fails before the work.
-    with atomic_folder(out) as tmp:
+    """Generate the dataset for `cfg` into folder `out`, committed whole, and return its info."""
+    # Claim the destination first, so an unwritable or foreign `out` fails before the work.
+    with commit_output(out, "generate", overwrite=cfg.overwrite, config=content_config(cfg)) as tmp:
         nodes, graphs, stats = generate_tables(cfg, progress)
         blobs = {
             keys.NODES_FILE: _parquet_bytes(nodes, NODES_SORTING),
@@ -172,7 +171,7 @@ def write_dataset(out: str | Path, cfg: GenerateConfig, progress: bool = False) 
         (tmp / keys.META_DIR).mkdir()
         for name, blob in blobs.items():
             (tmp / name).write_bytes(blob)
-        (tmp / keys.INFO_FILE).write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
+        (tmp / keys.INFO_FILE).write_text(strict_json(info))
         (tmp / keys.CARD_FILE).write_text(dataset_card(info))
     return info
 
@@ -185,42 +184,24 @@ def content_config(cfg: GenerateConfig) -> dict:
     return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
 
 
-def _existing_dataset_matches(cfg: GenerateConfig) -> bool:
-    """True when `cfg.out` already holds this exact dataset; raises if it holds something else."""
-    out = Path(cfg.out)
-    if not out.exists():
-        return False
-    if not out.is_dir():
-        raise PantryError(f"out={cfg.out!r} exists and is not a folder")
-    if not is_dataset(out):
-        if any(out.iterdir()):
-            raise PantryError(
-                f"out={cfg.out!r} is a non-empty folder that is not a pantry dataset; refusing to replace it"
-            )
-        return False
-    try:
-        info = read_info(out)
-    except PantryError:
-        if cfg.overwrite:
-            return False
-        raise
-    old = {k: v for k, v in info.get("config", {}).items() if k not in NOT_CONTENT}
-    if old == content_config(cfg):
-        return True
-    if not cfg.overwrite:
-        raise PantryError(
-            f"out={cfg.out!r} already holds a dataset made with another config; "
-            "pass overwrite=true to replace it"
-        )
-    return False
-
-
 def ensure_dataset(cfg: GenerateConfig) -> tuple[dict, bool]:
     """(info, created): reuse `cfg.out` if it holds this exact dataset, else generate it.
 
-    A folder holding a different dataset is only replaced with `overwrite=true`;
-    anything else at `out` is never touched.
+    A folder holding a dataset made with another config is only replaced with
+    `overwrite=true`; a folder pantry did not write is never touched (pantry.outputs).
     """
-    if _existing_dataset_matches(cfg):
-        return read_info(cfg.out), False
+    existing = check_out(cfg.out, "generate")
+    if existing is not None:
+        old = {k: v for k, v in (existing.config or {}).items() if k not in NOT_CONTENT}
+        if old == content_config(cfg):
+            try:
+                return read_info(cfg.out), False
+            except PantryError:
+                if not cfg.overwrite:
+                    raise
+        elif not cfg.overwrite:
+            raise PantryError(
+                f"out={cfg.out!r} already holds a dataset made with another config; "
+                "pass overwrite=true to replace it"
+            )
     return write_dataset(cfg.out, cfg, progress=cfg.progress), True

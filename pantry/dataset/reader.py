@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,34 @@ import pyarrow.parquet as pq
 from pantry import keys
 from pantry.dataset.schema import GRAPHS_SCHEMA, NODES_SCHEMA
 from pantry.errors import PantryError
+from pantry.outputs import locate, read_manifest
+
+_WARNED_LEGACY: set[str] = set()
+
+
+def dataset_folder(path: str | Path) -> Path:
+    """The folder holding the whole dataset `path` names (pantry.outputs.locate), checked."""
+    path = Path(path)
+    where = locate(path)
+    if not where.exists():
+        raise PantryError(f"dataset {str(path)!r} does not exist")
+    if not where.is_dir():
+        raise PantryError(f"dataset {str(path)!r} is not a folder")
+    manifest = read_manifest(where)
+    if manifest is not None and manifest.stage != "generate":
+        raise PantryError(f"{str(path)!r} is a pantry {manifest.stage} output, not a dataset")
+    if not dataset_file(where, keys.INFO_FILE).is_file():
+        raise PantryError(f"{str(path)!r} is not a pantry dataset: it has no {keys.INFO_FILE}")
+    if manifest is None and str(path) not in _WARNED_LEGACY:
+        # Written before manifests existed: still read, since every file is checked against
+        # the digests in info.json, but say so once.
+        _WARNED_LEGACY.add(str(path))
+        print(
+            f"pantry: note: dataset {str(path)!r} has no {keys.MANIFEST_FILE} (written by an older "
+            "pantry); reading it, checked against the digests in its info.json",
+            file=sys.stderr,
+        )
+    return where
 
 
 def dataset_file(folder: str | Path, name: str) -> Path:
@@ -34,14 +63,7 @@ def is_dataset(path: str | Path) -> bool:
 
 def read_info(path: str | Path) -> dict:
     """The `info.json` of dataset folder `path`, after checking it is one pantry can read."""
-    path = Path(path)
-    if not path.exists():
-        raise PantryError(f"dataset {str(path)!r} does not exist")
-    if not path.is_dir():
-        raise PantryError(f"dataset {str(path)!r} is not a folder")
-    info_path = dataset_file(path, keys.INFO_FILE)
-    if not info_path.is_file():
-        raise PantryError(f"{str(path)!r} is not a pantry dataset: it has no {keys.INFO_FILE}")
+    info_path = dataset_file(dataset_folder(path), keys.INFO_FILE)
     try:
         info = json.loads(info_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
@@ -84,8 +106,8 @@ def _read_parquet(path: Path, schema: pa.Schema) -> pa.Table:
 
 def read_tables(path: str | Path) -> tuple[pa.Table, pa.Table, dict]:
     """(nodes, graphs, info) of dataset folder `path`; PantryError on anything foreign."""
-    path = Path(path)
     info = read_info(path)
+    path = dataset_folder(path)
     nodes = _read_parquet(dataset_file(path, keys.NODES_FILE), NODES_SCHEMA)
     graphs = _read_parquet(dataset_file(path, keys.GRAPHS_FILE), GRAPHS_SCHEMA)
     n_nodes = int(np.sum(graphs.column(keys.N_OBJECTS).to_numpy()))
@@ -100,6 +122,7 @@ def read_tables(path: str | Path) -> tuple[pa.Table, pa.Table, dict]:
 def fingerprint(path: str | Path) -> str:
     """sha256 over the dataset's two Parquet files: names the exact data a model saw."""
     digest = hashlib.sha256()
+    folder = dataset_folder(path)
     for name in (keys.NODES_FILE, keys.GRAPHS_FILE):
-        digest.update(dataset_file(path, name).read_bytes())
+        digest.update(dataset_file(folder, name).read_bytes())
     return digest.hexdigest()

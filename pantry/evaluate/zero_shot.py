@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -13,11 +14,11 @@ import torch
 from omegaconf import OmegaConf
 
 from pantry import keys
-from pantry.atomic import write_bytes, write_text
 from pantry.config import EvaluateConfig, GenerateConfig, ModelConfig
 from pantry.dataset import ensure_dataset, fingerprint, is_dataset, read_info
 from pantry.dataset.tensors import load_dataset
 from pantry.errors import PantryError
+from pantry.outputs import check_out, commit_output, locate, read_output, strict_json
 from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
 from pantry.train.metrics import confusion, predict, summarise
 
@@ -101,6 +102,7 @@ def score_dataset(model: torch.nn.Module, model_cfg: ModelConfig, path: str) -> 
 
 def _previous(out: Path, checkpoint_sha: str, dataset_shas: list[str]) -> list[dict] | None:
     """The rows of an earlier evaluation of the same checkpoint on the same data, if any."""
+    out = locate(out)
     try:
         summary = json.loads((out / keys.METRICS_JSON).read_text())
         if (
@@ -119,14 +121,22 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     An earlier evaluation of the same checkpoint on the same datasets is reused.
     """
     torch.set_num_threads(cfg.threads)
-    payload = load_checkpoint(cfg.run)
+    run, _ = read_output(cfg.run, "train", what="run")
+    out = Path(cfg.out)
+    content = content_config(cfg)
+    existing = check_out(out, "evaluate")  # before any work: OUT must be free or an evaluation
+    if existing is not None and existing.config != content and not cfg.overwrite:
+        raise PantryError(
+            f"out={cfg.out!r} already holds an evaluation made with another config; "
+            "pass overwrite=true to replace it"
+        )
+    payload = load_checkpoint(run)
     model = model_from_checkpoint(payload)
     model_cfg = ModelConfig(**payload["config"]["model"])
     paths = evaluation_datasets(cfg, payload["config"]["data"])
-    out = Path(cfg.out)
-    checkpoint_sha = hashlib.sha256((Path(cfg.run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+    checkpoint_sha = hashlib.sha256((run / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
     dataset_shas = [fingerprint(p) for p in paths]
-    previous = _previous(out, checkpoint_sha, dataset_shas)
+    previous = _previous(out, checkpoint_sha, dataset_shas) if existing is not None else None
     if previous is not None:
         return previous
     rows = [score_dataset(model, model_cfg, p) for p in paths]
@@ -134,7 +144,6 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     table = pa.Table.from_pylist(rows, schema=evaluation_schema())
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
-    write_bytes(out / keys.EVALUATION_FILE, sink.getvalue().to_pybytes())
     applicable = [r for r in rows if r["applicable"]]
     summary = {
         "run": cfg.run,
@@ -148,8 +157,18 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
         "checkpoint_sha256": checkpoint_sha,
         "dataset_sha256": dataset_shas,
     }
-    write_text(out / keys.METRICS_JSON, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    with commit_output(out, "evaluate", overwrite=cfg.overwrite, config=content) as staging:
+        (staging / keys.EVALUATION_FILE).write_bytes(sink.getvalue().to_pybytes())
+        (staging / keys.METRICS_JSON).write_text(strict_json(summary))
     return rows
+
+
+# Keys that change how an evaluation runs or where it goes, not what it measures.
+NOT_CONTENT = ("out", "overwrite", "progress", "threads")
+
+
+def content_config(cfg: EvaluateConfig) -> dict:
+    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
 
 
 def evaluation_schema() -> pa.Schema:

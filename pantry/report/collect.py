@@ -1,10 +1,10 @@
 """Gather a sweep's runs, with their evaluations and rollouts, from the files the stages wrote.
 
-A run is any folder under the sweep that holds both `metrics.json` and
-`checkpoint.pt` (what `pantry train` leaves once it has finished). Evaluation
-and rollout folders are found by their tables (`evaluation.parquet`,
-`episodes.parquet`) and belong to the run folder they sit in; one that sits
-elsewhere is matched by the checkpoint hash or run path in its `metrics.json`.
+A run is any folder under the sweep whose manifest (`.pantry-output.json`, see
+pantry.outputs) says `train`: only a finished run has one. Evaluation and
+rollout folders are found by their manifests too and belong to the run folder
+they sit in; one that sits elsewhere is matched by the checkpoint hash or run
+path in its `metrics.json`.
 Anything unreadable stops the report with one line naming the folder, rather
 than a report that silently leaves a run out.
 """
@@ -24,6 +24,7 @@ import pyarrow.parquet as pq
 from pantry import keys
 from pantry.dataset import read_info
 from pantry.errors import PantryError
+from pantry.outputs import OLD_TAG, locate, read_manifest
 from pantry.train.checkpoint import load_checkpoint
 
 CURVE_COLUMNS = ("epoch", "split", "accuracy")
@@ -91,35 +92,29 @@ def collect_sweep(sweep: str | Path) -> Sweep:
     if not root.is_dir():
         raise PantryError(f"sweep {str(root)!r} is not a folder")
     root = root.resolve()
-    run_dirs = sorted(
-        (p.parent for p in root.rglob(keys.METRICS_JSON) if (p.parent / keys.CHECKPOINT_FILE).is_file()),
-        key=_natural,
-    )
-    run_dirs = [d for d in run_dirs if _visible(d, root)]
+    outputs = _finished_outputs(root)
+    run_dirs = sorted((d for d, stage in outputs.items() if stage == "train"), key=_natural)
     if not run_dirs:
         raise PantryError(
-            f"sweep {str(root)!r} holds no runs "
-            f"(no folder with {keys.METRICS_JSON} and {keys.CHECKPOINT_FILE})"
+            f"sweep {str(root)!r} holds no runs (no finished `pantry train` output: "
+            f"a folder whose {keys.MANIFEST_FILE} says train)"
         )
     runs = {d: _read_run(d, root) for d in run_dirs}
     owner = _Owner(root, runs)
     unmatched: list[Path] = []
-    for table in sorted(root.rglob(keys.EVALUATION_FILE), key=_natural):
-        if not _visible(table, root):
-            continue
-        output = _read_output(table, root, EVALUATION_COLUMNS, "evaluation")
-        run = owner.of(output)
-        if run is None:
-            unmatched.append(output.path)
-        else:
-            run.evaluations.append(output)
     orphans: list[Output] = []
-    for table in sorted(root.rglob(keys.EPISODES_FILE), key=_natural):
-        if not _visible(table, root):
-            continue
-        output = _read_output(table, root, EPISODE_COLUMNS, "rollout")
-        run = owner.of(output)
-        (orphans if run is None else run.rollouts).append(output)
+    for folder in sorted(outputs, key=_natural):
+        if outputs[folder] == "evaluate":
+            output = _read_output(folder / keys.EVALUATION_FILE, root, EVALUATION_COLUMNS, "evaluation")
+            run = owner.of(output)
+            if run is None:
+                unmatched.append(output.path)
+            else:
+                run.evaluations.append(output)
+        elif outputs[folder] == "rollout":
+            output = _read_output(folder / keys.EPISODES_FILE, root, EPISODE_COLUMNS, "rollout")
+            run = owner.of(output)
+            (orphans if run is None else run.rollouts).append(output)
     _label_variants(list(runs.values()))
     rank = {name: i for i, name in enumerate(ordered_models(r.model for r in runs.values()))}
     ordered = sorted(runs.values(), key=lambda r: (rank[r.model], r.seed, _natural(r.path)))
@@ -171,8 +166,40 @@ def _natural(path: Path) -> list:
 
 
 def _visible(path: Path, root: Path) -> bool:
-    # Hidden folders hold half-written outputs (`.name.partial-<pid>`) or swapped-out old ones.
+    # Hidden folders hold unfinished outputs (`.name.pantry-staging`) or swapped-out old ones.
     return not any(part.startswith(".") for part in path.relative_to(root).parts)
+
+
+def _finished_outputs(root: Path) -> dict[Path, str]:
+    """folder -> stage of every finished pantry output under `root` (their manifests).
+
+    Output-looking files outside any finished output (a run folder without a manifest:
+    written by an older pantry, or by hand) stop the report rather than being guessed at.
+    """
+    found: dict[Path, str] = {}
+    for path in root.rglob(keys.MANIFEST_FILE):
+        if not _visible(path.parent, root):
+            continue
+        manifest = read_manifest(path.parent)
+        if manifest is not None:
+            found[path.parent] = manifest.stage
+    # A two-rename swap cut between its renames: the whole side stands in for the missing folder.
+    for old in root.rglob(f".*{OLD_TAG}"):
+        target = old.with_name(old.name[1 : -len(OLD_TAG)])
+        if _visible(old.parent, root) and not target.exists():
+            where = locate(target)
+            manifest = read_manifest(where)
+            if manifest is not None:
+                found[where] = manifest.stage
+    for name in (keys.CHECKPOINT_FILE, keys.EVALUATION_FILE, keys.EPISODES_FILE):
+        for path in root.rglob(name):
+            if _visible(path.parent, root) and path.parent not in found:
+                raise PantryError(
+                    f"{path.parent.relative_to(root).as_posix() or '.'!r} under the sweep holds "
+                    f"{name} but no {keys.MANIFEST_FILE}: not a finished pantry output (written by an "
+                    "older pantry, or by hand); rerun its stage or move it out of the sweep"
+                )
+    return found
 
 
 def _first_line(err: BaseException) -> str:

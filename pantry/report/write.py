@@ -8,7 +8,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pantry import keys
-from pantry.atomic import write_bytes, write_text
+from pantry.errors import PantryError
+from pantry.outputs import check_out, commit_output
 from pantry.report import figures as draw
 from pantry.report.collect import collect_sweep
 from pantry.report.markdown import render
@@ -36,13 +37,20 @@ def _parquet_bytes(table: pa.Table) -> bytes:
     return sink.getvalue().to_pybytes()
 
 
-def write_report(sweep: str | Path, out: str | Path) -> dict:
+def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) -> dict:
     """Gather every run under `sweep` and write results.parquet, figures/ and REPORT.md into `out`.
 
-    Everything is computed before the first file is written, and each file is
-    replaced atomically, so a failed report leaves an earlier one whole.
+    Everything is computed before the first file is written, and the files are
+    committed together (pantry.outputs), so a failed report leaves an earlier one whole.
+    A report of the same sweep is refreshed; one of another sweep needs `overwrite`.
     Returns what was written: run and row counts, paths, figures left out and why.
     """
+    config = {"sweep": str(Path(sweep).resolve())}
+    existing = check_out(out, "report")  # before the work: OUT must be free or a report
+    if existing is not None and existing.config != config and not overwrite:
+        raise PantryError(
+            f"out={str(out)!r} already holds a report of another sweep; pass overwrite=true to replace it"
+        )
     found = collect_sweep(sweep)
     out = Path(out)
     # Read back through the table so REPORT.md formats exactly the values results.parquet holds.
@@ -67,18 +75,17 @@ def write_report(sweep: str | Path, out: str | Path) -> dict:
     skipped = {k: reasons[k] for k, png in pngs.items() if png is None}
     report = render(found, results, rollouts, linked, skipped)
 
-    written = [write_bytes(out / keys.RESULTS_FILE, _parquet_bytes(results_table))]
+    files = {keys.RESULTS_FILE: _parquet_bytes(results_table)}
     if rollouts:
-        written.append(write_bytes(out / keys.ROLLOUTS_FILE, _parquet_bytes(rollouts_table)))
-    else:
-        (out / keys.ROLLOUTS_FILE).unlink(missing_ok=True)  # an older report's table would now be wrong
-    for key, png in pngs.items():
-        path = out / FIGURES_DIR / FIGURE_FILES[key]
-        if png is None:
-            path.unlink(missing_ok=True)
-        else:
-            written.append(write_bytes(path, png))
-    written.append(write_text(out / keys.REPORT_FILE, report))  # last: the report links the rest
+        files[keys.ROLLOUTS_FILE] = _parquet_bytes(rollouts_table)
+    files |= {f"{FIGURES_DIR}/{FIGURE_FILES[k]}": png for k, png in pngs.items() if png is not None}
+    files[keys.REPORT_FILE] = report.encode()
+    # A fresh folder each time: files an older report had (a figure now skipped) go with it.
+    with commit_output(out, "report", overwrite=overwrite, config=config) as staging:
+        for name, blob in files.items():
+            (staging / name).parent.mkdir(parents=True, exist_ok=True)
+            (staging / name).write_bytes(blob)
+    written = [out / name for name in files]
     return {
         "sweep": str(found.root),
         "out": str(out),

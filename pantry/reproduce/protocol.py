@@ -30,6 +30,7 @@ from pantry.config import (
 )
 from pantry.dataset import ensure_dataset
 from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generator_config
+from pantry.outputs import claim_folder
 
 Log = Callable[[str], None]
 
@@ -127,6 +128,8 @@ def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:
 def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     """Run the whole protocol into `cfg.out`; returns paths and headline figures."""
     start = time.perf_counter()
+    # OUT holds the runs, evaluations, rollouts and report, each a committed output of its own.
+    claim_folder(cfg.out, "reproduce", files=("reproduce.yaml",))
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     train_data = f"{cfg.data_root}/n{cfg.train_objects}_s{cfg.train_seed}"
     gen = generator_config(

@@ -1,14 +1,13 @@
 """What a rollout leaves in OUT: the episodes table and the headline metrics (DESIGN.md section 7).
 
 `rollouts.mcap` is written by `pantry.rollout.log` while the episodes run; this
-module checks OUT before any work and writes `episodes.parquet` and then
-`metrics.json`, each atomically, the metrics last so their presence marks a
-finished rollout.
+module checks OUT before any work and writes `episodes.parquet` and `metrics.json`.
+All three go into OUT's staging folder and are committed together (pantry.outputs).
 """
 
 from __future__ import annotations
 
-import json
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,9 +17,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pantry import __version__, keys
-from pantry.atomic import remove_stale_partials, write_bytes, write_text
 from pantry.config import RolloutConfig
 from pantry.errors import PantryError
+from pantry.outputs import check_out, strict_json
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
     from pantry.rollout.runner import EpisodeResult
@@ -59,23 +58,23 @@ class RolloutSummary:
         )
 
 
+# Keys that change how a rollout runs or where it goes, not what it measures.
+NOT_CONTENT = ("out", "overwrite", "progress", "threads")
+
+
+def content_config(cfg: RolloutConfig) -> dict:
+    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
+
+
 def prepare_out(cfg: RolloutConfig) -> Path:
-    """OUT, checked before any work: a folder (or nothing yet) that holds no training run."""
-    out = Path(cfg.out)
-    if out.exists() and not out.is_dir():
-        raise PantryError(f"out={cfg.out!r} exists and is not a folder")
-    if (out / keys.CHECKPOINT_FILE).exists():
-        # Its metrics.json is the run's own: a rollout in there would replace it.
+    """OUT, checked before any work: free, or a rollout pantry wrote (with this config, or overwrite)."""
+    existing = check_out(cfg.out, "rollout")
+    if existing is not None and existing.config != content_config(cfg) and not cfg.overwrite:
         raise PantryError(
-            f"out={cfg.out!r} holds a training run ({keys.CHECKPOINT_FILE}); write the rollout to a "
-            "folder of its own, e.g. out=RUN/rollout"
+            f"out={cfg.out!r} already holds a rollout made with another config; "
+            "pass overwrite=true to replace it"
         )
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise PantryError(f"cannot create out={cfg.out!r}: {err.strerror or err}") from None
-    remove_stale_partials(out / keys.ROLLOUT_MCAP)
-    return out
+    return Path(cfg.out)
 
 
 def episodes_table(results: list[EpisodeResult], cfg: RolloutConfig) -> pa.Table:
@@ -149,10 +148,10 @@ def metrics(results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run:
 def write_outputs(
     out: Path, cfg: RolloutConfig, results: list[EpisodeResult], skipped: int, run: TrainedRun | None
 ) -> RolloutSummary:
-    """Write episodes.parquet, then metrics.json (last: it marks a finished rollout)."""
+    """Write episodes.parquet and metrics.json into `out` (the staging folder)."""
     sink = pa.BufferOutputStream()
     pq.write_table(episodes_table(results, cfg), sink, compression="zstd")  # fixed options: same bytes
-    write_bytes(out / keys.EPISODES_FILE, sink.getvalue().to_pybytes())
+    (out / keys.EPISODES_FILE).write_bytes(sink.getvalue().to_pybytes())
     summary = metrics(results, cfg, skipped, run)
-    write_text(out / keys.METRICS_JSON, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    (out / keys.METRICS_JSON).write_text(strict_json(summary))
     return RolloutSummary(out, summary)

@@ -27,10 +27,11 @@ from pantry import __version__, keys
 from pantry.config import MODEL_POLICIES, RolloutConfig
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, Step, solve
+from pantry.outputs import commit_output
 from pantry.rollout import records
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter
-from pantry.rollout.outputs import RolloutSummary, prepare_out, write_outputs
+from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
 from pantry.rollout.policies import ModelScorer, Policy, make_policy
 from pantry.rollout.trained_run import TrainedRun, load_run
 from pantry.world import Scene, apply_move, sample_scene
@@ -228,16 +229,18 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     results: list[EpisodeResult] = []
     desc = f"rollout {policy.name} n={cfg.n_objects}"
     bar = tqdm(total=cfg.episodes, desc=desc, unit="episode", disable=not cfg.progress, leave=False)
-    log = None
-    if cfg.log:
-        facts = provenance(cfg, run)
-        log = RolloutLogWriter(out / keys.ROLLOUT_MCAP, config_yaml=config_yaml, provenance=facts)
-    # The log is renamed into place when the block ends; a crash leaves only its partial file.
-    with log or contextlib.nullcontext():
-        for episode, (k, scene, solution) in zip(range(cfg.episodes), scenes):
-            rng = np.random.default_rng([cfg.seed, k, RANDOM_STREAM])
-            results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k))
-            bar.update()
-            bar.set_postfix(success=f"{np.mean([r.success for r in results]):.2f}")
-    bar.close()
-    return write_outputs(out, cfg, results, scenes.skipped, run)
+    # All three files go into OUT's staging folder and replace OUT together at the end.
+    with commit_output(out, "rollout", overwrite=cfg.overwrite, config=content_config(cfg)) as staging:
+        log = None
+        if cfg.log:
+            facts = provenance(cfg, run)
+            log = RolloutLogWriter(staging / keys.ROLLOUT_MCAP, config_yaml=config_yaml, provenance=facts)
+        with log or contextlib.nullcontext():
+            for episode, (k, scene, solution) in zip(range(cfg.episodes), scenes):
+                rng = np.random.default_rng([cfg.seed, k, RANDOM_STREAM])
+                results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k))
+                bar.update()
+                bar.set_postfix(success=f"{np.mean([r.success for r in results]):.2f}")
+        bar.close()
+        summary = write_outputs(staging, cfg, results, scenes.skipped, run)
+    return RolloutSummary(out, summary.metrics)

@@ -12,6 +12,7 @@ from pantry import keys
 from pantry.config import ExpertConfig, ModelConfig, WorldConfig
 from pantry.dataset import read_info
 from pantry.errors import PantryError
+from pantry.outputs import read_output
 from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
 
 
@@ -43,11 +44,7 @@ class TrainedRun:
 
 def load_run(run: str | Path) -> TrainedRun:
     """The trained run in folder `run`; one-line PantryError for anything that is not one."""
-    path = Path(run)
-    if not path.exists():
-        raise PantryError(f"run {str(path)!r} does not exist (expected a `pantry train` output folder)")
-    if not path.is_dir():
-        raise PantryError(f"run {str(path)!r} is not a folder (expected a `pantry train` output folder)")
+    path, _ = read_output(run, "train", what="run")
     payload = load_checkpoint(path)
     config = payload.get("config")
     if not isinstance(config, dict) or not isinstance(config.get("model"), dict):

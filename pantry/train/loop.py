@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,10 +23,11 @@ from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from pantry import __version__, keys
-from pantry.atomic import write_bytes, write_text
+from pantry.atomic import write_bytes
 from pantry.config import TrainConfig
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
+from pantry.outputs import check_out, commit_output, settle, staging_path, strict_json
 from pantry.train.batches import Batches, Scored
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
@@ -58,28 +60,54 @@ def _content(config: dict, drop: tuple[str, ...]) -> dict:
 
 
 def run_state(cfg: TrainConfig) -> str:
-    """'new', 'done' (same config finished) or 'resume'; raises when `out` holds something else."""
+    """'new', 'done' (same config finished), 'resume' (a killed run's staging folder) or
+    'extend' (continue a finished run to more epochs); raises when `out` holds something else.
+
+    A run in progress lives in OUT's staging folder (pantry.outputs) and is committed
+    whole when it finishes, so a killed run is resumable and never reads as finished.
+    """
     out = Path(cfg.out)
-    done, ckpt = out / keys.METRICS_JSON, out / keys.CHECKPOINT_FILE
-    if not ckpt.exists():
+    existing = check_out(out, "train")
+    settle(out)  # a staging folder left by a killed swap is not an interrupted run
+    partial = staging_path(out) / keys.CHECKPOINT_FILE
+    if existing is None and not partial.exists():
         if cfg.resume:
-            raise PantryError(f"resume=true but {str(ckpt)!r} does not exist")
+            raise PantryError(f"resume=true but out={cfg.out!r} holds no run to resume")
         return "new"
     if cfg.overwrite and not cfg.resume:
         return "new"
-    payload = load_checkpoint(ckpt)
-    same = content_config(cfg, ("epochs",)) == _content(payload["config"], ("epochs",))
-    if done.exists() and same and payload["config"]["epochs"] == cfg.epochs:
-        return "done"
-    if cfg.resume:
-        if not same:
+    if cfg.resume and partial.exists():
+        payload = load_checkpoint(partial)
+        if content_config(cfg, ("epochs",)) != _content(payload["config"], ("epochs",)):
             raise PantryError(
-                f"resume=true but {str(ckpt)!r} was trained with another config or dataset; "
-                "pass overwrite=true to start over"
+                f"resume=true but the interrupted run in out={cfg.out!r} was trained with another "
+                "config; pass overwrite=true to start over"
             )
         return "resume"
-    hint = "resume=true to continue it" if not done.exists() else "overwrite=true to replace it"
-    raise PantryError(f"out={cfg.out!r} already holds a run with another config or state; pass {hint}")
+    if partial.exists():
+        raise PantryError(
+            f"out={cfg.out!r} holds an interrupted run; pass resume=true to continue it "
+            "or overwrite=true to start over"
+        )
+    payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
+    same = content_config(cfg, ("epochs",)) == _content(payload["config"], ("epochs",))
+    if same and payload["config"]["epochs"] == cfg.epochs:
+        return "done"
+    if cfg.resume and same:
+        if cfg.epochs < payload["config"]["epochs"]:
+            raise PantryError(
+                f"resume=true but out={cfg.out!r} already ran {payload['config']['epochs']} epochs "
+                f"(more than epochs={cfg.epochs}); pass overwrite=true to start over"
+            )
+        return "extend"
+    if cfg.resume:
+        raise PantryError(
+            f"resume=true but {str(out / keys.CHECKPOINT_FILE)!r} was trained with another config or "
+            "dataset; pass overwrite=true to start over"
+        )
+    raise PantryError(
+        f"out={cfg.out!r} already holds a run with another config; pass overwrite=true to replace it"
+    )
 
 
 @dataclass
@@ -130,9 +158,8 @@ def new_state(cfg: TrainConfig) -> RunState:
     return RunState(model, optimiser, torch.Generator().manual_seed(cfg.seed))
 
 
-def resume_state(cfg: TrainConfig, state: RunState, fingerprints: list[str]) -> None:
-    """Load the checkpoint's weights, moments and generator into `state`, and its metric rows."""
-    out = Path(cfg.out)
+def resume_state(cfg: TrainConfig, state: RunState, fingerprints: list[str], out: Path) -> None:
+    """Load the checkpoint in `out` (the staging folder): weights, moments, generator, metric rows."""
     payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
     if payload["fingerprints"] != fingerprints:
         raise PantryError(f"resume=true but the data in {cfg.data} changed since the checkpoint")
@@ -192,14 +219,14 @@ def checkpoint_due(cfg: TrainConfig, epoch: int) -> bool:
     return epoch % cfg.checkpoint_every == 0 or epoch == cfg.epochs
 
 
-def write_checkpoint(cfg: TrainConfig, state: RunState, epoch: int, run: RunData) -> None:
+def write_checkpoint(cfg: TrainConfig, state: RunState, epoch: int, run: RunData, out: Path) -> None:
     """metrics.parquet (every row so far), then the checkpoint: weights, moments, generator.
 
     The rows live only in metrics.parquet, so a checkpoint stays the same size
-    however long the run; resume trims the rows to the checkpoint's epoch.
+    however long the run; resume trims the rows to the checkpoint's epoch. Both
+    go into `out`, the staging folder: a killed run is resumable there.
     """
-    out = Path(cfg.out)
-    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(state.rows)))
+    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(state.rows)))  # atomic: kills
     save_checkpoint(
         out / keys.CHECKPOINT_FILE,
         {
@@ -231,38 +258,49 @@ def final_metrics(cfg: TrainConfig, state: RunState, run: RunData) -> dict:
     }
 
 
-def write_final(cfg: TrainConfig, final: dict) -> None:
-    out = Path(cfg.out)
-    write_text(out / keys.CONFIG_YAML, OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(cfg))))
-    write_text(
-        out / keys.METRICS_JSON, json.dumps(final, indent=2, sort_keys=True) + "\n"
-    )  # last: marks done
+def write_final(cfg: TrainConfig, final: dict, out: Path) -> None:
+    (out / keys.CONFIG_YAML).write_text(OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(cfg))))
+    (out / keys.METRICS_JSON).write_text(strict_json(final))
 
 
 def train(cfg: TrainConfig) -> dict:
-    """Train per `cfg` into `cfg.out` and return the final metrics (metrics.json)."""
+    """Train per `cfg` into `cfg.out` and return the final metrics (metrics.json).
+
+    Every file is written into OUT's staging folder, which replaces OUT whole when
+    the last epoch is done (pantry.outputs): the old run goes, with its eval/,
+    rollouts and train.rrd, in the same step; a killed run stays resumable there.
+    """
     status = run_state(cfg)
     out = Path(cfg.out)
     if status == "done":
         return json.loads((out / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
     torch.set_num_threads(cfg.threads)
     run = load_run_data(cfg)
+    resume = status in ("resume", "extend")
+    # overwrite=True: run_state has already decided that replacing OUT is what was asked.
+    with commit_output(
+        out, "train", overwrite=True, config=content_config(cfg), resume=resume, resumable=True
+    ) as staging:
+        if status == "extend":  # copies: the finished run stays whole until the new one commits
+            for name in (keys.CHECKPOINT_FILE, keys.METRICS_PARQUET):
+                shutil.copyfile(out / name, staging / name)
+        final = _train_into(staging, cfg, run, resume)
+    return final
+
+
+def _train_into(out: Path, cfg: TrainConfig, run: RunData, resume: bool) -> dict:
+    """The epochs, from scratch or from the checkpoint in `out` (the staging folder)."""
     state = new_state(cfg)
-    if status == "resume":
-        resume_state(cfg, state, list(run.data.fingerprints))
+    if resume:
+        resume_state(cfg, state, list(run.data.fingerprints), out)
     else:  # epoch 0: the untrained model, so curves show where learning starts
         state.rows = [{"epoch": 0, "split": s, **score(state.model, p)} for s, p in run.scored.items()]
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise PantryError(f"cannot create out={cfg.out!r}: {err.strerror or err}") from None
-
     stream = MetricsStream(
         cfg.rerun,
         out / keys.TRAIN_RRD,
         METRIC_NAMES,
         cfg.rerun_url,
-        recording_id=f"train-{out.name}-{cfg.seed}",
+        recording_id=f"train-{Path(cfg.out).name}-{cfg.seed}",
     )
     for row in state.rows:  # a resumed run's recording still holds every epoch
         stream.log_epoch(row["epoch"], row["split"], {k: row[k] for k in METRIC_NAMES})
@@ -279,12 +317,12 @@ def train(cfg: TrainConfig) -> dict:
         if cfg.progress:
             bar.set_postfix(_progress(state.rows, epoch))
         if checkpoint_due(cfg, epoch):
-            write_checkpoint(cfg, state, epoch, run)
+            write_checkpoint(cfg, state, epoch, run, out)
     bar.close()
     stream.close()
 
     final = final_metrics(cfg, state, run)
-    write_final(cfg, final)
+    write_final(cfg, final, out)
     return final
 
 

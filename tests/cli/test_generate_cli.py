@@ -110,18 +110,18 @@ def test_killed_run_leaves_nothing_that_reads_as_a_dataset(tmp_path) -> None:
         stderr=subprocess.DEVNULL,
     )
     deadline = time.time() + 60
-    while not list(tmp_path.glob(".ds.partial-*")) and time.time() < deadline:
+    while not list(tmp_path.glob(".ds.pantry-staging")) and time.time() < deadline:
         time.sleep(0.05)
     time.sleep(0.5)  # well into generation
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert list(tmp_path.glob(".ds.partial-*")), "the run should have been writing"
+    assert list(tmp_path.glob(".ds.pantry-staging")), "the run should have been writing"
     with pytest.raises(PantryError):
         read_tables(out)
     result = pantry("generate", "n_graphs=20", "progress=false", f"out={out}")
     assert result.returncode == 0, result.stderr
     assert read_tables(out)[1].num_rows == 20
-    assert not list(tmp_path.glob(".ds.partial-*"))  # the next run cleared the leftovers
+    assert not list(tmp_path.glob(".ds.pantry-staging"))  # the next run cleared the leftovers
 
 
 @pytest.mark.parametrize(

@@ -65,19 +65,26 @@ def test_mlp_is_not_applicable_at_other_counts(runs: Path) -> None:
 
 
 def test_same_checkpoint_and_data_reuse_the_evaluation(runs: Path) -> None:
-    evaluate(runs, "gnn", "n_objects=[2]")
-    path = runs / "gnn" / "eval" / keys.EVALUATION_FILE
+    out = f"out={runs / 'gnn' / 'eval_reuse'}"
+    evaluate(runs, "gnn", "n_objects=[2]", out)
+    path = runs / "gnn" / "eval_reuse" / keys.EVALUATION_FILE
     stamp = path.stat().st_mtime_ns
-    evaluate(runs, "gnn", "n_objects=[2]")
+    evaluate(runs, "gnn", "n_objects=[2]", out)
     assert path.stat().st_mtime_ns == stamp
+    # another config over it: refused, and the earlier evaluation is kept, unless overwrite=true
+    with pytest.raises(PantryError, match="overwrite=true"):
+        evaluate(runs, "gnn", "n_objects=[3]", out)
+    assert path.stat().st_mtime_ns == stamp
+    rows = evaluate(runs, "gnn", "n_objects=[3]", out, "overwrite=true")
+    assert [r["n_objects"] for r in rows] == [3] and pq.read_table(path).num_rows == 1
 
 
 def test_explicit_data_folders_expand(runs: Path) -> None:
-    evaluate(runs, "gnn", "n_objects=[2,4]")
+    evaluate(runs, "gnn", "n_objects=[2,4]", f"out={runs / 'gnn' / 'eval_24'}")
     rows = evaluate(runs, "gnn", f"data=[{runs / 'eval'}]", f"out={runs / 'gnn' / 'eval_all'}")
     assert {r["n_objects"] for r in rows} >= {2, 4}
 
 
 def test_evaluation_seed_must_differ_from_training_seed(runs: Path) -> None:
     with pytest.raises(PantryError, match="also a training dataset seed"):
-        evaluate(runs, "gnn", "seed=2")
+        evaluate(runs, "gnn", "seed=2", f"out={runs / 'gnn' / 'eval_leak'}")

@@ -18,6 +18,7 @@ from pantry.cli.app import compose_config, to_schema
 from pantry.dataset import write_dataset
 from pantry.errors import PantryError
 from pantry.evaluate.zero_shot import evaluate_run
+from pantry.outputs import commit_output
 from pantry.report import collect_sweep, write_report
 from pantry.report import figures as draw
 from pantry.report.markdown import percent
@@ -49,8 +50,8 @@ def _fake_rollout(folder: Path) -> list[dict]:
         for n in (5, 8)
         for i in range(6)
     ]  # fmt: skip
-    folder.mkdir(parents=True)
-    pq.write_table(pa.Table.from_pylist(episodes), folder / keys.EPISODES_FILE)
+    with commit_output(folder, "rollout", overwrite=False) as staging:
+        pq.write_table(pa.Table.from_pylist(episodes), staging / keys.EPISODES_FILE)
     return episodes
 
 
@@ -212,10 +213,12 @@ def test_sweep_without_evaluations_skips_their_figures_and_says_so(sweep: Path, 
     small = tmp_path / "sweep"
     shutil.copytree(sweep / "train" / "baseline_s0", small / "baseline_s0")
     out = tmp_path / "report"
+    write_report(sweep, out)  # a report of the full sweep, with figure 5
     stale = out / "figures" / FIGURE_FILES["fig5"]
-    stale.parent.mkdir(parents=True)
-    stale.write_bytes(b"from an older report")
-    summary = write_report(small, out)
+    assert stale.is_file()
+    with pytest.raises(PantryError, match="overwrite=true"):
+        write_report(small, out)  # a report of another sweep is not replaced by accident
+    summary = write_report(small, out, overwrite=True)
     assert set(summary["skipped"]) == {"fig5", "confusion", "rollout"}
     assert not stale.exists() and (out / "figures" / FIGURE_FILES["fig6"]).is_file()
     assert not (out / keys.ROLLOUTS_FILE).exists()

@@ -88,7 +88,10 @@ def test_episodes_table_agrees_with_the_log_message_for_message(model_rollout: P
     for row, episode in zip(rows, log.episodes, strict=True):
         out = episode.outcome
         assert (row["episode"], row["success"], row["steps"], row["expert_steps"]) == (
-            out.episode, out.success, out.steps, out.expert_steps
+            out.episode,
+            out.success,
+            out.steps,
+            out.expert_steps,
         )
         assert (row["illegal_moves"], row["reason"]) == (out.illegal_moves, out.reason)
         assert episode.header.policy == row["policy"] == "model"
@@ -237,9 +240,9 @@ def test_bad_run_folders_get_one_line(tmp_path: Path, trained_run: Path) -> None
     with pytest.raises(PantryError, match=r"run '.*no_such_run' does not exist"):
         rollout(rollout_config(f"run={missing}", "policy=model", f"out={tmp_path / 'o'}"))
     (tmp_path / "empty").mkdir()
-    with pytest.raises(PantryError, match="checkpoint.*does not exist"):
+    with pytest.raises(PantryError, match="not a finished pantry train output"):
         rollout(rollout_config(f"run={tmp_path / 'empty'}", "policy=masked", f"out={tmp_path / 'o'}"))
-    with pytest.raises(PantryError, match="holds a training run"):  # would replace the run's metrics.json
+    with pytest.raises(PantryError, match="holds a pantry train output"):  # would replace the run's files
         rollout(rollout_config(f"run={trained_run}", "policy=masked", f"out={trained_run}"))
     assert not (tmp_path / "o").exists()
 
@@ -248,7 +251,10 @@ def test_an_mlp_plans_only_its_own_object_count(trained_run: Path) -> None:
     mlp = TrainedRun(trained_run, torch.nn.Identity(), ModelConfig(name="mlp", n_objects=5), "0" * 64, [])
     with pytest.raises(PantryError, match="mlp built for exactly 5 objects; it cannot plan .* n_objects=15"):
         build_policy(rollout_config(f"run={trained_run}", "policy=masked"), mlp)
-    assert build_policy(rollout_config(f"run={trained_run}", "policy=masked", "n_objects=5"), mlp).name == "masked"
+    assert (
+        build_policy(rollout_config(f"run={trained_run}", "policy=masked", "n_objects=5"), mlp).name
+        == "masked"
+    )
 
 
 def test_default_out_sits_in_the_run_or_under_runs(trained_run: Path) -> None:

@@ -26,7 +26,12 @@ def test_a_rollout_prints_where_it_wrote_and_its_numbers(tmp_path: Path) -> None
         f"wrote {tmp_path}: policy expert, 3 episodes of 3 objects: success 100.0%, steps/expert 1.000, "
         "illegal moves 0.0% of steps (0 scenes skipped)"
     ]
-    assert {p.name for p in tmp_path.iterdir()} == {keys.ROLLOUT_MCAP, keys.EPISODES_FILE, keys.METRICS_JSON}
+    assert {p.name for p in tmp_path.iterdir()} == {
+        keys.ROLLOUT_MCAP,
+        keys.EPISODES_FILE,
+        keys.METRICS_JSON,
+        keys.MANIFEST_FILE,
+    }
 
 
 def test_a_sweep_over_policies_and_object_counts(tmp_path: Path) -> None:
