@@ -16,6 +16,7 @@ from pantry.config import ModelConfig
 from pantry.dataset import write_dataset
 from pantry.dataset.tensors import load_dataset
 from pantry.errors import PantryError
+from pantry.outputs import staging_path
 from pantry.train import loop
 from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
 from pantry.train.loop import train
@@ -109,8 +110,8 @@ def test_resume_after_interruption_matches_uninterrupted(data: Path, tmp_path, m
     with pytest.raises(KeyboardInterrupt):
         train(train_config(data, tmp_path / "cut", "epochs=5", "checkpoint_every=2"))
     monkeypatch.setattr(loop, "save_checkpoint", real_save)
-    assert not (tmp_path / "cut" / keys.METRICS_JSON).exists()
-    assert load_checkpoint(tmp_path / "cut")["epoch"] == 4  # checkpoints at 2 and 4
+    assert not (tmp_path / "cut").exists()  # a killed run never reads as finished ...
+    assert load_checkpoint(staging_path(tmp_path / "cut"))["epoch"] == 4  # ... yet it kept checkpoints 2, 4
     with pytest.raises(PantryError, match="resume=true"):
         train(train_config(data, tmp_path / "cut", "epochs=5"))
     resumed = train(train_config(data, tmp_path / "cut", "epochs=5", "resume=true"))
@@ -199,7 +200,10 @@ def test_resume_trims_metrics_written_after_the_last_checkpoint(data: Path, tmp_
     with pytest.raises(KeyboardInterrupt):
         train(train_config(data, tmp_path / "cut", "epochs=4", "checkpoint_every=2"))
     monkeypatch.setattr(loop, "save_checkpoint", real_save)
-    assert max(pq.read_table(tmp_path / "cut" / keys.METRICS_PARQUET).column("epoch").to_pylist()) == 4
+    assert (
+        max(pq.read_table(staging_path(tmp_path / "cut") / keys.METRICS_PARQUET).column("epoch").to_pylist())
+        == 4
+    )
     resumed = train(train_config(data, tmp_path / "cut", "epochs=4", "checkpoint_every=2", "resume=true"))
     assert resumed == whole
 
