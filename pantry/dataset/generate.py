@@ -16,7 +16,7 @@ from pantry import __version__, keys
 from pantry.config import GenerateConfig
 from pantry.dataset.card import dataset_card
 from pantry.dataset.features import GRAPH_FEATURES, NODE_FEATURES, column_stats, features_json
-from pantry.dataset.reader import is_dataset, read_info
+from pantry.dataset.reader import read_info
 from pantry.dataset.schema import GRAPHS_SCHEMA, GRAPHS_SORTING, NODES_SCHEMA, NODES_SORTING, with_version
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, solve
