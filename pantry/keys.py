@@ -115,3 +115,14 @@ SIM_SLIPPED = "slipped"  # no grasp, or the box settled beyond place_tol of its 
 SIM_UNSTABLE = "unstable"  # the placed box tipped over
 SIM_DISTURBED = "disturbed"  # "disturbed k": object k moved during the move
 SIM_FAILURES = (SIM_COLLISION, SIM_UNREACHABLE, SIM_SLIPPED, SIM_UNSTABLE, SIM_DISTURBED)
+OUTCOME_MOVE_FAILED = "move_failed"  # an episode's outcome when the arm's move failed (failure column: why)
+SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED,)
+# episodes.parquet columns and metrics.json keys of a simulated rollout
+SIM_FAILURE = "failure"
+SIM_POSE_ERROR_MEDIAN = "pose_error_median"
+SIM_MISSED = "missed_detections"
+SIM_DRIFT = "drift"
+SIM_PATH_LENGTH = "path_length"
+SIM_ARM_DURATION = "arm_duration"
+SIM_STEP_COST = ("render_s", "perception_s", "planning_s", "arm_s")  # mean seconds per step
+METRICS_SIM = "sim"

@@ -48,9 +48,7 @@ def _rgba8(color: tuple[float, ...]) -> list[int]:
 def _log_table(rec: rr.RecordingStream, table: Table) -> None:
     paths = {"table": keys.ENTITY_TABLE, "staging": keys.ENTITY_STAGING}
     for name, center, size, color in table_boxes(table):
-        box = rr.Boxes3D(
-            centers=[center], half_sizes=[size / 2.0], colors=[_rgba8(color)], fill_mode="solid"
-        )
+        box = rr.Boxes3D(centers=[center], half_sizes=[size / 2.0], colors=[_rgba8(color)], fill_mode="solid")
         rec.log(paths[name], box, static=True)  # the table never moves: no timeline, logged once
 
 

@@ -141,9 +141,7 @@ class RolloutLogWriter:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
         time_ns = tick * STEP_NS
-        self._writer.add_message(
-            self._channels[topic], log_time=time_ns, data=data, publish_time=time_ns
-        )
+        self._writer.add_message(self._channels[topic], log_time=time_ns, data=data, publish_time=time_ns)
         self._chunk_bytes += len(data)
 
     def _close_chunk(self) -> None:
@@ -210,9 +208,7 @@ class RolloutLogWriter:
 class JsonDecoderFactory(DecoderFactory):
     """Decodes `json` messages; mcap-python ships decoders for ROS and protobuf only."""
 
-    def decoder_for(
-        self, message_encoding: str, schema: Schema | None
-    ) -> Callable[[bytes], Any] | None:
+    def decoder_for(self, message_encoding: str, schema: Schema | None) -> Callable[[bytes], Any] | None:
         if message_encoding != MessageEncoding.JSON:
             return None
         return lambda data: json.loads(data)
@@ -257,9 +253,7 @@ class _Scan:
                 current = Episode(header=header)
                 continue
             if current is None or msg.get("episode") != current.header.episode:
-                raise PantryError(
-                    f"{self.path}: a {topic} message does not follow its episode's header"
-                )
+                raise PantryError(f"{self.path}: a {topic} message does not follow its episode's header")
             if topic == keys.TOPIC_OUTCOME:
                 self._finish_step(current, pending)
                 current.outcome = self._parse(topic, msgs.outcome_from, msg)
@@ -332,9 +326,7 @@ class _Scan:
                 try:
                     decoded = decode(record.data)
                 except ValueError as err:
-                    raise PantryError(
-                        f"{self.path}: undecodable {channel.topic} message ({err})"
-                    ) from None
+                    raise PantryError(f"{self.path}: undecodable {channel.topic} message ({err})") from None
                 if not isinstance(decoded, dict):
                     raise PantryError(f"{self.path}: a {channel.topic} message is not an object")
                 self.messages += 1

@@ -185,9 +185,7 @@ def to_move(step: StepRecord) -> dict[str, Any]:
     }
 
 
-def step_from(
-    state: dict[str, Any], probs: dict[str, Any] | None, move: dict[str, Any] | None
-) -> StepRecord:
+def step_from(state: dict[str, Any], probs: dict[str, Any] | None, move: dict[str, Any] | None) -> StepRecord:
     """One StepRecord from the messages of one (episode, step)."""
     n = len(state["poses"])
     return StepRecord(

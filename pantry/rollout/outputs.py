@@ -20,6 +20,7 @@ from pantry import __version__, keys
 from pantry.config import RolloutConfig
 from pantry.errors import PantryError
 from pantry.outputs import check_out, strict_json
+from pantry.rollout import sim_metrics
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
     from pantry.rollout.runner import EpisodeResult
@@ -146,12 +147,25 @@ def metrics(results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run:
 
 
 def write_outputs(
-    out: Path, cfg: RolloutConfig, results: list[EpisodeResult], skipped: int, run: TrainedRun | None
+    out: Path,
+    cfg: RolloutConfig,
+    results: list[EpisodeResult],
+    skipped: int,
+    run: TrainedRun | None,
+    unstable: int | None = None,
 ) -> RolloutSummary:
     """Write episodes.parquet and metrics.json into `out` (the staging folder)."""
-    sink = pa.BufferOutputStream()
-    pq.write_table(episodes_table(results, cfg), sink, compression="zstd")  # fixed options: same bytes
-    (out / keys.EPISODES_FILE).write_bytes(sink.getvalue().to_pybytes())
+    table = episodes_table(results, cfg)
     summary = metrics(results, cfg, skipped, run)
+    if cfg.simulated:  # the simulator's columns and metrics, and its timings beside them
+        for name, kind, values in sim_metrics.episode_columns(results):
+            table = table.append_column(pa.field(name, kind), pa.array(values, type=kind))
+        summary[keys.METRICS_SIM] = sim_metrics.sim_metrics(results, unstable)
+        summary[keys.METRICS_SIM]["perception"] = cfg.perception
+        summary[keys.METRICS_SIM]["executor"] = cfg.executor
+        (out / sim_metrics.TIMING_FILE).write_text(strict_json(sim_metrics.timing(results)))
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")  # fixed options: same bytes
+    (out / keys.EPISODES_FILE).write_bytes(sink.getvalue().to_pybytes())
     (out / keys.METRICS_JSON).write_text(strict_json(summary))
     return RolloutSummary(out, summary)

@@ -155,8 +155,9 @@ class Outcome:
     reason: str  # one of keys.OUTCOME_REASONS
 
     def __post_init__(self) -> None:
-        if self.reason not in keys.OUTCOME_REASONS:
-            raise ValueError(f"reason must be one of {keys.OUTCOME_REASONS}, got {self.reason!r}")
+        reasons = keys.OUTCOME_REASONS + keys.SIM_OUTCOME_REASONS
+        if self.reason not in reasons:
+            raise ValueError(f"reason must be one of {reasons}, got {self.reason!r}")
         for name in ("episode", "steps", "expert_steps", "illegal_moves"):
             object.__setattr__(self, name, int(getattr(self, name)))
         object.__setattr__(self, "success", bool(self.success))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -33,10 +34,12 @@ from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter
 from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
 from pantry.rollout.policies import ModelScorer, Policy, make_policy
+from pantry.rollout.sim_world import SimStats, SimWorld, physically_stable
 from pantry.rollout.trained_run import TrainedRun, load_run
 from pantry.world import Scene, apply_move, sample_scene
 
 RANDOM_STREAM = 1  # the random policy's choices in scene k: default_rng([seed, k, RANDOM_STREAM])
+SIM_STREAM = 2  # depth noise and dropout in scene k: default_rng([seed, k, SIM_STREAM])
 MIN_SCENES_FOR_SKIP_CHECK = 20  # judge the skip rate only once it means something
 
 
@@ -53,6 +56,7 @@ class EpisodeResult:
     reason: str  # keys.OUTCOME_REASONS
     nodes_scored: int = 0  # objects whose model prediction was compared with the expert's label
     nodes_agreed: int = 0
+    sim: SimStats | None = None  # perception=camera / executor=arm only
 
 
 @dataclass
@@ -93,6 +97,7 @@ def run_episode(
     rng: np.random.Generator,
     log: RolloutLogWriter | None,
     scene_index: int = 0,
+    world: SimWorld | None = None,
 ) -> EpisodeResult:
     """Run `policy` on `scene` until solved, an illegal move, or the step budget; log every state."""
     expert = ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution)
@@ -103,14 +108,20 @@ def run_episode(
         log.write_header(_header(episode, scene, policy.name, cfg.seed))
     policy.reset(scene, rng)
     state = scene.copy()
+    if world is not None:
+        world.reset(scene, [cfg.seed, scene_index, SIM_STREAM])
     while True:
+        if world is not None:  # the policy sees what the robot believes, measured anew each step
+            state = world.observe(state)
         if state.solved():
             result.success, result.reason = True, "solved"
             break
         if result.steps >= cfg.step_budget:
             break
         labels = expert.labels(state) if want_labels else None
+        clock = time.perf_counter()
         decision = policy.decide(state, expert)
+        planning = time.perf_counter() - clock
         if decision is None:  # no legal move at all: the state would stay put until the budget ran out
             result.reason = "no_move"
             break
@@ -128,7 +139,12 @@ def run_episode(
             result.illegal_moves += 1
             result.reason = "illegal_move"
             break
+        if world is not None and world.execute(decision.node, decision.dest, planning):
+            result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
+            break
         state = apply_move(state, decision.node, decision.dest)  # a refusal here is a bug: it raises
+    if world is not None:
+        result.sim = world.stats
     if log is not None:
         if result.reason != "illegal_move":  # the final state; a refused move left the last one as is
             log.write_step(records.StepRecord(episode, result.steps, state.pos, expert.labels(state)))
@@ -226,6 +242,8 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     out = prepare_out(cfg)
     config_yaml = OmegaConf.to_yaml(OmegaConf.create(logged_config(cfg)))
     scenes = SceneStream(cfg)
+    world = SimWorld(cfg) if cfg.simulated else None
+    episodes = scenes if world is None else _standing(scenes, world)
     results: list[EpisodeResult] = []
     desc = f"rollout {policy.name} n={cfg.n_objects}"
     bar = tqdm(total=cfg.episodes, desc=desc, unit="episode", disable=not cfg.progress, leave=False)
@@ -236,11 +254,28 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
             facts = provenance(cfg, run)
             log = RolloutLogWriter(staging / keys.ROLLOUT_MCAP, config_yaml=config_yaml, provenance=facts)
         with log or contextlib.nullcontext():
-            for episode, (k, scene, solution) in zip(range(cfg.episodes), scenes):
+            for episode, (k, scene, solution) in zip(range(cfg.episodes), episodes):
                 rng = np.random.default_rng([cfg.seed, k, RANDOM_STREAM])
-                results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k))
+                results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k, world))
                 bar.update()
                 bar.set_postfix(success=f"{np.mean([r.success for r in results]):.2f}")
         bar.close()
-        summary = write_outputs(staging, cfg, results, scenes.skipped, run)
+        if world is not None:
+            world.close()
+        unstable = getattr(episodes, "unstable", None)
+        summary = write_outputs(staging, cfg, results, scenes.skipped, run, unstable)
     return RolloutSummary(out, summary.metrics)
+
+
+class _standing:
+    """The scene stream less the scenes whose expert path or goal would fall over (counted)."""
+
+    def __init__(self, scenes: SceneStream, world: SimWorld) -> None:
+        self.scenes, self.unstable = scenes, 0
+
+    def __iter__(self) -> Iterator[tuple[int, Scene, list[Step]]]:
+        for k, scene, solution in self.scenes:
+            if physically_stable(scene, solution):
+                yield k, scene, solution
+            else:
+                self.unstable += 1

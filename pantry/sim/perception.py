@@ -35,6 +35,7 @@ HEIGHT_TOL = 0.02  # metres between a detection's top and an object's believed t
 class Estimate:
     pos: np.ndarray  # (n, 3), NaN where not seen
     seen: np.ndarray  # (n,) bool
+    extent: np.ndarray  # (n, 2) observed top-face extent in x and y (less than the size: partly hidden)
     pixels: np.ndarray  # (n,) top-face pixels used
     time: float  # seconds spent
 
@@ -104,6 +105,7 @@ def perceive(
     total = np.zeros((n, 3))
     weight = np.zeros(n)
     pixels = np.zeros(n, dtype=np.int64)
+    extent = np.zeros((n, 2))
     for frame, camera in zip(frames, cameras):
         detections = detect(frame, camera, background)
         for i, d in enumerate(match(detections, sizes, belief)):
@@ -113,7 +115,8 @@ def perceive(
             total[i] += [det.centre[0], det.centre[1], det.top - sizes[i, 2]]
             weight[i] += 1
             pixels[i] += det.pixels
+            extent[i] = np.maximum(extent[i], det.extent)
     seen = weight > 0
     pos = np.full((n, 3), np.nan)
     pos[seen] = total[seen] / weight[seen, None]
-    return Estimate(pos, seen, pixels, time.perf_counter() - clock)
+    return Estimate(pos, seen, extent, pixels, time.perf_counter() - clock)

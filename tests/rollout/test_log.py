@@ -180,10 +180,7 @@ def test_scene_arrow_points_from_object_to_destination(log_path: Path, episodes)
     with open(log_path, "rb") as f:
         reader = NonSeekingReader(f, decoder_factories=[JsonDecoderFactory()])
         scenes = [
-            m
-            for _, _, _, m in reader.iter_decoded_messages(
-                topics=[keys.TOPIC_SCENE], log_time_order=False
-            )
+            m for _, _, _, m in reader.iter_decoded_messages(topics=[keys.TOPIC_SCENE], log_time_order=False)
         ]
     step = episodes[0].steps[1]
     arrow = next(e for e in scenes[1]["entities"] if e["id"] == "move")["arrows"][0]

@@ -13,7 +13,11 @@ def test_encoder_bytes_equal_the_plain_serialisation() -> None:
     encoder = SceneEncoder()
     shown_plain: set[str] = set()
     shown_cached: set[str] = set()
-    episodes = [synthetic_episode(0, n=5), synthetic_episode(1, n=3, with_probs=False), synthetic_episode(2, n=7)]
+    episodes = [
+        synthetic_episode(0, n=5),
+        synthetic_episode(1, n=3, with_probs=False),
+        synthetic_episode(2, n=7),
+    ]
     tick = 0
     for episode in episodes:
         for step in [*episode.steps, *episode.steps[::-1]]:  # revisited states hit the cache

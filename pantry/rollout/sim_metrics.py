@@ -1,0 +1,75 @@
+"""What a simulated rollout adds to episodes.parquet and metrics.json, and its timing file.
+
+Only for perception=camera or executor=arm: a plain rollout's files keep their
+exact bytes. Wall-clock timings go to OUT/sim_timing.json, not metrics.json, so
+that the metrics stay the same bytes for the same config and seed.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+
+from pantry import keys
+
+if TYPE_CHECKING:
+    from pantry.rollout.runner import EpisodeResult
+
+TIMING_FILE = "sim_timing.json"
+
+
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
+def episode_columns(results: list[EpisodeResult]) -> list[tuple[str, pa.DataType, list]]:
+    """(name, type, values) of the columns a simulated rollout appends to episodes.parquet."""
+    stats = [r.sim for r in results]
+    return [
+        (keys.SIM_FAILURE, pa.string(), [s.failure for s in stats]),
+        (keys.SIM_POSE_ERROR_MEDIAN, pa.float64(), [_median(s.pose_errors) for s in stats]),
+        (keys.SIM_MISSED, pa.int32(), [s.missed for s in stats]),
+        (keys.SIM_DRIFT, pa.float64(), [s.drift for s in stats]),
+        (keys.SIM_PATH_LENGTH, pa.float64(), [s.path_length for s in stats]),
+        (keys.SIM_ARM_DURATION, pa.float64(), [s.duration for s in stats]),
+    ]
+
+
+def failure_kind(reason: str) -> str:
+    """ "disturbed 3" -> "disturbed": the reason without the object it names."""
+    return reason.split(" ")[0]
+
+
+def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
+    """metrics.json's `sim` block: failures by reason, pose error, drift, misses."""
+    stats = [r.sim for r in results]
+    errors = np.array([e for s in stats for e in s.pose_errors])
+    failures = {reason: 0 for reason in keys.SIM_FAILURES}
+    for s in stats:
+        if s.failure:
+            failures[failure_kind(s.failure)] += 1
+    quantiles = {}
+    if len(errors):
+        for q in (0.5, 0.9, 0.99):
+            quantiles[f"p{int(q * 100)}"] = float(np.quantile(errors, q))
+        quantiles["max"] = float(errors.max())
+    return {
+        "failures": failures,
+        "pose_error": quantiles or None,  # metres over every seen object of every step
+        "missed_detections": int(sum(s.missed for s in stats)),
+        "max_drift": float(max(s.drift for s in stats)),
+        "mean_path_length": float(np.mean([s.path_length for s in stats])),
+        "scenes_unstable": unstable,  # skipped: their start or goal would fall over
+    }
+
+
+def timing(results: list[EpisodeResult]) -> dict:
+    """Mean seconds per step of render, perception, planning and arm (sim_timing.json)."""
+    costs = [c for r in results for c in r.sim.cost]
+    parts = ("render", "perception", "planning", "arm")
+    means = {f"{p}_s": float(np.mean([getattr(c, p) for c in costs])) if costs else 0.0 for p in parts}
+    means["step_s"] = sum(means.values())
+    means["steps"] = len(costs)
+    return means

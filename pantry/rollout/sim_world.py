@@ -1,0 +1,175 @@
+"""The rollout's world when it runs in the simulator: camera -> perception -> policy -> arm.
+
+    world = SimWorld(cfg)             # cfg.perception: truth | camera; cfg.executor: teleport | arm
+    state = world.reset(scene)        # the scene's bodies, settled; the robot's belief
+    state = world.observe(state)      # what the policy sees this step
+    reason = world.execute(i, dest)   # "" or a keys.SIM_FAILURES reason
+
+The policy plans on the robot's belief, a pantry Scene. Each step perception (or
+the simulator's own poses, with perception=truth) measures where the objects are;
+a measured pose within `SNAP_TOL` of the object's goal or of where the robot last
+believed it is taken to be that pose (data association: the world's rules compare
+poses to 1e-6, no sensor does), else the measurement itself is believed, its
+height put on the support under it. An object perception missed keeps its last
+belief. The belief at an episode's start is the scene's start state: the robot is
+told the layout it starts from, as pantry's scene says, and the camera checks it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pantry import keys
+from pantry.config import RolloutConfig
+from pantry.sim.arm import Arm, judge
+from pantry.sim.camera import Camera
+from pantry.sim.perception import perceive
+from pantry.sim.scene import SimScene
+from pantry.sim.stability import stands
+from pantry.world import Scene
+
+SNAP_TOL = 0.01  # metres: a measurement this close to the goal or the belief is taken as it
+STABLE_MARGIN = 0.003  # metres: scenes whose stacks' centres of mass come closer to an edge are skipped
+
+
+@dataclass
+class StepCost:
+    """Seconds per part of one step."""
+
+    render: float = 0.0
+    perception: float = 0.0
+    planning: float = 0.0
+    arm: float = 0.0
+
+
+@dataclass
+class SimStats:
+    """What an episode in the simulator measured, beside the rollout's own counts."""
+
+    failure: str = ""  # "" or the reason of the move that failed
+    pose_errors: list[float] = field(default_factory=list)  # metres, per seen object per step
+    missed: int = 0  # object-steps perception did not see
+    drift: float = 0.0  # metres: the largest gap between the settled world and the planner's state
+    path_length: float = 0.0  # metres the hand travelled
+    duration: float = 0.0  # seconds of arm motion at the configured speed
+    cost: list[StepCost] = field(default_factory=list)
+
+
+def physically_stable(scene: Scene, solution: list) -> bool:
+    """Whether every state of the expert's solution, and the goal, stands under gravity.
+
+    pantry's support rule admits stacks whose centre of mass overhangs their carrier, and
+    a stack can also stand only thanks to a box on top that a later move takes away:
+    the simulator topples both (pantry.sim.stability), so such scenes are skipped.
+    """
+    states = [step.pos for step in solution] + [scene.goal]
+    return all(stands(pos, scene.sizes, STABLE_MARGIN) for pos in states)
+
+
+class SimWorld:
+    """One physics client, its arm and cameras, for every episode of a rollout."""
+
+    def __init__(self, cfg: RolloutConfig) -> None:
+        self.cfg = cfg
+        self.sim = SimScene(cfg.sim)
+        self.arm = Arm(self.sim) if cfg.executor == "arm" else None
+        self.cameras = [Camera(cfg.sim.camera)]
+        if cfg.sim.camera.second_view:
+            self.cameras.append(Camera(cfg.sim.camera, mirrored=True))
+        self.background = set()
+        self.rng = np.random.default_rng(0)
+        self.belief: np.ndarray | None = None
+        self.stats = SimStats()
+        self.frames: list = []
+
+    def close(self) -> None:
+        self.sim.close()
+
+    def reset(self, scene: Scene, seed: list[int]) -> None:
+        self.sim.load(scene)
+        self.background = set(self.sim.table_ids) | ({self.arm.panda.body} if self.arm else set())
+        if self.arm is not None:
+            self.arm.go_home()
+        self.sim.settle()
+        self.rng = np.random.default_rng(seed)
+        self.belief = scene.pos.copy()
+        self.stats = SimStats()
+
+    def observe(self, state: Scene) -> Scene:
+        """The robot's belief now (see the module docstring); records pose error and drift."""
+        cost = StepCost()
+        self.stats.cost.append(cost)
+        truth = self.sim.poses()
+        self.stats.drift = max(self.stats.drift, float(np.abs(truth - state.pos).max()))
+        if self.cfg.perception == "camera":
+            self.frames = [camera.render(self.sim.client, self.rng) for camera in self.cameras]
+            cost.render = sum(f.render_time for f in self.frames)
+            estimate = perceive(self.frames, self.cameras, self.background, state.sizes, self.belief)
+            cost.perception = estimate.time
+            measured, seen = estimate.pos, estimate.seen
+            errors = np.linalg.norm(measured[seen] - truth[seen], axis=1)
+            self.stats.pose_errors += errors.tolist()
+            self.stats.missed += int((~seen).sum())
+            # A partly hidden top face shifts the estimate by up to half the hidden part.
+            hidden = np.clip(state.sizes[:, :2] - estimate.extent, 0.0, None) / 2
+        else:
+            measured, seen = truth, np.ones(state.n, dtype=bool)
+            hidden = np.zeros((state.n, 2))
+        tol = np.concatenate([hidden, np.zeros((state.n, 1))], axis=1) + SNAP_TOL  # (n, 3)
+        belief = self.belief.copy()
+        for i in np.flatnonzero(seen):
+            if (np.abs(measured[i] - state.goal[i]) <= tol[i]).all():
+                belief[i] = state.goal[i]
+            elif (np.abs(measured[i] - self.belief[i]) > tol[i]).any():
+                belief[i] = measured[i]
+        belief = _on_supports(belief, state.sizes)
+        self.belief = belief
+        out = state.copy()
+        out.pos = belief.copy()
+        return out
+
+    def execute(self, i: int, dest: np.ndarray, planning: float) -> str:
+        """Move object i to `dest` with the arm (or teleport it), settle; "" or the failure reason."""
+        cost = self.stats.cost[-1]
+        cost.planning = planning
+        clock = time.perf_counter()
+        if self.arm is not None:
+            result = self.arm.move(i, self.belief, dest)
+            self.stats.path_length += result.path_length
+            self.stats.duration += result.duration
+            reason = result.reason
+        else:
+            before = self.sim.poses()
+            self.sim.set_pose(i, dest)
+            self.sim.settle()
+            reason = judge(
+                i, before, self.sim.poses(), self.sim.tilts(), np.asarray(dest, float), self.cfg.sim
+            )
+        cost.arm = time.perf_counter() - clock
+        if not reason:
+            self.belief[i] = dest
+        elif not self.stats.failure:
+            self.stats.failure = reason
+        return reason
+
+
+def _on_supports(pos: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Heights put exactly on the table or on the top of the box under each footprint centre."""
+    out = pos.copy()
+    for i in np.argsort(pos[:, 2], kind="stable"):
+        if out[i, 2] <= SNAP_TOL:
+            out[i, 2] = 0.0
+            continue
+        tops = out[:, 2] + sizes[:, 2]
+        under = (np.abs(out[:, :2] - out[i, :2]) <= sizes[:, :2] / 2).all(axis=1)
+        under[i] = False
+        candidates = np.flatnonzero(under & (np.abs(tops - out[i, 2]) <= SNAP_TOL))
+        if len(candidates):
+            out[i, 2] = tops[candidates[np.argmin(np.abs(tops[candidates] - out[i, 2]))]]
+    return out
+
+
+FAILURES = keys.SIM_FAILURES

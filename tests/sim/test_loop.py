@@ -1,0 +1,52 @@
+"""The closed loop in the simulator: camera -> perception -> policy -> arm -> settled world."""
+
+from __future__ import annotations
+
+import json
+
+import pyarrow.parquet as pq
+
+from pantry import keys
+from pantry.cli.app import compose_config, to_schema
+from pantry.rollout.outputs import EPISODES_SCHEMA
+from pantry.rollout.runner import rollout
+from pantry.rollout.sim_metrics import TIMING_FILE
+
+
+def run(tmp_path, name: str, *overrides: str) -> tuple[dict, list[dict]]:
+    out = tmp_path / name
+    cfg = to_schema(compose_config("rollout", [f"out={out}", "progress=false", "log=false", *overrides]))
+    rollout(cfg)
+    metrics = json.loads((out / keys.METRICS_JSON).read_text())
+    return metrics, pq.read_table(out / keys.EPISODES_FILE).to_pylist()
+
+
+def test_camera_loop_accounts_for_every_episode(tmp_path):
+    metrics, rows = run(
+        tmp_path, "camera", "perception=camera", "executor=teleport", "n_objects=4", "episodes=3"
+    )
+    sim = metrics[keys.METRICS_SIM]
+    failed = [row for row in rows if row["reason"] == keys.OUTCOME_MOVE_FAILED]
+    assert sum(sim["failures"].values()) == len(failed)
+    assert metrics["success_rate"] == sum(row["success"] for row in rows) / len(rows)
+    assert sim["pose_error"]["p50"] <= 5e-3  # noise-free depth
+    assert (tmp_path / "camera" / TIMING_FILE).is_file()
+
+
+def test_arm_failures_end_the_episode_and_are_counted_by_reason(tmp_path):
+    metrics, rows = run(tmp_path, "arm", "perception=camera", "executor=arm", "n_objects=3", "episodes=2")
+    sim = metrics[keys.METRICS_SIM]
+    failed = [row for row in rows if row["reason"] == keys.OUTCOME_MOVE_FAILED]
+    assert sum(sim["failures"].values()) == len(failed)
+    for row in failed:
+        assert row[keys.SIM_FAILURE].split(" ")[0] in keys.SIM_FAILURES
+    for row in rows:
+        assert row["success"] == (row["reason"] == "solved")
+    assert sim["pose_error"]["p50"] <= 5e-3
+
+
+def test_the_default_loop_writes_no_simulator_columns(tmp_path):
+    metrics, rows = run(tmp_path, "plain", "n_objects=3", "episodes=2")
+    assert keys.METRICS_SIM not in metrics
+    assert list(rows[0]) == EPISODES_SCHEMA.names
+    assert not (tmp_path / "plain" / TIMING_FILE).exists()
