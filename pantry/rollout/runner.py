@@ -18,6 +18,7 @@ import dataclasses
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -34,9 +35,11 @@ from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter
 from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
 from pantry.rollout.policies import ModelScorer, Policy, make_policy
-from pantry.rollout.sim_world import SimStats, SimWorld, physically_stable
 from pantry.rollout.trained_run import TrainedRun, load_run
 from pantry.world import Scene, apply_move, sample_scene
+
+if TYPE_CHECKING:  # pybullet loads only for a simulated rollout
+    from pantry.rollout.sim_world import SimStats, SimWorld
 
 RANDOM_STREAM = 1  # the random policy's choices in scene k: default_rng([seed, k, RANDOM_STREAM])
 SIM_STREAM = 2  # depth noise and dropout in scene k: default_rng([seed, k, SIM_STREAM])
@@ -242,7 +245,11 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     out = prepare_out(cfg)
     config_yaml = OmegaConf.to_yaml(OmegaConf.create(logged_config(cfg)))
     scenes = SceneStream(cfg)
-    world = SimWorld(cfg) if cfg.simulated else None
+    world = None
+    if cfg.simulated:
+        from pantry.rollout.sim_world import SimWorld
+
+        world = SimWorld(cfg)
     episodes = scenes if world is None else _standing(scenes, world)
     results: list[EpisodeResult] = []
     desc = f"rollout {policy.name} n={cfg.n_objects}"
@@ -274,6 +281,8 @@ class _standing:
         self.scenes, self.unstable = scenes, 0
 
     def __iter__(self) -> Iterator[tuple[int, Scene, list[Step]]]:
+        from pantry.rollout.sim_world import physically_stable
+
         for k, scene, solution in self.scenes:
             if physically_stable(scene, solution):
                 yield k, scene, solution

@@ -40,7 +40,6 @@ HANGING_SEEDS = (
     (-0.5, (1.287, 0.461, 0.548, -2.986, 0.894, 0.261, 0.631)),
 )
 GRIPPER_DOWN_YAW = 0.0  # hand yaw at which the fingers close along world y (checked in tests)
-ELBOW_CLEARANCE = 0.25  # metres the arm's joints should hang above the hand
 SEED_MARGIN = 0.15  # radians: a seeded solution this clear of the joint limits is kept as is
 IK_TOLERANCE = 0.003  # metres: a hand target the solver misses by more is unreachable
 ARM_FORCE = 300.0  # N m per joint motor; the stock limits are 87 and 12
@@ -158,9 +157,8 @@ class Panda:
         """Joints for the hand at `target` (gripper down): from `seed` first, else from HANGING_SEEDS.
 
         `rail` is where the rail should stand for the seeded try (default: the seed's). The
-        seeded solution is kept when it is clear of the joint limits and its elbow stays
-        `ELBOW_CLEARANCE` above the hand (so the arm does not sweep through the stacks
-        beside its target); otherwise the solution with the highest-hanging arm wins.
+        seeded solution is kept when it is clear of the joint limits; otherwise the solution
+        farthest from them wins.
         """
         best_q, best, best_score = np.zeros(len(self.movable)), np.inf, -np.inf
         tries = [] if seed is None else [(seed, seed[0] if rail is None else rail)]
@@ -175,10 +173,9 @@ class Panda:
             if miss > 1e-3:
                 continue
             margin = self.limit_margin(q)
-            elbow = self.lowest_link() - target[2]
-            if k == 0 and seed is not None and margin > SEED_MARGIN and elbow > ELBOW_CLEARANCE:
+            if k == 0 and seed is not None and margin > SEED_MARGIN:
                 return q, miss  # continuous with the seed: no jump
-            score = min(elbow, ELBOW_CLEARANCE) + 0.1 * min(margin, SEED_MARGIN)
+            score = margin
             if score > best_score:
                 best_q, best, best_score = q, miss, score
         if best == np.inf:  # nothing within a millimetre: say by how much the seeded try missed
@@ -187,11 +184,6 @@ class Panda:
             )
         self.set_joints(best_q)
         return best_q, best
-
-    def lowest_link(self) -> float:
-        """Height of the lowest joint of the arm (shoulder to wrist) in the current pose."""
-        states = p.getLinkStates(self.body, self.arm[:6], physicsClientId=self.client)
-        return float(min(state[4][2] for state in states))
 
     def limit_margin(self, q: np.ndarray) -> float:
         """Radians between the arm's joints and their nearest limit."""
