@@ -8,6 +8,8 @@ included). Candidates come from a grid scan and are checked all at once.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from pantry.world.geometry import (
@@ -18,9 +20,10 @@ from pantry.world.geometry import (
     side_cover,
     surrounded,
 )
-from pantry.world.scene import Scene
+from pantry.world.scene import Scene, Table
 
 SCAN_CHUNK = 128  # candidate poses checked per vectorised batch
+FIRST_CHUNK = 8  # the batched staging scan starts small: one of the first few usually qualifies
 
 
 class NoIntermediatePose(RuntimeError):
@@ -38,11 +41,18 @@ def _axis(low: float, high: float, step: float) -> np.ndarray:
 def staging_grid(scene: Scene, i: int, step: float) -> np.ndarray:
     """Candidate (x, y) centres on the staging strip, scanned from the far edge, left to right."""
     sx, sy, _ = scene.sizes[i]
-    t = scene.table
-    xs = _axis(sx / 2, t.width - sx / 2, step)
-    ys = _axis(t.depth + sy / 2, t.total_depth - sy / 2, step)[::-1]
+    return _staging_centres(float(sx), float(sy), scene.table, step)
+
+
+@functools.lru_cache(maxsize=256)
+def _staging_centres(sx: float, sy: float, table: Table, step: float) -> np.ndarray:
+    # The catalog holds a handful of sizes, so each grid is built once per size.
+    xs = _axis(sx / 2, table.width - sx / 2, step)
+    ys = _axis(table.depth + sy / 2, table.total_depth - sy / 2, step)[::-1]
     gy, gx = np.meshgrid(ys, xs, indexing="ij")
-    return np.stack([gx.ravel(), gy.ravel()], axis=-1)
+    grid = np.stack([gx.ravel(), gy.ravel()], axis=-1)
+    grid.flags.writeable = False  # shared between calls
+    return grid
 
 
 def table_grid(scene: Scene, i: int, step: float) -> np.ndarray:
@@ -57,38 +67,66 @@ def table_grid(scene: Scene, i: int, step: float) -> np.ndarray:
 
 def qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray:
     """(C,) which table poses at `centres` (C, 2) are valid intermediate poses for object i."""
-    n = scene.n
-    clearance = scene.table.gripper_clearance
-    poses = np.concatenate([centres, np.zeros((len(centres), 1))], axis=1)  # (C, 3)
-    cand_lo, cand_hi = box_corners(poses, np.broadcast_to(scene.sizes[i], poses.shape))
     lo, hi = scene.corners()
-    others = np.arange(n) != i
+    goal_lo, goal_hi = scene.goal_corners()
+    ok = qualifying_batch(
+        lo[None],
+        hi[None],
+        goal_lo[None],
+        goal_hi[None],
+        ~scene.at_goal()[None],
+        scene.sizes[None],
+        np.array([i]),
+        np.asarray(centres, dtype=np.float64)[None],
+        scene.table.gripper_clearance,
+    )
+    return ok[0]
 
-    ok = ~intersects(cand_lo[:, None], cand_hi[:, None], lo[None, others], hi[None, others]).any(1)
+
+def qualifying_batch(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    goal_lo: np.ndarray,
+    goal_hi: np.ndarray,
+    is_open: np.ndarray,
+    sizes: np.ndarray,
+    node: np.ndarray,
+    centres: np.ndarray,
+    clearance: float,
+) -> np.ndarray:
+    """(B, C): which poses at `centres` (B, C, 2) qualify for moving object `node[b]` of scene b.
+
+    Scenes are given by their corners (B, n, 3), goal corners, `is_open` (B, n)
+    and `sizes` (B, n, 3).
+    """
+    n_scenes, n = lo.shape[:2]
+    rows = np.arange(n_scenes)
+    poses = np.concatenate([centres, np.zeros(centres.shape[:-1] + (1,))], axis=-1)  # (B, C, 3)
+    cand_lo, cand_hi = box_corners(poses, sizes[rows, node][:, None, :])  # (B, C, 3)
+    others = np.arange(n)[None] != node[:, None]  # (B, n)
+
+    hits = intersects(cand_lo[:, :, None], cand_hi[:, :, None], lo[:, None], hi[:, None])  # (B, C, n)
+    ok = ~np.any(hits & others[:, None], axis=-1)
 
     # Keep clear of goal footprints of everything still to be placed after this move.
     # (the moved object is open afterwards: its own goal footprint is kept clear too).
-    still_open = ~scene.at_goal()
-    still_open[i] = True
-    goal_lo, goal_hi = scene.goal_corners()
-    gaps = footprint_gap(
-        cand_lo[:, None], cand_hi[:, None], goal_lo[None, still_open], goal_hi[None, still_open]
-    )
-    ok &= np.all(gaps >= clearance - TOL, axis=1)
+    still_open = is_open.copy()
+    still_open[rows, node] = True
+    gaps = footprint_gap(cand_lo[:, :, None], cand_hi[:, :, None], goal_lo[:, None], goal_hi[:, None])
+    ok &= np.all((gaps >= clearance - TOL) | ~still_open[:, None], axis=-1)
 
     # The moved object itself must not end up surrounded by the others.
-    own_cover = side_cover(cand_lo, cand_hi, lo[others], hi[others], clearance)  # (C, n-1, 4)
-    ok &= ~np.all(own_cover.any(axis=1), axis=-1)
+    own_cover = side_cover(cand_lo, cand_hi, lo, hi, clearance) & others[:, None, :, None]  # (B, C, n, 4)
+    ok &= ~np.all(own_cover.any(axis=2), axis=-1)
 
     # Nobody else may become surrounded: their sides blocked by the rest, or by i's new box.
-    before = surrounded(lo, hi, clearance)
-    idx = np.flatnonzero(others)
-    rest_cover = side_cover(lo[idx], hi[idx], lo[idx], hi[idx], clearance)  # (m, m, 4)
-    rest_cover[np.arange(len(idx)), np.arange(len(idx))] = False
-    base = rest_cover.any(axis=1)  # (m, 4)
-    by_new = side_cover(lo[idx], hi[idx], cand_lo, cand_hi, clearance)  # (m, C, 4)
-    after = np.all(base[:, None] | by_new, axis=-1)  # (m, C)
-    ok &= ~np.any(after & ~before[idx, None], axis=0)
+    before = surrounded(lo, hi, clearance)  # (B, n)
+    rest_cover = side_cover(lo, hi, lo, hi, clearance)  # (B, m, j, 4)
+    rest_cover &= (~np.eye(n, dtype=bool))[None, :, :, None] & others[:, None, :, None]
+    base = rest_cover.any(axis=2)  # (B, m, 4)
+    by_new = side_cover(lo, hi, cand_lo, cand_hi, clearance)  # (B, m, C, 4)
+    after = np.all(base[:, :, None] | by_new, axis=-1)  # (B, m, C)
+    ok &= ~np.any(after & ~before[:, :, None] & others[:, :, None], axis=1)
     return ok
 
 
@@ -104,6 +142,57 @@ def _first_qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray |
         if ok.any():
             return np.array([*chunk[int(np.argmax(ok))], 0.0])
     return None
+
+
+def staging_poses(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    goal_lo: np.ndarray,
+    goal_hi: np.ndarray,
+    is_open: np.ndarray,
+    sizes: np.ndarray,
+    node: np.ndarray,
+    table: Table,
+    step: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(poses (B, 3), found (B,)): the `staging` pose for object `node[b]` of each scene b.
+
+    The staging scans of all scenes advance together, a chunk at a time (small
+    first, since the first candidates usually qualify), until every scene has its
+    pose or has run out of grid (`found` False: no intermediate pose).
+    """
+    rows = np.arange(len(node))
+    grids = [_staging_centres(float(sx), float(sy), table, step) for sx, sy in sizes[rows, node, :2]]
+    lengths = np.array([len(g) for g in grids])
+    poses = np.zeros((len(node), 3))
+    found = np.zeros(len(node), dtype=bool)
+    todo = rows[lengths > 0]
+    start, width = 0, FIRST_CHUNK
+    while len(todo):
+        centres = np.zeros((len(todo), width, 2))
+        valid = np.zeros((len(todo), width), dtype=bool)
+        for k, b in enumerate(todo):
+            chunk = grids[b][start : start + width]
+            centres[k, : len(chunk)] = chunk
+            valid[k, : len(chunk)] = True
+        ok = valid & qualifying_batch(
+            lo[todo],
+            hi[todo],
+            goal_lo[todo],
+            goal_hi[todo],
+            is_open[todo],
+            sizes[todo],
+            node[todo],
+            centres,
+            table.gripper_clearance,
+        )
+        hit = ok.any(axis=1)
+        poses[todo[hit], :2] = centres[hit, np.argmax(ok[hit], axis=1)]
+        found[todo[hit]] = True
+        start += width
+        todo = todo[~hit & (lengths[todo] > start)]
+        width = min(2 * width, SCAN_CHUNK)
+    return poses, found
 
 
 def intermediate_pose(scene: Scene, i: int, strategy: str, step: float) -> np.ndarray:

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pantry.keys import INTERMEDIATE, LEAVE, TARGET
-from pantry.world.geometry import intersects, rests_on, side_cover, surrounded
-from pantry.world.scene import Scene
-from pantry.world.transition import goal_moves_legal
+from pantry.world.geometry import GOAL_TOL, rests_on, side_cover
+from pantry.world.scene import Scene, Table
+from pantry.world.transition import goal_moves_legal_arrays, pairwise_hits
 
 
 @dataclass
@@ -40,61 +40,88 @@ class Analysis:
 
 def analyse(scene: Scene) -> Analysis:
     """Label every object of `scene` and keep the intermediate facts."""
-    n = scene.n
-    clearance = scene.table.gripper_clearance
     lo, hi = scene.corners()
     goal_lo, goal_hi = scene.goal_corners()
-    is_open = ~scene.at_goal()
-    on = rests_on(lo, hi)  # (n, n): [j, i] says j rests on i
-    free = ~on.any(axis=0) & ~surrounded(lo, hi, clearance)
+    return analyse_arrays(scene.pos, scene.goal, lo, hi, goal_lo, goal_hi, scene.table)
 
-    surrounds = surrounds_matrix(lo, hi, goal_lo, goal_hi, clearance) & is_open[:, None] & is_open[None]
+
+def analyse_arrays(
+    pos: np.ndarray,
+    goal: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    goal_lo: np.ndarray,
+    goal_hi: np.ndarray,
+    table: Table,
+) -> Analysis:
+    """`analyse` for poses and corners (..., n, 3): one scene, or a batch of scenes at once.
+
+    The generator labels a whole batch of episodes per call; every field of the
+    result then carries the same leading scene axes.
+    """
+    n = pos.shape[-2]
+    clearance = table.gripper_clearance
+    is_open = ~np.all(np.abs(pos - goal) <= GOAL_TOL, axis=-1)  # (..., n)
+    on = rests_on(lo, hi)  # (..., n, n): [j, i] says j rests on i
+    # which objects block which sides of which now: shared by `free` and `surrounds`
+    now = side_cover(lo, hi, lo, hi, clearance) & ~np.eye(n, dtype=bool)[:, :, None]  # (..., m, j, 4)
+    free = ~on.any(axis=-2) & ~np.all(now.any(axis=-2), axis=-1)
+
+    both_open = is_open[..., :, None] & is_open[..., None, :]
+    surrounds = surrounds_matrix(lo, hi, goal_lo, goal_hi, clearance, now) & both_open
 
     # (a): [k, i] says open k's goal box intersects i's current box.
-    goal_hits = intersects(goal_lo[:, None], goal_hi[:, None], lo[None], hi[None])
-    np.fill_diagonal(goal_hits, False)
-    blocks_a = (goal_hits & is_open[:, None]).any(axis=0)
-    blocks_b = is_open & surrounds.any(axis=0)
-    # (c) looks down the stack, so settle carriers before what rests on them.
-    carrier = np.where(on.any(axis=1), on.argmax(axis=1), -1)
-    blocks = np.zeros(n, dtype=bool)
-    must_move = np.zeros(n, dtype=bool)
-    for i in np.argsort(lo[:, 2], kind="stable"):
-        below = carrier[i]
-        blocks[i] = blocks_a[i] or blocks_b[i] or (below >= 0 and must_move[below])
-        must_move[i] = is_open[i] or blocks[i]
+    goal_hits = pairwise_hits(goal_lo, goal_hi, lo, hi)
+    blocks_a = (goal_hits & is_open[..., :, None]).any(axis=-2)
+    blocks_b = is_open & surrounds.any(axis=-2)
+    # (c) looks down the stack: must_move spreads from carriers to what rests on them, one
+    # level per round, until nothing changes (stacks are acyclic, so this ends).
+    has_carrier = on.any(axis=-1)
+    carrier = on.argmax(axis=-1)
+    must_move = is_open | blocks_a | blocks_b
+    while True:
+        spread = must_move | (has_carrier & np.take_along_axis(must_move, carrier, axis=-1))
+        if np.array_equal(spread, must_move):
+            break
+        must_move = spread
+    blocks = blocks_a | blocks_b | (has_carrier & np.take_along_axis(must_move, carrier, axis=-1))
 
     # target: open, free, its goal move legal now, that move surrounds no one, and (for a
     # goal above the table) the carrier there is at its own goal and stays.
-    legal, _, goal_carrier = goal_moves_legal(scene)
-    carrier_settled = np.ones(n, dtype=bool)
+    legal, _, goal_carrier = goal_moves_legal_arrays(lo, hi, goal, goal_lo, goal_hi, table, free, goal_hits)
     raised = goal_carrier >= 0
-    carrier_settled[raised] = ~is_open[goal_carrier[raised]] & ~must_move[goal_carrier[raised]]
-    target = is_open & legal & ~surrounds.any(axis=1) & carrier_settled
-    labels = np.full(n, LEAVE, dtype=np.int8)
+    below = np.maximum(goal_carrier, 0)
+    settled = ~np.take_along_axis(is_open, below, axis=-1) & ~np.take_along_axis(must_move, below, axis=-1)
+    carrier_settled = ~raised | settled
+    target = is_open & legal & ~surrounds.any(axis=-1) & carrier_settled
+    labels = np.full(is_open.shape, LEAVE, dtype=np.int8)
     labels[free & blocks] = INTERMEDIATE
     labels[target] = TARGET
     return Analysis(labels, is_open, free, blocks, must_move, surrounds)
 
 
 def surrounds_matrix(
-    lo: np.ndarray, hi: np.ndarray, goal_lo: np.ndarray, goal_hi: np.ndarray, clearance: float
+    lo: np.ndarray,
+    hi: np.ndarray,
+    goal_lo: np.ndarray,
+    goal_hi: np.ndarray,
+    clearance: float,
+    now: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(n, n): [k, m] says m would be surrounded if k stood at its goal and the rest stayed.
+    """(..., n, n): [k, m] says m would be surrounded if k stood at its goal and the rest stayed.
 
     Computed for every k at once: a side of m is blocked with k moved when some
     object other than k blocks it now, or k's goal box would. The diagonal is False.
+    `now` is the side cover among the current boxes (diagonal False), if known.
     """
-    n = len(lo)
-    idx = np.arange(n)
-    now = side_cover(lo, hi, lo, hi, clearance)  # (m, j, 4)
-    now[idx, idx] = False
-    blockers = now.sum(axis=1)  # (m, 4) how many objects block each side now
-    without_k = blockers[None] - now.transpose(1, 0, 2)  # (k, m, 4) ... once k has left
-    by_goal = side_cover(lo, hi, goal_lo, goal_hi, clearance).transpose(1, 0, 2)  # (k, m, 4)
-    result = np.all((without_k > 0) | by_goal, axis=-1)  # (k, m)
-    result[idx, idx] = False
-    return result
+    n = lo.shape[-2]
+    off_diagonal = ~np.eye(n, dtype=bool)
+    if now is None:
+        now = side_cover(lo, hi, lo, hi, clearance) & off_diagonal[:, :, None]  # (..., m, j, 4)
+    blockers = now.sum(axis=-2)  # (..., m, 4) how many objects block each side now
+    without_k = blockers[..., None, :, :] - now.swapaxes(-3, -2)  # (..., k, m, 4) once k has left
+    by_goal = side_cover(lo, hi, goal_lo, goal_hi, clearance).swapaxes(-3, -2)  # (..., k, m, 4)
+    return np.all((without_k > 0) | by_goal, axis=-1) & off_diagonal  # (..., k, m)
 
 
 def label_state(scene: Scene) -> np.ndarray:

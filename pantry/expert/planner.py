@@ -6,11 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pantry.expert.intermediate import intermediate_pose
-from pantry.expert.labels import analyse
+from pantry.expert.batch import solve_batch
+from pantry.expert.intermediate import NoIntermediatePose, intermediate_pose
 from pantry.keys import INTERMEDIATE, TARGET
 from pantry.world.scene import Scene
-from pantry.world.transition import apply_move
 
 
 @dataclass(frozen=True)
@@ -61,18 +60,24 @@ def expert_move(scene: Scene, labels: np.ndarray, strategy: str = "staging", gri
     return Move(node, kind, dest)
 
 
-def solve(scene: Scene, strategy: str = "staging", grid_step: float = 0.01) -> list[Step]:
+def solve(
+    scene: Scene, strategy: str = "staging", grid_step: float = 0.01, checked: bool = False
+) -> list[Step]:
     """The expert's whole episode from `scene` (not modified) until every object is at its goal.
 
-    Every object moves at most twice, so an episode longer than 2n steps is a bug.
+    The one-scene case of `solve_batch`; raises NoIntermediatePose for a scene too
+    dense to park in. `checked=True` validates every move with `move_violation`.
     """
-    state = scene.copy()
-    steps: list[Step] = []
-    while not state.solved():
-        if len(steps) >= 2 * scene.n:
-            raise RuntimeError(f"expert exceeded 2n = {2 * scene.n} steps: this is a bug")
-        labels = analyse(state).labels
-        move = expert_move(state, labels, strategy, grid_step)
-        steps.append(Step(state.pos.copy(), labels, move))
-        state = apply_move(state, move.node, move.dest)
-    return steps
+    episodes = solve_batch(
+        scene.sizes[None], scene.pos[None], scene.goal[None], scene.table, strategy, grid_step, checked
+    )
+    if episodes.dropped[0]:
+        raise NoIntermediatePose("no intermediate pose on the table for an object of this scene")
+    return [
+        Step(
+            episodes.pos[k],
+            episodes.labels[k],
+            Move(int(episodes.node[k]), int(episodes.kind[k]), episodes.dest[k]),
+        )
+        for k in range(len(episodes.scene))
+    ]

@@ -1,8 +1,9 @@
-"""Axis-aligned box geometry, vectorised over objects with numpy.
+"""Axis-aligned box geometry, vectorised over objects (and over scenes) with numpy.
 
 A pose is `(x, y, z)`: `x, y` the centre of the footprint, `z` the height of the
 bottom face. Every predicate here takes boxes as `(lo, hi)` corner arrays so one
-function serves real states, hypothetical states and candidate placements.
+function serves real states, hypothetical states and candidate placements; any
+leading axes (a batch of scenes, shape (B, n, 3)) broadcast through.
 """
 
 from __future__ import annotations
@@ -16,12 +17,15 @@ GOAL_TOL = 1e-6  # an object is at its goal when every coordinate is this close
 SIDES = ("+x", "-x", "+y", "-y")
 
 
+# Multiplying a size by these gives the offsets from a pose to its lower and upper corner.
+_LO_OFFSET = np.array([0.5, 0.5, 0.0])
+_HI_OFFSET = np.array([0.5, 0.5, 1.0])
+
+
 def box_corners(pose: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper corners of boxes standing at `pose` (both (..., 3))."""
-    half_x, half_y = size[..., 0] / 2, size[..., 1] / 2
-    lo = np.stack([pose[..., 0] - half_x, pose[..., 1] - half_y, pose[..., 2]], axis=-1)
-    hi = np.stack([pose[..., 0] + half_x, pose[..., 1] + half_y, pose[..., 2] + size[..., 2]], axis=-1)
-    return lo, hi
+    # Halving is exact in floating point, so these equal `x - sx / 2` etc. bit for bit.
+    return pose - size * _LO_OFFSET, pose + size * _HI_OFFSET
 
 
 def overlap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
@@ -35,10 +39,9 @@ def intersects(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.nd
 
 
 def pairwise_intersects(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(n, n) matrix of box intersections, False on the diagonal."""
-    hit = intersects(lo[:, None], hi[:, None], lo[None], hi[None])
-    np.fill_diagonal(hit, False)
-    return hit
+    """(..., n, n) matrix of box intersections, False on the diagonal."""
+    hit = intersects(lo[..., :, None, :], hi[..., :, None, :], lo[..., None, :, :], hi[..., None, :, :])
+    return hit & ~np.eye(lo.shape[-2], dtype=bool)
 
 
 def side_cover(
@@ -48,13 +51,14 @@ def side_cover(
 
     A neighbour blocks side +x of a subject when their height ranges overlap, their
     y extents overlap, and it stands beyond the subject's +x face by less than
-    `clearance` (touching counts). Subjects (m, 3) and neighbours (k, 3) broadcast
-    to a result of shape (m, k, 4) in the order of `SIDES`. Pairs whose boxes
-    intersect (possible in hypothetical states) block neither side.
+    `clearance` (touching counts). Subjects (..., m, 3) and neighbours (..., k, 3)
+    (leading scene axes broadcast) give a result of shape (..., m, k, 4) in the
+    order of `SIDES`. Pairs whose boxes intersect (possible in hypothetical
+    states) block neither side.
     """
-    lo_s, hi_s = lo_s[:, None], hi_s[:, None]  # (m, 1, 3)
-    lo_n, hi_n = lo_n[None], hi_n[None]  # (1, k, 3)
-    over = overlap(lo_s, hi_s, lo_n, hi_n)  # (m, k, 3)
+    lo_s, hi_s = lo_s[..., :, None, :], hi_s[..., :, None, :]  # (..., m, 1, 3)
+    lo_n, hi_n = lo_n[..., None, :, :], hi_n[..., None, :, :]  # (..., 1, k, 3)
+    over = overlap(lo_s, hi_s, lo_n, hi_n)  # (..., m, k, 3)
     height = over[..., 2] > TOL
     along_y = height & (over[..., 1] > TOL)  # faces the subject's x sides
     along_x = height & (over[..., 0] > TOL)  # faces the subject's y sides
@@ -74,28 +78,26 @@ def side_cover(
 
 
 def surrounded(lo: np.ndarray, hi: np.ndarray, clearance: float) -> np.ndarray:
-    """(n,) whether every side of each box is blocked by some other box."""
-    cover = side_cover(lo, hi, lo, hi, clearance)  # (n, n, 4)
-    idx = np.arange(len(lo))
-    cover[idx, idx] = False
-    return np.all(np.any(cover, axis=1), axis=-1)
+    """(..., n) whether every side of each box is blocked by some other box."""
+    cover = side_cover(lo, hi, lo, hi, clearance)  # (..., n, n, 4)
+    cover &= ~np.eye(lo.shape[-2], dtype=bool)[:, :, None]
+    return np.all(np.any(cover, axis=-2), axis=-1)
 
 
 def rests_on(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(n, n) matrix: entry [j, i] says box j rests on box i.
+    """(..., n, n) matrix: entry [j, i] says box j rests on box i.
 
     j rests on i when j's bottom face is at i's top face and the centre of j's
     footprint lies inside i's top face.
     """
-    centre = (lo[:, :2] + hi[:, :2]) / 2  # (n, 2)
-    level = np.abs(lo[:, None, 2] - hi[None, :, 2]) <= TOL  # (n, n)
+    centre = (lo[..., :2] + hi[..., :2]) / 2  # (..., n, 2)
+    level = np.abs(lo[..., :, None, 2] - hi[..., None, :, 2]) <= TOL  # (..., n, n)
     inside = np.all(
-        (centre[:, None] >= lo[None, :, :2] - TOL) & (centre[:, None] <= hi[None, :, :2] + TOL),
+        (centre[..., :, None, :] >= lo[..., None, :, :2] - TOL)
+        & (centre[..., :, None, :] <= hi[..., None, :, :2] + TOL),
         axis=-1,
     )
-    on = level & inside
-    np.fill_diagonal(on, False)
-    return on
+    return level & inside & ~np.eye(lo.shape[-2], dtype=bool)
 
 
 def supporters(pose: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

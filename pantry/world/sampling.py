@@ -1,6 +1,16 @@
-"""Random valid configurations and scenes (DESIGN.md section 2, "Sampling")."""
+"""Random valid configurations and scenes (DESIGN.md section 2, "Sampling").
+
+Many configurations are sampled at once: object i is placed in every
+configuration of a batch together, each configuration retrying until its
+placement holds. The randomness of a scene is a fixed-size table of uniform
+numbers (`draws_per_scene`), so a scene depends only on its own numbers, never
+on which scenes shared its batch; tries beyond the table come from a per-scene
+source (`more`), which is rarely needed.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -9,55 +19,51 @@ from pantry.errors import PantryError
 from pantry.world.geometry import TOL, box_corners, footprint_gap, intersects, surrounded
 from pantry.world.scene import Scene, Table
 
+TRIES_DRAWN = 32  # placement tries per object in a scene's table of numbers; most need one or two
+PER_TRY = 4  # numbers per try: stack or not, which carrier, x, y
+
+# more(config, count): `count` further uniform numbers for configuration `config` of a batch
+MoreUniforms = Callable[[int, int], np.ndarray]
+
 
 def table_from_config(cfg: WorldConfig) -> Table:
     return Table(cfg.width, cfg.depth, cfg.staging_depth, cfg.gripper_clearance)
 
 
-def sample_configuration(rng: np.random.Generator, sizes: np.ndarray, cfg: WorldConfig) -> np.ndarray:
-    """Poses (n, 3) for boxes of `sizes`, placed one by one in the work area.
+def draws_per_scene(n_objects: int) -> int:
+    """How many uniform numbers one scene takes: object types, then start and goal tries."""
+    return n_objects + 2 * n_objects * TRIES_DRAWN * PER_TRY
 
-    Each object tries, with probability `p_stack`, to go on a random placed object
-    with nothing on it whose stack is below `max_levels`; otherwise on the table.
-    A try is rejected when it leaves the work area, intersects a placed object,
-    stands closer than `min_gap` to an object on the table, or leaves any object
-    surrounded. After `max_attempts` rejected tries for one object the work area
-    counts as too small and PantryError is raised, so sampling always terminates.
+
+def place_batch(tries: np.ndarray, sizes: np.ndarray, cfg: WorldConfig, more: MoreUniforms) -> np.ndarray:
+    """Poses (C, n, 3) for C configurations of boxes `sizes` (C, n, 3), placed one by one.
+
+    `tries` (C, n, TRIES_DRAWN, PER_TRY) holds each configuration's numbers for
+    each object's first tries. Each try goes, with probability `p_stack`, on a
+    random placed object with nothing on it whose stack is below `max_levels`,
+    otherwise on the table; it is rejected when it leaves the work area,
+    intersects a placed object, stands closer than `min_gap` to an object on the
+    table, or leaves any object surrounded. After `max_attempts` rejected tries
+    for one object the work area counts as too small and PantryError is raised,
+    so sampling always terminates.
     """
-    n = len(sizes)
-    pos = np.zeros((n, 3))
-    lo = np.zeros((n, 3))
-    hi = np.zeros((n, 3))
-    level = np.zeros(n, dtype=np.int64)  # 1 on the table, 2 on one object, ...
-    covered = np.zeros(n, dtype=bool)  # something already rests on it
+    n_configs, n = sizes.shape[:2]
+    pos = np.zeros((n_configs, n, 3))
+    lo = np.zeros((n_configs, n, 3))
+    hi = np.zeros((n_configs, n, 3))
+    level = np.zeros((n_configs, n), dtype=np.int64)  # 1 on the table, 2 on one object, ...
+    covered = np.zeros((n_configs, n), dtype=bool)  # something already rests on it
     for i in range(n):
-        sx, sy, _ = sizes[i]
-        for _ in range(cfg.max_attempts):
-            carrier = -1
-            if i > 0 and rng.random() < cfg.p_stack:
-                open_tops = np.flatnonzero(~covered[:i] & (level[:i] < cfg.max_levels))
-                if len(open_tops):
-                    carrier = int(open_tops[rng.integers(len(open_tops))])
-            if carrier >= 0:
-                # The centre of the footprint must lie on the carrier's top face.
-                x = rng.uniform(lo[carrier, 0], hi[carrier, 0])
-                y = rng.uniform(lo[carrier, 1], hi[carrier, 1])
-                z = hi[carrier, 2]
+        pending = np.arange(n_configs)
+        for attempt in range(cfg.max_attempts):
+            if attempt < tries.shape[2]:
+                u = tries[pending, i, attempt]  # (P, 4)
             else:
-                x = rng.uniform(sx / 2, cfg.width - sx / 2)
-                y = rng.uniform(sy / 2, cfg.depth - sy / 2)
-                z = 0.0
-            pose = np.array([x, y, z])
-            new_lo, new_hi = box_corners(pose, sizes[i])
-            if not _fits(new_lo, new_hi, lo[:i], hi[:i], pos[:i], z, cfg):
-                continue
-            lo[i], hi[i], pos[i] = new_lo, new_hi, pose
-            if surrounded(lo[: i + 1], hi[: i + 1], cfg.gripper_clearance).any():
-                continue
-            level[i] = level[carrier] + 1 if carrier >= 0 else 1
-            if carrier >= 0:
-                covered[carrier] = True
-            break
+                u = np.stack([more(int(c), PER_TRY) for c in pending])
+            accepted = _try_place(i, pending, u, sizes, pos, lo, hi, level, covered, cfg)
+            pending = pending[~accepted]
+            if not len(pending):
+                break
         else:
             raise PantryError(
                 f"could not place object {i + 1} of {n} after {cfg.max_attempts} tries: the "
@@ -66,37 +72,109 @@ def sample_configuration(rng: np.random.Generator, sizes: np.ndarray, cfg: World
     return pos
 
 
-def _fits(
-    new_lo: np.ndarray,
-    new_hi: np.ndarray,
+def _try_place(
+    i: int,
+    rows: np.ndarray,
+    u: np.ndarray,
+    sizes: np.ndarray,
+    pos: np.ndarray,
     lo: np.ndarray,
     hi: np.ndarray,
-    pos: np.ndarray,
-    z: float,
+    level: np.ndarray,
+    covered: np.ndarray,
     cfg: WorldConfig,
-) -> bool:
-    """Whether a new box stays in the work area, hits nothing, and keeps its table gap."""
-    inside = (
-        new_lo[0] >= -TOL
-        and new_lo[1] >= -TOL
-        and new_hi[0] <= cfg.width + TOL
-        and new_hi[1] <= cfg.depth + TOL
+) -> np.ndarray:
+    """One try at object i in configurations `rows`; stores the accepted ones, returns which."""
+    size = sizes[rows, i]  # (P, 3)
+    placed_lo, placed_hi, placed_pos = lo[rows, :i], hi[rows, :i], pos[rows, :i]  # (P, i, 3)
+    carrier = np.full(len(rows), -1)
+    if i > 0:
+        tops = ~covered[rows, :i] & (level[rows, :i] < cfg.max_levels)  # (P, i)
+        count = tops.sum(axis=1)
+        stack = (u[:, 0] < cfg.p_stack) & (count > 0)
+        pick = np.minimum(np.floor(u[:, 1] * count), count - 1)  # the pick-th open top
+        chosen = np.argmax(np.cumsum(tops, axis=1) > pick[:, None], axis=1)
+        carrier = np.where(stack, chosen, -1)
+    on = carrier >= 0
+    c = np.maximum(carrier, 0)
+    c_lo = (
+        np.take_along_axis(placed_lo, c[:, None, None], axis=1)[:, 0] if i > 0 else np.zeros((len(rows), 3))
     )
-    if not inside or intersects(new_lo, new_hi, lo, hi).any():
-        return False
-    if z == 0.0 and len(lo):
-        on_floor = np.abs(pos[:, 2]) <= TOL
-        gaps = footprint_gap(new_lo, new_hi, lo[on_floor], hi[on_floor])
-        if (gaps < cfg.min_gap - TOL).any():
-            return False
-    return True
+    c_hi = (
+        np.take_along_axis(placed_hi, c[:, None, None], axis=1)[:, 0] if i > 0 else np.zeros((len(rows), 3))
+    )
+    # numpy's uniform(low, high) is low + (high - low) * u; the same arithmetic here.
+    half_x, half_y = size[:, 0] / 2, size[:, 1] / 2
+    x_low = np.where(on, c_lo[:, 0], half_x)
+    x_high = np.where(on, c_hi[:, 0], cfg.width - half_x)
+    y_low = np.where(on, c_lo[:, 1], half_y)
+    y_high = np.where(on, c_hi[:, 1], cfg.depth - half_y)
+    pose = np.stack(
+        [
+            x_low + (x_high - x_low) * u[:, 2],
+            y_low + (y_high - y_low) * u[:, 3],
+            np.where(on, c_hi[:, 2], 0.0),
+        ],
+        axis=-1,
+    )
+    new_lo, new_hi = box_corners(pose, size)  # (P, 3)
+    ok = (
+        (new_lo[:, 0] >= -TOL)
+        & (new_lo[:, 1] >= -TOL)
+        & (new_hi[:, 0] <= cfg.width + TOL)
+        & (new_hi[:, 1] <= cfg.depth + TOL)
+    )
+    if i > 0:
+        ok &= ~intersects(new_lo[:, None], new_hi[:, None], placed_lo, placed_hi).any(axis=1)
+        on_floor = np.abs(placed_pos[..., 2]) <= TOL  # (P, i)
+        gaps = footprint_gap(new_lo[:, None], new_hi[:, None], placed_lo, placed_hi)  # (P, i)
+        ok &= on | ~np.any(on_floor & (gaps < cfg.min_gap - TOL), axis=1)
+    if ok.any():
+        # Nobody may end up surrounded, the new box included.
+        cand = np.flatnonzero(ok)
+        all_lo = np.concatenate([placed_lo[cand], new_lo[cand, None]], axis=1)
+        all_hi = np.concatenate([placed_hi[cand], new_hi[cand, None]], axis=1)
+        ok[cand] = ~surrounded(all_lo, all_hi, cfg.gripper_clearance).any(axis=1)
+    done = rows[ok]
+    pos[done, i], lo[done, i], hi[done, i] = pose[ok], new_lo[ok], new_hi[ok]
+    stacked = ok & on
+    level[done, i] = 1
+    level[rows[stacked], i] = level[rows[stacked], carrier[stacked]] + 1
+    covered[rows[stacked], carrier[stacked]] = True
+    return ok
+
+
+def sample_scenes(
+    uniforms: np.ndarray, n_objects: int, cfg: WorldConfig, more: MoreUniforms
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(type codes (S, n), sizes (S, n, 3), start (S, n, 3), goal (S, n, 3)) of S scenes.
+
+    Scene s draws everything from `uniforms[s]` (`draws_per_scene(n)` numbers):
+    first its object types (uniform over the catalog, codes index `cfg.objects`),
+    then its start and goal configurations, independently. `more(s, k)` gives
+    scene s further numbers for tries past its table (start and goal alike).
+    """
+    n_scenes, n = len(uniforms), n_objects
+    names = list(cfg.objects)
+    catalog = np.array([cfg.objects[t] for t in names], dtype=np.float64).reshape(len(names), 3)
+    codes = np.minimum(np.floor(uniforms[:, :n] * len(names)).astype(np.int64), len(names) - 1)
+    sizes = catalog[codes]  # (S, n, 3)
+    tries = uniforms[:, n:].reshape(n_scenes * 2, n, TRIES_DRAWN, PER_TRY)  # start, goal of each scene
+    poses = place_batch(tries, np.repeat(sizes, 2, axis=0), cfg, lambda c, k: more(c // 2, k))
+    return codes, sizes, poses[0::2], poses[1::2]
+
+
+def sample_configuration(rng: np.random.Generator, sizes: np.ndarray, cfg: WorldConfig) -> np.ndarray:
+    """Poses (n, 3) for boxes of `sizes`, placed one by one in the work area (see `place_batch`)."""
+    sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 3)
+    tries = rng.random((1, len(sizes), TRIES_DRAWN, PER_TRY))
+    return place_batch(tries, sizes[None], cfg, lambda _, k: rng.random(k))[0]
 
 
 def sample_scene(rng: np.random.Generator, n_objects: int, cfg: WorldConfig) -> Scene:
     """A scene of `n_objects` catalog objects with independent start and goal configurations."""
+    uniforms = rng.random((1, draws_per_scene(n_objects)))
+    codes, sizes, start, goal = sample_scenes(uniforms, n_objects, cfg, lambda _, k: rng.random(k))
     names = list(cfg.objects)
-    types = [names[k] for k in rng.integers(len(names), size=n_objects)]
-    sizes = np.array([cfg.objects[t] for t in types], dtype=np.float64).reshape(n_objects, 3)
-    start = sample_configuration(rng, sizes, cfg)
-    goal = sample_configuration(rng, sizes, cfg)
-    return Scene(types, sizes, start, goal, table_from_config(cfg))
+    types = [names[k] for k in codes[0]]
+    return Scene(types, sizes[0], start[0], goal[0], table_from_config(cfg))

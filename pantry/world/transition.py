@@ -83,19 +83,56 @@ def goal_moves_legal(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     lo, hi = scene.corners()
     goal_lo, goal_hi = scene.goal_corners()
-    others = ~np.eye(scene.n, dtype=bool)
-    free = ~rests_on(lo, hi).any(axis=0) & ~surrounded(lo, hi, scene.table.gripper_clearance)
-    hits = intersects(goal_lo[:, None], goal_hi[:, None], lo[None], hi[None]) & others  # (i, j)
-    goal = scene.goal
-    level = np.abs(hi[None, :, 2] - goal[:, None, 2]) <= TOL  # (i, j): j's top at i's goal height
-    centre = goal[:, None, :2]
-    inside = np.all((centre >= lo[None, :, :2] - TOL) & (centre <= hi[None, :, :2] + TOL), axis=-1)
-    carriers = level & inside & others  # (i, j)
-    count = carriers.sum(axis=1)
-    raised = np.abs(goal[:, 2]) > TOL
-    legal = free & on_table(goal_lo, goal_hi, scene.table) & ~hits.any(axis=1) & (~raised | (count == 1))
-    carrier = np.where(raised & (count == 1), carriers.argmax(axis=1), -1)
+    return goal_moves_legal_arrays(lo, hi, scene.goal, goal_lo, goal_hi, scene.table)
+
+
+def goal_moves_legal_arrays(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    goal: np.ndarray,
+    goal_lo: np.ndarray,
+    goal_hi: np.ndarray,
+    table: Table,
+    free: np.ndarray | None = None,
+    goal_hits: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`goal_moves_legal` from poses and corners (..., n, 3), over any leading scene axes.
+
+    A caller that has `free` (..., n) and `goal_hits` (..., i, j: i's goal box
+    intersects j's box now, False on the diagonal) at hand passes them in.
+    """
+    others = ~np.eye(lo.shape[-2], dtype=bool)
+    if free is None:
+        free = ~rests_on(lo, hi).any(axis=-2) & ~surrounded(lo, hi, table.gripper_clearance)
+    hits = pairwise_hits(goal_lo, goal_hi, lo, hi) if goal_hits is None else goal_hits
+    goal_z = goal[..., 2]
+    level = np.abs(hi[..., None, :, 2] - goal_z[..., :, None]) <= TOL  # (..., i, j): j's top at i's goal
+    centre = goal[..., :, None, :2]
+    inside = np.all((centre >= lo[..., None, :, :2] - TOL) & (centre <= hi[..., None, :, :2] + TOL), axis=-1)
+    carriers = level & inside & others  # (..., i, j)
+    count = carriers.sum(axis=-1)
+    raised = np.abs(goal_z) > TOL
+    fits = _inside_table(goal_lo, goal_hi, table)
+    legal = free & fits & ~hits.any(axis=-1) & (~raised | (count == 1))
+    carrier = np.where(raised & (count == 1), carriers.argmax(axis=-1), -1)
     return legal, free, carrier
+
+
+def pairwise_hits(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
+    """(..., i, j): box i of a intersects box j of b, for i != j."""
+    hit = intersects(
+        lo_a[..., :, None, :], hi_a[..., :, None, :], lo_b[..., None, :, :], hi_b[..., None, :, :]
+    )
+    return hit & ~np.eye(lo_a.shape[-2], dtype=bool)
+
+
+def _inside_table(lo: np.ndarray, hi: np.ndarray, table: Table) -> np.ndarray:
+    return (
+        (lo[..., 0] >= -TOL)
+        & (lo[..., 1] >= -TOL)
+        & (hi[..., 0] <= table.width + TOL)
+        & (hi[..., 1] <= table.total_depth + TOL)
+    )
 
 
 def apply_move(scene: Scene, i: int, pose: np.ndarray) -> Scene:
