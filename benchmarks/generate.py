@@ -1,46 +1,92 @@
-"""Graphs per second of `pantry generate` (sampling + expert labels) on one core.
+"""Graphs per second of `pantry generate` against the loop-per-object reference generator.
 
-    python benchmarks/generate.py [--graphs 400] [--counts 5 15 30]
+    python benchmarks/generate.py                  # n = 5, 15, 30, 50 on one core, then 100k states on two
+    python benchmarks/generate.py --counts 5 --no-large
 
-Prints one row per object count: graphs/s, episodes, mean episode length, scenes dropped.
+Both generators follow the same rules (DESIGN.md sections 2-3); the reference
+(tests/reference/generator.py) is plain Python, one object at a time. Each row
+times both in the same run on one core and prints pantry / reference. The last
+line times 100k states at n = 5 with worker processes on every core.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.reference from a checkout
 
+import inspect  # noqa: E402
 import time  # noqa: E402
 
 from pantry.cli.app import compose_config, to_schema  # noqa: E402
 from pantry.dataset.generate import generate_tables  # noqa: E402
+from tests.reference.generator import generate as reference_generate  # noqa: E402
+
+# States per object count: enough for a steady rate, small enough for `make bench`.
+GRAPHS = {5: 2000, 15: 600, 30: 200, 50: 100}
+REFERENCE_GRAPHS = {5: 1000, 15: 150, 30: 30, 50: 15}  # the reference is slow at large n
+MAX_DROP = 0.5
+
+
+def config(n: int, graphs: int, strategy: str, extra: list[str] = ()):
+    overrides = [f"n_objects={n}", f"n_graphs={graphs}", f"expert={strategy}", "progress=false"]
+    # Dense scenes (n = 50) drop some scenes for want of a parking pose; both sides tolerate it.
+    overrides += [f"max_drop_fraction={MAX_DROP}", *extra]
+    return to_schema(compose_config("generate", overrides))
+
+
+def seconds(fn, *args, **kwargs) -> float:
+    start = time.perf_counter()
+    fn(*args, **kwargs)
+    return time.perf_counter() - start
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--graphs", type=int, default=400, help="states generated per object count")
-    parser.add_argument("--counts", type=int, nargs="+", default=[5, 15, 30])
+    parser.add_argument("--counts", type=int, nargs="+", default=list(GRAPHS))
+    parser.add_argument("--scale", type=float, default=1.0, help="multiply the states per count")
+    parser.add_argument("--repeat", type=int, default=3, help="timings per side; the best counts")
     parser.add_argument("--strategy", default="staging", choices=["staging", "nearest_free"])
+    parser.add_argument("--large", type=int, default=100_000, help="states at n = 5 on every core (0: skip)")
+    parser.add_argument("--no-large", dest="large", action="store_const", const=0)
     args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
-    print(f"{'n':>4} {'graphs/s':>10} {'graphs':>7} {'episodes':>9} {'mean len':>9} {'dropped':>8}")
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    if cores:
+        os.sched_setaffinity(0, {cores[0]})  # one core for the side-by-side rows
+    print(f"{'n':>4} {'graphs':>7} {'pantry/s':>10} {'graphs':>7} {'reference/s':>12} {'ratio':>7}")
     for n in args.counts:
-        cfg = to_schema(
-            compose_config(
-                "generate", [f"n_objects={n}", f"n_graphs={args.graphs}", f"expert={args.strategy}"]
+        graphs = max(20, int(GRAPHS.get(n, 300) * args.scale))
+        cfg = config(n, graphs, args.strategy)
+        ref_graphs = max(20, int(REFERENCE_GRAPHS.get(n, 60) * args.scale))
+        ours, theirs = float("inf"), float("inf")
+        for _ in range(args.repeat):  # interleaved, best of each: a busy machine slows both alike
+            ours = min(ours, seconds(generate_tables, cfg))
+            theirs = min(
+                theirs,
+                seconds(
+                    reference_generate, n, ref_graphs, 0, strategy=args.strategy, max_drop_fraction=MAX_DROP
+                ),
             )
-        )
+        ours, theirs = graphs / ours, ref_graphs / theirs
+        print(f"{n:>4} {graphs:>7} {ours:>10.0f} {ref_graphs:>7} {theirs:>12.0f} {ours / theirs:>6.2f}x")
+    if args.large:
+        if cores:
+            os.sched_setaffinity(0, set(cores))
+        workers = max(1, len(cores) or os.cpu_count() or 1)
+        kwargs = {"workers": workers} if "workers" in inspect.signature(generate_tables).parameters else {}
+        if not kwargs:
+            workers = 1  # a generator without worker processes
+        cfg = config(5, args.large, args.strategy)
         start = time.perf_counter()
-        _, _, stats = generate_tables(cfg)
+        generate_tables(cfg, **kwargs)
         elapsed = time.perf_counter() - start
-        lengths = stats.episode_lengths
         print(
-            f"{n:>4} {args.graphs / elapsed:>10.1f} {args.graphs:>7} {len(lengths):>9} "
-            f"{sum(lengths) / len(lengths):>9.2f} {stats.scenes_dropped:>4}/{stats.scenes_sampled}"
+            f"{args.large} states at n=5 on {workers} worker(s): {elapsed:.1f} s ({args.large / elapsed:.0f}/s)"
         )
 
 

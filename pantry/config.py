@@ -86,6 +86,12 @@ class GenerateConfig:
     overwrite: bool = False  # replace an existing dataset made with another config
     progress: bool = True
     max_drop_fraction: float = 0.1  # more dropped scenes than this means the table is too crowded
+    # The dataset is made of blocks of this many states, each from its own random stream: the
+    # unit of worker processes and shards (a paper-sized dataset is one block).
+    block_size: int = 1000
+    workers: int = 1  # processes generating blocks side by side; the bytes do not depend on it
+    shard: int = 0  # write only shard `shard` of `num_shards` (contiguous runs of blocks)
+    num_shards: int = 1
     world: WorldConfig = field(default_factory=WorldConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
 
@@ -102,6 +108,31 @@ class GenerateConfig:
             0 <= self.max_drop_fraction <= 1,
             f"max_drop_fraction must be in [0, 1], got {self.max_drop_fraction!r}",
         )
+        _require(self.block_size >= 1, f"block_size must be >= 1, got {self.block_size!r}")
+        _require(self.workers >= 1, f"workers must be >= 1, got {self.workers!r}")
+        blocks = -(-self.n_graphs // max(1, self.block_size))
+        _require(
+            1 <= self.num_shards <= blocks,
+            f"num_shards must be between 1 and the dataset's {blocks} blocks (n_graphs / block_size), "
+            f"got {self.num_shards!r}",
+        )
+        _require(
+            0 <= self.shard < self.num_shards,
+            f"shard must be in [0, num_shards={self.num_shards}), got {self.shard!r}",
+        )
+
+
+@dataclass
+class MergeConfig:
+    """`pantry merge`: the shards of one dataset into the dataset generated in one go."""
+
+    shards: list[str] = field(default_factory=list)  # every shard folder of the dataset, any order
+    out: str = ""
+    overwrite: bool = False  # replace a pantry dataset already at `out`
+
+    def __post_init__(self) -> None:
+        _require(len(self.shards) > 0, "shards must name the shard folders, e.g. shards=[d/0,d/1]")
+        _require(bool(self.out), "out must name a folder, got an empty string")
 
 
 @dataclass
@@ -458,6 +489,7 @@ class ReproduceConfig:
 
 STAGE_SCHEMAS: dict[str, Any] = {
     "generate": GenerateConfig,
+    "merge": MergeConfig,
     "train": TrainConfig,
     "evaluate": EvaluateConfig,
     "rollout": RolloutConfig,

@@ -11,6 +11,7 @@ from pantry.errors import PantryError
 # stage -> (module, one-line summary). Modules load lazily so `pantry --help` is quick.
 STAGES = {
     "generate": ("pantry.cli.generate", "scenes and expert labels into a Parquet dataset"),
+    "merge": ("pantry.cli.merge", "the shards of one dataset (generate shard=K num_shards=N) into one"),
     "train": ("pantry.cli.train", "train a model (gnn, mlp, baseline, ...) on datasets"),
     "evaluate": ("pantry.cli.evaluate", "zero-shot accuracy of a trained run across object counts"),
     "rollout": ("pantry.cli.rollout", "run a policy closed-loop, log every episode to MCAP"),
