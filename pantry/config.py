@@ -317,7 +317,8 @@ class SimConfig:
     # no base pose beside the table reaches the whole 0.8 x 0.9 m top gripper-down.
     rail_y: float = 0.45  # over the middle of work area + strip
     mount_height: float = 1.1  # base above the table top: reaches z = 0.02 .. 0.9 everywhere
-    finger_stroke: float = 0.05  # per finger; the URDF's 0.04 cannot straddle the 85 mm tuna can
+    finger_stroke: float = 0.06  # per finger; the URDF's 0.04 cannot straddle the 85 mm tuna can, and a wider
+    # stroke lets more boxes be taken across either side, away from a tall neighbour
     grasp_depth: float = 0.02  # how far below an object's top the fingertips close
     clearance: float = 0.04  # transport height above everything under the path
     approach: float = 0.08  # pre-grasp / pre-place height above the grasp pose

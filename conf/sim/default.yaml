@@ -10,7 +10,7 @@ density: 400.0
 settle_steps: 240
 rail_y: 0.45
 mount_height: 1.1
-finger_stroke: 0.05
+finger_stroke: 0.06
 grasp_depth: 0.02
 clearance: 0.04
 approach: 0.08

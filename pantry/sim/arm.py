@@ -49,7 +49,8 @@ FINGERTIP_BELOW_HAND = 0.012  # the fingertips reach this far below the hand's g
 IK_MISS = 0.003
 LAG_TOL = 0.03  # metres the hand may trail its waypoint before the motion waits for it
 LAG_STEPS = 480
-BRANCH_JUMP = 0.5  # radians in one waypoint: the IK switched to another branch  # metres: a waypoint missed by more is unreachable
+BRANCH_JUMP = 0.5  # radians in one waypoint: the IK switched to another branch
+BRIDGE_STEP = 0.1  # radians per step of the joint-space move across a branch switch  # metres: a waypoint missed by more is unreachable
 
 
 @dataclass
@@ -168,6 +169,40 @@ class Arm:
             p.restoreState(state, physicsClientId=sim.client)
             p.removeState(state, physicsClientId=sim.client)
 
+    def _config_collides(
+        self, q, w: Waypoint, i: int, offset: np.ndarray, obstacles: list[int], low: float
+    ) -> bool:
+        """Whether the arm at joints `q` (and the box it carries at w) cuts into an obstacle."""
+        sim = self.sim
+        for j, value in zip(self.panda.movable, q):
+            p.resetJointState(self.panda.body, j, float(value), physicsClientId=sim.client)
+        hand = self.panda.hand_pose()[0]
+        if w.carrying:  # the carried box's bottom face
+            bottom = hand[2] + offset[2] - sim.sizes[i, 2] / 2
+        else:
+            bottom = hand[2] - FINGERTIP_BELOW_HAND
+        lowest_arm = hand[2]  # the hanging arm is never below its hand
+        if bottom > low and lowest_arm > low:  # above everything: nothing to hit
+            return False
+        bodies = [self.panda.body]
+        if w.carrying:
+            sim.set_pose(i, hand + offset - np.array([0, 0, sim.sizes[i, 2] / 2]))
+            bodies.append(sim.body_ids[i])
+        return self._collides(bodies, obstacles) is not None
+
+    def _bridge(
+        self, q0, q1, w: Waypoint, i, offset, obstacles, low
+    ) -> list[tuple[np.ndarray, Waypoint]] | None:
+        """Joint-space steps from q0 to q1 (an IK branch switch), or None if one collides."""
+        count = int(np.ceil(np.abs(q1[:8] - q0[:8]).max() / BRIDGE_STEP))
+        out = []
+        for t in np.arange(1, count) / count:
+            q = q0 + t * (q1 - q0)
+            if self._config_collides(q, w, i, offset, obstacles, low):
+                return None
+            out.append((q, Waypoint(self.panda.hand_pose()[0], w.fingers, w.carrying)))
+        return out
+
     def _check(self, i, start, dest, across_x, safe, offset, others):
         sim = self.sim
         points = self._waypoints(i, start, dest, across_x, safe)
@@ -175,29 +210,40 @@ class Arm:
         low_tops = sim.poses()[:, 2] + sim.sizes[:, 2]
         low = max([0.0, *low_tops[others]]) + 0.01
         q, previous = self.home.copy(), self.home_hand
-        qs = []
+        qs, planned = [], []
+        reason = ""
         for w in points:
             # The rail follows the hand: it keeps the seed's offset between rail and hand.
             rail = q[0] + w.hand[0] - previous[0]
-            q, miss = self.panda.reach(w.hand, q, w.fingers, across_x, rail)
+            seeded, miss = self.panda.reach(w.hand, q, w.fingers, across_x, rail)
             previous = w.hand
-            if miss > IK_MISS:
-                return None, "unreachable"
+            candidates = [seeded] if miss <= IK_MISS else self.panda.branches(w.hand, w.fingers, across_x)
+            chosen = None
+            for k, candidate in enumerate(candidates):
+                if self._config_collides(candidate, w, i, offset, obstacles, low):
+                    reason = keys.SIM_COLLISION
+                    if k == len(candidates) - 1 and k == 0:  # plan around: the other IK branches
+                        candidates += self.panda.branches(w.hand, w.fingers, across_x)
+                    continue
+                bridge = []
+                if np.abs(candidate[:8] - q[:8]).max() > BRANCH_JUMP:
+                    bridge = self._bridge(q, candidate, w, i, offset, obstacles, low)
+                    if bridge is None:
+                        reason = keys.SIM_COLLISION
+                        if k == len(candidates) - 1 and k == 0:
+                            candidates += self.panda.branches(w.hand, w.fingers, across_x)
+                        continue
+                chosen = candidate
+                for bq, bw in bridge:
+                    qs.append(bq)
+                    planned.append(bw)
+                break
+            if chosen is None:
+                return None, reason or keys.SIM_UNREACHABLE
+            q = chosen
             qs.append(q.copy())
-            if w.carrying:  # the carried box's bottom face
-                bottom = w.hand[2] + offset[2] - sim.sizes[i, 2] / 2
-            else:
-                bottom = w.hand[2] - FINGERTIP_BELOW_HAND
-            if bottom > low:  # above everything: nothing to hit
-                continue
-            bodies = [self.panda.body]
-            if w.carrying:
-                sim.set_pose(i, w.hand + offset - np.array([0, 0, sim.sizes[i, 2] / 2]))
-                bodies.append(sim.body_ids[i])
-            hit = self._collides(bodies, obstacles)
-            if hit is not None:
-                return None, "collision"
-        return (qs, points), ""
+            planned.append(w)
+        return (qs, planned), ""
 
     # --- execution --------------------------------------------------------------
     def _both_fingers_touch(self, body: int) -> bool:

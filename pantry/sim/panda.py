@@ -185,6 +185,18 @@ class Panda:
         self.set_joints(best_q)
         return best_q, best
 
+    def branches(self, target: np.ndarray, fingers: float, across_x: bool = False) -> list[np.ndarray]:
+        """Every distinct solution for `target` that HANGING_SEEDS lead to (for planning around)."""
+        out: list[np.ndarray] = []
+        for offset, joints in HANGING_SEEDS:
+            rail_x = target[0] - offset
+            if not RAIL_LIMITS[0] <= rail_x <= RAIL_LIMITS[1]:
+                continue
+            q, miss = self.solve(target, np.array([rail_x, *joints, fingers, fingers]), fingers, across_x, 6)
+            if miss <= 1e-3 and all(np.abs(q - other).max() > 0.05 for other in out):
+                out.append(q)
+        return out
+
     def limit_margin(self, q: np.ndarray) -> float:
         """Radians between the arm's joints and their nearest limit."""
         arm = q[1:8]
