@@ -1,12 +1,16 @@
 """Model inputs built once per run: mini-batches of the training split, whole splits to score.
 
-A dataset of one object count is held dense, (G, n, F) features and (G, n)
-labels, so a mini-batch is one index into each (a few microseconds) instead of
-`GraphDataset.subset`'s node bookkeeping; mixed object counts keep `subset`.
+Inputs carry a leading seed axis (S, ...), one slice per seed of a stack
+(pantry/train/stack.py); a lone run is a stack of one. Datasets of one object
+count are held dense, (S, G, n, F) features and (S, G, n) labels, so a
+mini-batch is one index into each (a few microseconds) instead of
+`GraphDataset.subset`'s node bookkeeping; mixed object counts keep `subset`
+and train alone.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -16,56 +20,75 @@ from pantry.dataset.tensors import GraphDataset
 
 @dataclass
 class Scored:
-    """A whole split as one model input."""
+    """A whole split of every seed as one model input; the seeds' splits have equal shapes."""
 
-    x: torch.Tensor  # (N, F)
-    batch: torch.Tensor  # (N,)
+    x: torch.Tensor  # (S, N, F)
+    batch: torch.Tensor  # (N,), shared by the seeds
     n_graphs: int
-    y: torch.Tensor  # (N,)
+    y: torch.Tensor  # (S, N)
 
     @classmethod
-    def of(cls, part: GraphDataset, include_sizes: bool) -> Scored:
-        return cls(part.features(include_sizes), part.batch, part.n_graphs, part.y)
+    def of(cls, parts: Sequence[GraphDataset], include_sizes: bool) -> Scored:
+        first = parts[0]
+        if any(not torch.equal(p.batch, first.batch) for p in parts[1:]):
+            raise ValueError("stacked seeds need splits of the same graph sizes")
+        x = torch.stack([p.features(include_sizes) for p in parts])
+        return cls(x, first.batch, first.n_graphs, torch.stack([p.y for p in parts]))
+
+
+def stackable(parts: Sequence[GraphDataset]) -> bool:
+    """True when these training splits can share one stack: one object count, equal sizes."""
+    sizes = {(p.n_graphs, *p.n_objects.unique().tolist()) for p in parts}
+    return len(sizes) == 1 and len(next(iter(sizes))) == 2
 
 
 @dataclass
 class Batches:
-    """The training split, ready to cut into mini-batches by graph index."""
+    """Every seed's training split, ready to cut into mini-batches by graph index."""
 
-    part: GraphDataset
+    parts: Sequence[GraphDataset]
     include_sizes: bool
-    x: torch.Tensor | None  # (G, n, F) when every graph has n nodes, else None
-    y: torch.Tensor | None  # (G, n)
+    x: torch.Tensor | None  # (S, G, n, F) when stackable, else None (a stack of one)
+    y: torch.Tensor | None  # (S, G, n)
 
     @classmethod
-    def of(cls, part: GraphDataset, include_sizes: bool) -> Batches:
-        sizes = part.n_objects.unique()
-        if len(sizes) != 1:
-            return cls(part, include_sizes, None, None)
-        n = int(sizes[0])
-        x = part.features(include_sizes).reshape(part.n_graphs, n, -1)  # (G, n, F)
-        return cls(part, include_sizes, x, part.y.reshape(part.n_graphs, n))
+    def of(cls, parts: Sequence[GraphDataset], include_sizes: bool) -> Batches:
+        if not stackable(parts):
+            if len(parts) != 1:
+                raise ValueError("only training splits of one object count and size stack")
+            return cls(parts, include_sizes, None, None)
+        g, n = parts[0].n_graphs, int(parts[0].n_objects[0])
+        x = torch.stack([p.features(include_sizes).reshape(g, n, -1) for p in parts])  # (S, G, n, F)
+        y = torch.stack([p.y.reshape(g, n) for p in parts])  # (S, G, n)
+        return cls(parts, include_sizes, x, y)
 
     @property
     def n_graphs(self) -> int:
-        return self.part.n_graphs
+        return self.parts[0].n_graphs
 
     def take(self, graphs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, int, torch.Tensor]:
-        """(x (N, F), batch (N,), n_graphs, y (N,)) of the graphs at `graphs`, in that order."""
+        """(x (S, N, F), batch (N,), n_graphs, y (S, N)) of each seed's graphs `graphs` (S, B)."""
         if self.x is None or self.y is None:
-            sub = self.part.subset(graphs)
-            return sub.features(self.include_sizes), sub.batch, sub.n_graphs, sub.y
-        g, n = len(graphs), self.x.shape[1]
-        batch = _graph_index(g, n)
-        return self.x[graphs].reshape(g * n, -1), batch, g, self.y[graphs].reshape(g * n)
+            sub = self.parts[0].subset(graphs[0])
+            return sub.features(self.include_sizes)[None], sub.batch, sub.n_graphs, sub.y[None]
+        s, g = graphs.shape
+        n = self.x.shape[2]
+        seeds = _seed_index(s)
+        x = self.x[seeds, graphs].reshape(s, g * n, -1)  # (S, B n, F)
+        return x, _graph_index(g, n), g, self.y[seeds, graphs].reshape(s, g * n)
 
 
-_GRAPH_INDEX: dict[tuple[int, int], torch.Tensor] = {}
+_INDEX: dict[tuple, torch.Tensor] = {}
 
 
 def _graph_index(g: int, n: int) -> torch.Tensor:
     """(g n,) graph index of each node; cached, since every full batch has the same one."""
-    key = (g, n)
-    if key not in _GRAPH_INDEX:
-        _GRAPH_INDEX[key] = torch.arange(g).repeat_interleave(n)
-    return _GRAPH_INDEX[key]
+    if ("graph", g, n) not in _INDEX:
+        _INDEX[("graph", g, n)] = torch.arange(g).repeat_interleave(n)
+    return _INDEX[("graph", g, n)]
+
+
+def _seed_index(s: int) -> torch.Tensor:
+    if ("seed", s) not in _INDEX:
+        _INDEX[("seed", s)] = torch.arange(s).unsqueeze(1)  # (S, 1), broadcast against (S, B)
+    return _INDEX[("seed", s)]

@@ -1,14 +1,17 @@
-"""The training loop: datasets in, checkpoint and per-epoch metrics out.
+"""The training loop: datasets in, checkpoint and per-epoch metrics out, per run.
 
-`train` reads as its steps: decide the run's state (new, resume or done), load
-and split the data, build the model and optimiser (or restore them from the
-checkpoint), then per epoch take the optimiser steps, score the splits, and
-every `checkpoint_every` epochs write metrics.parquet and the checkpoint, so an
-interrupted run resumes exactly where it stopped; last the final metrics.
+`train_many` reads as its steps: decide each run's state (new, resume or done),
+load the data once and split it per seed, open each seed's model (or restore it
+from its checkpoint), group the seeds of one config into a cohort that trains as
+one stacked model, then per epoch take the optimiser steps, score the splits,
+and every `checkpoint_every` epochs write each seed's metrics.parquet and
+checkpoint, so an interrupted run resumes exactly where it stopped; last each
+seed's final metrics. `train` is the same for one run.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import shutil
@@ -28,11 +31,12 @@ from pantry.config import TrainConfig
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, settle, staging_path, strict_json
-from pantry.train.batches import Batches, Scored
+from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
 from pantry.train.rerun_metrics import MetricsStream
 from pantry.train.split import split_indices
+from pantry.train.stack import StackedAdam, StackedModel
 
 # Keys that change how a run is executed or shown, not what it computes.
 NOT_CONTENT = (
@@ -112,12 +116,11 @@ def run_state(cfg: TrainConfig) -> str:
 
 @dataclass
 class RunData:
-    """The loaded data of one run: its splits as index sets and as ready-to-score tensors."""
+    """The loaded data of one run, split by its seed."""
 
     data: GraphDataset
     splits: dict[str, torch.Tensor]  # split name -> graph indices
-    scored: dict[str, Scored]  # the non-empty splits, features built once
-    batches: Batches  # the training split, for mini-batches
+    parts: dict[str, GraphDataset]  # the non-empty splits
 
     @property
     def split_sizes(self) -> dict[str, int]:
@@ -125,47 +128,65 @@ class RunData:
 
 
 @dataclass
-class RunState:
-    """What an epoch changes: weights, optimiser moments, the batch-order generator, the rows."""
+class Member:
+    """One seed's run: its config, data and batch order, the rows it scored, where it logs."""
 
-    model: torch.nn.Module
-    optimiser: torch.optim.Optimizer
+    cfg: TrainConfig
+    out: Path  # where its files go: OUT's staging folder, committed whole at the end
+    run: RunData
+    model: torch.nn.Module  # initial (or resumed) weights; training happens in the stack
     batch_order: torch.Generator
+    optimiser_state: dict | None = None  # a resumed run's Adam state
     rows: list[dict] = field(default_factory=list)  # one per (epoch, scored split)
     first_epoch: int = 1
+    stream: MetricsStream | None = None
 
 
-def load_run_data(cfg: TrainConfig) -> RunData:
-    """Read the datasets, check them against the model, and split them by `cfg.seed`."""
-    data = load_datasets(cfg.data)
+@dataclass
+class Cohort:
+    """Seeds of one config trained as one stacked model (a lone seed is a cohort of one)."""
+
+    members: list[Member]
+    model: StackedModel
+    optimiser: StackedAdam
+    batches: Batches
+    scored: dict[str, Scored]  # split -> every member's split, stacked
+
+    @property
+    def cfg(self) -> TrainConfig:  # what the members share: all but seed and outputs
+        return self.members[0].cfg
+
+
+def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:
+    """Check the data against the model and split it by `cfg.seed`."""
     if cfg.model.name == "mlp" and bool((data.n_objects != cfg.model.n_objects).any()):
         raise PantryError(
             f"model=mlp is built for exactly {cfg.model.n_objects} objects per scene, but the data "
             f"holds scenes of {sorted(set(data.n_objects.tolist()))} objects"
         )
     splits = split_indices(data, cfg.split, cfg.train_fraction, cfg.test_fraction, cfg.seed)
-    include_sizes = cfg.model.include_sizes
-    parts = {name: data.subset(idx) for name, idx in splits.items() if len(idx)}
-    scored = {name: Scored.of(part, include_sizes) for name, part in parts.items()}
-    return RunData(data, splits, scored, Batches.of(parts["train"], include_sizes))
+    return RunData(data, splits, {name: data.subset(idx) for name, idx in splits.items() if len(idx)})
 
 
-def new_state(cfg: TrainConfig) -> RunState:
-    """The untrained model and a fresh optimiser, both seeded by `cfg.seed`."""
+def open_member(cfg: TrainConfig, status: str, run: RunData, out: Path) -> Member:
+    """The seed's untrained model and batch order, or its checkpoint's (in `out`) when resuming."""
     torch.manual_seed(cfg.seed)
-    model = model_from_config(cfg.model)
-    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr, fused=cfg.fused or None)
-    return RunState(model, optimiser, torch.Generator().manual_seed(cfg.seed))
+    member = Member(cfg, out, run, model_from_config(cfg.model), torch.Generator())
+    member.batch_order.manual_seed(cfg.seed)
+    if status in ("resume", "extend"):
+        resume(member)
+    return member
 
 
-def resume_state(cfg: TrainConfig, state: RunState, fingerprints: list[str], out: Path) -> None:
-    """Load the checkpoint in `out` (the staging folder): weights, moments, generator, metric rows."""
+def resume(member: Member) -> None:
+    """Load the checkpoint in the member's staging folder: weights, moments, generator, rows."""
+    cfg, out = member.cfg, member.out
     payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
-    if payload["fingerprints"] != fingerprints:
+    if payload["fingerprints"] != list(member.run.data.fingerprints):
         raise PantryError(f"resume=true but the data in {cfg.data} changed since the checkpoint")
-    state.model.load_state_dict(payload["model"])
-    state.optimiser.load_state_dict(payload["optimiser"])
-    state.batch_order.set_state(payload["batch_order"])
+    member.model.load_state_dict(payload["model"])
+    member.optimiser_state = payload["optimiser"]
+    member.batch_order.set_state(payload["batch_order"])
     epoch = int(payload["epoch"])
     # metrics.parquet is written just before each checkpoint, so it may run ahead of it
     try:
@@ -178,24 +199,58 @@ def resume_state(cfg: TrainConfig, state: RunState, fingerprints: list[str], out
             f"resume=true but {str(out / keys.METRICS_PARQUET)!r} does not hold the metrics up to "
             f"the checkpoint's epoch {epoch}; pass overwrite=true to start over"
         )
-    state.rows = rows
-    state.first_epoch = epoch + 1
+    member.rows = rows
+    member.first_epoch = epoch + 1
 
 
-def train_epoch(cfg: TrainConfig, state: RunState, batches: Batches) -> None:
-    """One pass over the training split in mini-batches, in the order the generator draws."""
-    model, optimiser = state.model, state.optimiser
-    model.train()
-    order = torch.randperm(batches.n_graphs, generator=state.batch_order)
-    for start in range(0, len(order), cfg.batch_size):
-        x, batch, n_graphs, y = batches.take(order[start : start + cfg.batch_size])
-        loss = F.cross_entropy(model(x, batch, n_graphs), y)  # logits (N, C)
-        optimiser.zero_grad(set_to_none=True)
+def cohort_key(cfg: TrainConfig, status: str, run: RunData) -> tuple:
+    """Runs with equal keys train in one stack: same content but the seed, same starting
+    epoch, and training splits of one object count and one size."""
+    if not stackable([run.parts["train"]]):
+        return (cfg.out,)  # mixed object counts: alone
+    content = json.dumps(content_config(cfg, ("seed",)), sort_keys=True)
+    start = 0
+    if status in ("resume", "extend"):
+        folder = staging_path(cfg.out) if status == "resume" else Path(cfg.out)
+        start = int(load_checkpoint(folder / keys.CHECKPOINT_FILE)["epoch"])
+    return (content, start, tuple(sorted(run.split_sizes.items())))
+
+
+def build_cohort(members: list[Member]) -> Cohort:
+    cfg = members[0].cfg
+    model = StackedModel(
+        [m.model for m in members], vectorise=stackable([m.run.parts["train"] for m in members])
+    )
+    optimiser = StackedAdam(model, lr=cfg.lr, fused=cfg.fused)
+    for k, member in enumerate(members):
+        if member.optimiser_state is not None:
+            optimiser.load_seed(k, member.optimiser_state)
+    include_sizes = cfg.model.include_sizes
+    batches = Batches.of([m.run.parts["train"] for m in members], include_sizes)
+    splits = members[0].run.parts
+    scored = {s: Scored.of([m.run.parts[s] for m in members], include_sizes) for s in splits}
+    return Cohort(members, model, optimiser, batches, scored)
+
+
+def train_epoch(cohort: Cohort) -> None:
+    """One pass over each seed's training split in mini-batches, in the orders the seeds draw.
+
+    The loss is the sum of the seeds' mean losses, so each seed's gradient is its own.
+    """
+    model, optimiser, batches = cohort.model, cohort.optimiser, cohort.batches
+    orders = torch.stack([torch.randperm(batches.n_graphs, generator=m.batch_order) for m in cohort.members])
+    n_seeds, size = len(cohort.members), cohort.cfg.batch_size
+    for start in range(0, orders.shape[1], size):
+        x, batch, n_graphs, y = batches.take(orders[:, start : start + size])  # (S, N, F), .., (S, N)
+        logits = model(x, batch, n_graphs)  # (S, N, C)
+        per_node = F.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="none")  # (S N,)
+        loss = per_node.view(n_seeds, -1).mean(dim=1).sum()
+        optimiser.zero_grad()
         loss.backward()
         optimiser.step()
 
 
-def scored_splits(cfg: TrainConfig, epoch: int, splits: dict[str, Scored]) -> list[str]:
+def scored_splits(cfg: TrainConfig, epoch: int, splits: dict) -> list[str]:
     """The splits scored after `epoch`: test always (the paper's figure 6 is per epoch),
     train and val every `score_every` epochs and at the start and the end."""
     every = epoch % cfg.score_every == 0 or epoch == cfg.epochs
@@ -203,47 +258,49 @@ def scored_splits(cfg: TrainConfig, epoch: int, splits: dict[str, Scored]) -> li
 
 
 @torch.no_grad()
-def score(model: torch.nn.Module, part: Scored) -> dict[str, float]:
-    model.eval()
-    return summarise(model(part.x, part.batch, part.n_graphs), part.y)
-
-
-def score_epoch(cfg: TrainConfig, state: RunState, epoch: int, run: RunData, stream: MetricsStream) -> None:
-    for split in scored_splits(cfg, epoch, run.scored):
-        row = score(state.model, run.scored[split])
-        state.rows.append({"epoch": epoch, "split": split, **row})
-        stream.log_epoch(epoch, split, row)
+def score_epoch(cohort: Cohort, epoch: int) -> None:
+    """Score the splits due after `epoch` for every seed; append the rows and log them."""
+    for split in scored_splits(cohort.cfg, epoch, cohort.scored):
+        part = cohort.scored[split]
+        logits = cohort.model(part.x, part.batch, part.n_graphs)  # (S, N, C)
+        for k, member in enumerate(cohort.members):
+            row = summarise(logits[k], part.y[k])
+            member.rows.append({"epoch": epoch, "split": split, **row})
+            if member.stream is not None:
+                member.stream.log_epoch(epoch, split, row)
 
 
 def checkpoint_due(cfg: TrainConfig, epoch: int) -> bool:
     return epoch % cfg.checkpoint_every == 0 or epoch == cfg.epochs
 
 
-def write_checkpoint(cfg: TrainConfig, state: RunState, epoch: int, run: RunData, out: Path) -> None:
-    """metrics.parquet (every row so far), then the checkpoint: weights, moments, generator.
+def write_checkpoint(cohort: Cohort, k: int, epoch: int) -> None:
+    """metrics.parquet (every row so far), then the checkpoint of the cohort's k-th seed.
 
     The rows live only in metrics.parquet, so a checkpoint stays the same size
-    however long the run; resume trims the rows to the checkpoint's epoch. Both
-    go into `out`, the staging folder: a killed run is resumable there.
+    however long the run; resume trims the rows to the checkpoint's epoch.
     """
-    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(state.rows)))  # atomic: kills
+    member = cohort.members[k]
+    out = member.out
+    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(member.rows)))
     save_checkpoint(
         out / keys.CHECKPOINT_FILE,
         {
-            "model": state.model.state_dict(),
-            "optimiser": state.optimiser.state_dict(),
-            "batch_order": state.batch_order.get_state(),
+            "model": cohort.model.seed_state_dict(k),
+            "optimiser": cohort.optimiser.seed_state_dict(k),
+            "batch_order": member.batch_order.get_state(),
             "epoch": epoch,
-            "config": dataclasses.asdict(cfg),
-            "fingerprints": list(run.data.fingerprints),
-            "split_sizes": run.split_sizes,
+            "config": dataclasses.asdict(member.cfg),
+            "fingerprints": list(member.run.data.fingerprints),
+            "split_sizes": member.run.split_sizes,
         },
     )
 
 
-def final_metrics(cfg: TrainConfig, state: RunState, run: RunData) -> dict:
+def final_metrics(member: Member) -> dict:
     """metrics.json's content: the last epoch's accuracy and loss per split, and provenance."""
-    last = [r for r in state.rows if r["epoch"] == cfg.epochs]
+    cfg = member.cfg
+    last = [r for r in member.rows if r["epoch"] == cfg.epochs]
     final = {f"{r['split']}_accuracy": r["accuracy"] for r in last}
     final |= {f"{r['split']}_loss": r["loss"] for r in last}
     return final | {
@@ -251,9 +308,9 @@ def final_metrics(cfg: TrainConfig, state: RunState, run: RunData) -> dict:
         "model": cfg.model.name,
         "seed": cfg.seed,
         "split": cfg.split,
-        "split_sizes": run.split_sizes,
+        "split_sizes": member.run.split_sizes,
         "data": cfg.data,
-        "fingerprints": list(run.data.fingerprints),
+        "fingerprints": list(member.run.data.fingerprints),
         "pantry_version": __version__,
     }
 
@@ -263,67 +320,105 @@ def write_final(cfg: TrainConfig, final: dict, out: Path) -> None:
     (out / keys.METRICS_JSON).write_text(strict_json(final))
 
 
-def train(cfg: TrainConfig) -> dict:
-    """Train per `cfg` into `cfg.out` and return the final metrics (metrics.json).
-
-    Every file is written into OUT's staging folder, which replaces OUT whole when
-    the last epoch is done (pantry.outputs): the old run goes, with its eval/,
-    rollouts and train.rrd, in the same step; a killed run stays resumable there.
-    """
-    status = run_state(cfg)
-    out = Path(cfg.out)
-    if status == "done":
-        return json.loads((out / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
-    torch.set_num_threads(cfg.threads)
-    run = load_run_data(cfg)
-    resume = status in ("resume", "extend")
-    # overwrite=True: run_state has already decided that replacing OUT is what was asked.
-    with commit_output(
-        out, "train", overwrite=True, config=content_config(cfg), resume=resume, resumable=True
-    ) as staging:
-        if status == "extend":  # copies: the finished run stays whole until the new one commits
-            for name in (keys.CHECKPOINT_FILE, keys.METRICS_PARQUET):
-                shutil.copyfile(out / name, staging / name)
-        final = _train_into(staging, cfg, run, resume)
-    return final
+def open_streams(cohort: Cohort) -> None:
+    for member in cohort.members:
+        member.stream = MetricsStream(
+            member.cfg.rerun,
+            member.out / keys.TRAIN_RRD,
+            METRIC_NAMES,
+            member.cfg.rerun_url,
+            recording_id=f"train-{Path(member.cfg.out).name}-{member.cfg.seed}",
+        )
+        for row in member.rows:  # a resumed run's recording still holds every epoch
+            member.stream.log_epoch(row["epoch"], row["split"], {k: row[k] for k in METRIC_NAMES})
 
 
-def _train_into(out: Path, cfg: TrainConfig, run: RunData, resume: bool) -> dict:
-    """The epochs, from scratch or from the checkpoint in `out` (the staging folder)."""
-    state = new_state(cfg)
-    if resume:
-        resume_state(cfg, state, list(run.data.fingerprints), out)
-    else:  # epoch 0: the untrained model, so curves show where learning starts
-        state.rows = [{"epoch": 0, "split": s, **score(state.model, p)} for s, p in run.scored.items()]
-    stream = MetricsStream(
-        cfg.rerun,
-        out / keys.TRAIN_RRD,
-        METRIC_NAMES,
-        cfg.rerun_url,
-        recording_id=f"train-{Path(cfg.out).name}-{cfg.seed}",
-    )
-    for row in state.rows:  # a resumed run's recording still holds every epoch
-        stream.log_epoch(row["epoch"], row["split"], {k: row[k] for k in METRIC_NAMES})
+def train_cohort(cohort: Cohort) -> list[dict]:
+    """Train the cohort's seeds together to their last epoch; returns each seed's final metrics."""
+    cfg, first = cohort.cfg, cohort.members[0].first_epoch
+    if first == 1:  # epoch 0: the untrained model, so curves show where learning starts
+        score_epoch(cohort, 0)
+    open_streams(cohort)
+    seeds = [m.cfg.seed for m in cohort.members]
     bar = tqdm(
-        range(state.first_epoch, cfg.epochs + 1),
-        desc=f"train {cfg.model.name} s{cfg.seed}",
+        range(first, cfg.epochs + 1),
+        desc=f"train {cfg.model.name} s{seeds[0]}" + (f"+{len(seeds) - 1}" if len(seeds) > 1 else ""),
         unit="epoch",
         disable=not cfg.progress,
         leave=False,
     )
     for epoch in bar:
-        train_epoch(cfg, state, run.batches)
-        score_epoch(cfg, state, epoch, run, stream)
+        train_epoch(cohort)
+        score_epoch(cohort, epoch)
         if cfg.progress:
-            bar.set_postfix(_progress(state.rows, epoch))
-        if checkpoint_due(cfg, epoch):
-            write_checkpoint(cfg, state, epoch, run, out)
+            bar.set_postfix(_progress(cohort.members[0].rows, epoch))
+        for k, member in enumerate(cohort.members):
+            if checkpoint_due(member.cfg, epoch):
+                write_checkpoint(cohort, k, epoch)
     bar.close()
-    stream.close()
+    finals = []
+    for member in cohort.members:
+        if member.stream is not None:
+            member.stream.close()
+        finals.append(final_metrics(member))
+        write_final(member.cfg, finals[-1], member.out)
+    return finals
 
-    final = final_metrics(cfg, state, run)
-    write_final(cfg, final, out)
-    return final
+
+def train_many(cfgs: list[TrainConfig]) -> list[dict]:
+    """Train every config (each into its own `out`) and return their final metrics, in order.
+
+    Seeds of one config train as one stacked model; a seed's outputs are the same
+    bytes whichever seeds it trains beside (pantry/train/stack.py).
+    """
+    outs = [str(Path(c.out).resolve()) for c in cfgs]
+    if len(set(outs)) != len(outs):
+        raise PantryError("two of the runs to train share one out folder")
+    finals: dict[int, dict] = {}
+    todo: list[tuple[int, TrainConfig, str]] = []
+    for i, cfg in enumerate(cfgs):
+        status = run_state(cfg)
+        if status == "done":
+            finals[i] = json.loads((Path(cfg.out) / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
+        else:
+            todo.append((i, cfg, status))
+    datasets: dict[tuple[str, ...], GraphDataset] = {}  # seeds of one config read the data once
+    groups: dict[tuple, list[tuple[int, TrainConfig, str, RunData]]] = {}
+    for i, cfg, status in todo:
+        data = datasets.get(tuple(cfg.data))
+        if data is None:
+            data = datasets[tuple(cfg.data)] = load_datasets(cfg.data)
+        run = load_run_data(cfg, data)
+        groups.setdefault(cohort_key(cfg, status, run), []).append((i, cfg, status, run))
+    for group in groups.values():
+        torch.set_num_threads(group[0][1].threads)
+        # Every file goes into each run's staging folder, which replaces OUT whole when the
+        # last epoch is done (pantry.outputs): the old run goes, with its eval/, rollouts and
+        # train.rrd, in the same step; a killed run stays resumable there.
+        with contextlib.ExitStack() as commits:
+            members = [open_member(c, st, r, _stage(commits, c, st)) for _, c, st, r in group]
+            results = train_cohort(build_cohort(members))
+        finals.update({i: final for (i, *_), final in zip(group, results, strict=True)})
+    return [finals[i] for i in range(len(cfgs))]
+
+
+def _stage(commits: contextlib.ExitStack, cfg: TrainConfig, status: str) -> Path:
+    """Open OUT's staging folder for the run (a finished run's files copied in to extend it)."""
+    out = Path(cfg.out)
+    resume = status in ("resume", "extend")
+    # overwrite=True: run_state has already decided that replacing OUT is what was asked.
+    staging = commits.enter_context(
+        commit_output(out, "train", overwrite=True, config=content_config(cfg), resume=resume, resumable=True)
+    )
+    if status == "extend":  # copies: the finished run stays whole until the new one commits
+        for name in (keys.CHECKPOINT_FILE, keys.METRICS_PARQUET):
+            shutil.copyfile(out / name, staging / name)
+    return staging
+
+
+def train(cfg: TrainConfig) -> dict:
+    """Train per `cfg` into `cfg.out` and return the final metrics (metrics.json)."""
+    return train_many([cfg])[0]
 
 
 def _progress(rows: list[dict], epoch: int) -> dict[str, str]:

@@ -212,10 +212,12 @@ def test_dense_batches_match_subset(data: Path) -> None:
     from pantry.train.batches import Batches
 
     dataset = load_dataset(data)
-    batches = Batches.of(dataset, include_sizes=True)
+    other = dataset.subset(torch.arange(dataset.n_graphs).flip(0))
+    batches = Batches.of([dataset, other], include_sizes=True)
     assert batches.x is not None
-    graphs = torch.tensor([7, 3, 11, 0])
+    graphs = torch.tensor([[7, 3, 11, 0], [1, 2, 3, 4]])
     x, batch, n_graphs, y = batches.take(graphs)
-    sub = dataset.subset(graphs)
-    assert n_graphs == 4 and torch.equal(batch, sub.batch) and torch.equal(y, sub.y)
-    assert torch.equal(x, torch.cat([sub.pos, sub.goal, sub.sizes], dim=1))
+    for k, part in enumerate([dataset, other]):
+        sub = part.subset(graphs[k])
+        assert n_graphs == 4 and torch.equal(batch, sub.batch) and torch.equal(y[k], sub.y)
+        assert torch.equal(x[k], torch.cat([sub.pos, sub.goal, sub.sizes], dim=1))

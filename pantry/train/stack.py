@@ -1,0 +1,148 @@
+"""Several seeds of one network trained as one: weights stacked on a leading seed axis.
+
+Each step runs every seed's forward and backward in one set of batched kernels
+(`torch.func.vmap` over `functional_call`) and updates every seed with one Adam
+call. A seed's numbers must not depend on which other seeds share its stack, so:
+
+- the forward and backward are the same batched kernels whether the stack holds
+  one seed or ten (a lone seed is a stack of one), and each seed's slice of a
+  batched matmul, sum or elementwise op is computed from that slice alone;
+- Adam updates each seed's slice of each weight as a tensor of its own (views of
+  the stacked leaves), so even the vector/scalar split of an elementwise kernel
+  falls where it would for that seed alone.
+
+tests/train/test_stack.py checks the result: a seed's weights and metrics are the
+same bytes alone, first or last in a stack.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import Tensor, nn
+from torch.func import functional_call, vmap
+from torch.optim.adam import adam
+
+
+class StackedModel:
+    """S copies of `models[0]`'s architecture holding each model's weights, side by side."""
+
+    def __init__(self, models: list[nn.Module], vectorise: bool = True) -> None:
+        self.template = copy.deepcopy(models[0]).to("meta")
+        if list(self.template.buffers()):
+            raise ValueError("stacked training supports networks without buffers")
+        self.names = [name for name, _ in models[0].named_parameters()]
+        self.params = {
+            name: torch.stack([dict(m.named_parameters())[name].detach() for m in models]).requires_grad_()
+            for name in self.names
+        }  # name -> (S, *shape) leaf
+        self.n_seeds = len(models)
+        # vmap needs every op to batch; scenes of mixed sizes take index_add_ paths that
+        # do not, so a stack of one may run the plain forward instead (see forward).
+        self.vectorise = vectorise or self.n_seeds > 1
+
+    def forward(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
+        """Logits (S, N, C) from node features (S, N, F); `batch` (N,) is shared by the seeds."""
+        if not self.vectorise:
+            one = {name: p[0] for name, p in self.params.items()}
+            return functional_call(self.template, one, (x[0], batch, n_graphs)).unsqueeze(0)
+
+        def one_seed(params: dict[str, Tensor], features: Tensor) -> Tensor:
+            return functional_call(self.template, params, (features, batch, n_graphs))
+
+        return vmap(one_seed)(self.params, x)
+
+    __call__ = forward
+
+    def seed_state_dict(self, seed: int) -> dict[str, Tensor]:
+        """The weights of the stack's `seed`-th member, as its own model's state_dict."""
+        return {name: p[seed].detach().clone() for name, p in self.params.items()}
+
+    def load_seed(self, seed: int, state: dict[str, Tensor]) -> None:
+        with torch.no_grad():
+            for name, p in self.params.items():
+                p[seed].copy_(state[name])
+
+
+class StackedAdam:
+    """Adam over a StackedModel, one tensor per seed and weight; reads and writes the
+    per-seed state dicts of `torch.optim.Adam(model.parameters())`, so checkpoints
+    hold what a one-model optimiser would.
+
+    Not a `torch.optim.Optimizer`: that class's methods import torch._dynamo on
+    first use, seconds of start-up in every training process. A schedule sets
+    `param_groups[0]["lr"]` between steps, as it would on torch's Adam.
+    """
+
+    def __init__(self, model: StackedModel, lr: float, fused: bool = False) -> None:
+        self.param_groups = [dict(lr=lr, betas=(0.9, 0.999), eps=1e-8, weight_decay=0)]
+        self.model, self.fused = model, fused
+        self.exp_avg = {n: torch.zeros_like(p) for n, p in model.params.items()}
+        self.exp_avg_sq = {n: torch.zeros_like(p) for n, p in model.params.items()}
+        self.steps = [[torch.tensor(0.0) for _ in model.names] for _ in range(model.n_seeds)]
+        for p in model.params.values():
+            p.grad = torch.zeros_like(p)  # kept for the whole run, so the views below stay valid
+
+        def views(tensors: dict[str, Tensor]) -> list[Tensor]:  # seed-major, one per (seed, weight)
+            return [tensors[n][s] for s in range(model.n_seeds) for n in model.names]
+
+        self._params = views({n: p.detach() for n, p in model.params.items()})
+        self._grads = views({n: p.grad for n, p in model.params.items()})
+        self._exp_avg, self._exp_avg_sq = views(self.exp_avg), views(self.exp_avg_sq)
+        self._steps = [t for per_seed in self.steps for t in per_seed]
+
+    def zero_grad(self) -> None:
+        for p in self.model.params.values():
+            p.grad.zero_()  # in place, never None: the per-seed views point into it
+
+    @torch.no_grad()
+    def step(self) -> None:
+        group = self.param_groups[0]
+        beta1, beta2 = group["betas"]
+        adam(
+            self._params,
+            self._grads,
+            self._exp_avg,
+            self._exp_avg_sq,
+            [],
+            self._steps,
+            foreach=not self.fused,
+            fused=self.fused or None,
+            amsgrad=False,
+            beta1=beta1,
+            beta2=beta2,
+            lr=group["lr"],
+            weight_decay=group["weight_decay"],
+            eps=group["eps"],
+            maximize=False,
+            capturable=False,
+            differentiable=False,
+            has_complex=False,
+        )
+
+    def seed_state_dict(self, seed: int) -> dict:
+        """What `torch.optim.Adam(model.parameters(), lr).state_dict()` holds for this seed."""
+        state = {}
+        for i, name in enumerate(self.model.names):
+            step = self.steps[seed][i]
+            if float(step) == 0:
+                continue  # Adam has no state for a weight it never stepped
+            state[i] = {
+                "step": step.clone(),
+                "exp_avg": self.exp_avg[name][seed].clone(),
+                "exp_avg_sq": self.exp_avg_sq[name][seed].clone(),
+            }
+        group = dict(self.param_groups[0])
+        group |= {"amsgrad": False, "maximize": False, "foreach": None, "capturable": False}
+        group |= {"differentiable": False, "fused": self.fused or None, "decoupled_weight_decay": False}
+        return {"state": state, "param_groups": [group | {"params": list(range(len(self.model.names)))}]}
+
+    def load_seed(self, seed: int, saved: dict) -> None:
+        for i, name in enumerate(self.model.names):
+            entry = saved["state"].get(i)
+            if entry is None:
+                continue
+            self.steps[seed][i].copy_(entry["step"])
+            self.exp_avg[name][seed].copy_(entry["exp_avg"])
+            self.exp_avg_sq[name][seed].copy_(entry["exp_avg_sq"])
