@@ -135,7 +135,9 @@ def writer_cost(path: Path, root: Path) -> tuple[float, int]:
     best = float("inf")
     for _ in range(3):
         start = time.process_time()
-        with RolloutLogWriter(root / "again.mcap", config_yaml=log.config_yaml or "", provenance=log.provenance) as w:
+        with RolloutLogWriter(
+            root / "again.mcap", config_yaml=log.config_yaml or "", provenance=log.provenance
+        ) as w:
             for e in log.episodes:
                 w.write_header(e.header)
                 for step in e.steps:
@@ -167,11 +169,15 @@ def main() -> None:
         n_states = sum(len(s) for _, s in episodes)
         steps = step_cost(cfg, run, episodes, args.passes)
         world = world_costs(cfg, episodes)
-        print(f"{run.model_config.name} from {run_dir}; n = {N_OBJECTS}; {n_states} states x {args.passes} passes")
+        print(
+            f"{run.model_config.name} from {run_dir}; n = {N_OBJECTS}; {n_states} states x {args.passes} passes"
+        )
         for name, us in steps.items():
             print(f"  {name:<7} decision (features in, move out)  median {us:7.1f} us   goal <= 300 us")
         print(f"  expert labels (analyse), per state     median {world['labels']:7.1f} us")
-        print(f"  intermediate-pose scan ({cfg.expert.intermediate}), per call median {world['pose']:7.1f} us")
+        print(
+            f"  intermediate-pose scan ({cfg.expert.intermediate}), per call median {world['pose']:7.1f} us"
+        )
         times = logging_overhead(run_dir, root, args.episodes, args.repeats)
         logged, unlogged = float(np.median(times[True])), float(np.median(times[False]))
         print(

@@ -212,4 +212,7 @@ def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None], s
         hydra_app()
     finally:
         sys.argv = saved
+    finish = getattr(task, "finish", None)
+    if finish is not None:  # a stage that collects a sweep's jobs runs them now (train: one stack)
+        finish()
     return 0

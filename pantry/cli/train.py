@@ -11,12 +11,44 @@ from omegaconf import DictConfig
 from pantry.cli.app import to_schema
 from pantry.config import EvaluateConfig, TrainConfig
 from pantry.evaluate.zero_shot import evaluate_run
-from pantry.train.loop import train
+from pantry.train.loop import train_many
+
+BASIC_LAUNCHER = "hydra._internal.core_plugins.basic_launcher.BasicLauncher"
+_PENDING: list[TrainConfig] = []  # a sweep's jobs, trained together when the sweep has listed them
 
 
 def run(cfg: DictConfig) -> None:
     config: TrainConfig = to_schema(cfg)
-    final = train(config)
+    if _in_process_sweep():
+        # Hydra's basic launcher calls us once per job, one after another; collecting the
+        # jobs and training them at the end lets the seeds of one config share one stack.
+        _PENDING.append(config)
+        return
+    _report(config, train_many([config])[0])
+
+
+def finish() -> None:
+    """Train the jobs a sweep collected (called once Hydra's launcher has returned)."""
+    configs = list(_PENDING)
+    _PENDING.clear()
+    for config, final in zip(configs, train_many(configs), strict=True):
+        _report(config, final)
+
+
+run.finish = finish  # type: ignore[attr-defined]  # run_stage looks for it after a sweep
+
+
+def _in_process_sweep() -> bool:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized():
+        return False
+    hydra_cfg = HydraConfig.get()
+    return hydra_cfg.mode == RunMode.MULTIRUN and hydra_cfg.launcher.get("_target_") == BASIC_LAUNCHER
+
+
+def _report(config: TrainConfig, final: dict) -> None:
     status = "up to date (same config and data)" if final.get("up_to_date") else "wrote"
     accuracies = ", ".join(
         f"{split} {final[f'{split}_accuracy']:.3f}"

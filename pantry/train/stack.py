@@ -1,8 +1,9 @@
 """Several seeds of one network trained as one: weights stacked on a leading seed axis.
 
 Each step runs every seed's forward and backward in one set of batched kernels
-(`torch.func.vmap` over `functional_call`) and updates every seed with one Adam
-call. A seed's numbers must not depend on which other seeds share its stack, so:
+(the paper's networks by hand in pantry/model/stacked.py, any other through
+`torch.func.vmap` over the network's own forward) and updates every seed with
+one Adam call. A seed's numbers must not depend on which other seeds share its stack, so:
 
 - the forward and backward are the same batched kernels whether the stack holds
   one seed or ten (a lone seed is a stack of one), and each seed's slice of a
@@ -21,8 +22,10 @@ import copy
 
 import torch
 from torch import Tensor, nn
-from torch.func import functional_call, vmap
+from torch.func import vmap
 from torch.optim.adam import adam
+
+from pantry.model.stacked import stacked_forward
 
 
 class StackedModel:
@@ -33,6 +36,12 @@ class StackedModel:
         if list(self.template.buffers()):
             raise ValueError("stacked training supports networks without buffers")
         self.names = [name for name, _ in models[0].named_parameters()]
+        # (module, attribute) of each weight in the template, where a step plugs in its tensor
+        self._slots = []
+        for name in self.names:
+            owner, _, attr = name.rpartition(".")
+            self._slots.append((self.template.get_submodule(owner), attr, name))
+        self._meta = dict(self.template.named_parameters())
         self.params = {
             name: torch.stack([dict(m.named_parameters())[name].detach() for m in models]).requires_grad_()
             for name in self.names
@@ -41,17 +50,29 @@ class StackedModel:
         # vmap needs every op to batch; scenes of mixed sizes take index_add_ paths that
         # do not, so a stack of one may run the plain forward instead (see forward).
         self.vectorise = vectorise or self.n_seeds > 1
+        self._stacked = stacked_forward(models[0])  # hand-batched paper networks; else vmap
 
     def forward(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
         """Logits (S, N, C) from node features (S, N, F); `batch` (N,) is shared by the seeds."""
         if not self.vectorise:
-            one = {name: p[0] for name, p in self.params.items()}
-            return functional_call(self.template, one, (x[0], batch, n_graphs)).unsqueeze(0)
+            return self._call({name: p[0] for name, p in self.params.items()}, x[0], batch, n_graphs)[None]
+        if self._stacked is not None:
+            return self._stacked(self.params, x, batch, n_graphs)
+        try:
+            return vmap(self._call, in_dims=(0, 0, None, None))(self.params, x, batch, n_graphs)
+        finally:
+            self._plug(self._meta)
 
-        def one_seed(params: dict[str, Tensor], features: Tensor) -> Tensor:
-            return functional_call(self.template, params, (features, batch, n_graphs))
+    def _call(self, params: dict[str, Tensor], x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
+        # torch.func.functional_call does this with swaps, tie checks and pytrees: a third
+        # of a small network's step. The template is this class's own, so plain assignment
+        # into its parameter slots is enough.
+        self._plug(params)
+        return self.template(x, batch, n_graphs)
 
-        return vmap(one_seed)(self.params, x)
+    def _plug(self, params: dict[str, Tensor]) -> None:
+        for module, attr, name in self._slots:
+            module._parameters[attr] = params[name]
 
     __call__ = forward
 
@@ -80,7 +101,7 @@ class StackedAdam:
         self.model, self.fused = model, fused
         self.exp_avg = {n: torch.zeros_like(p) for n, p in model.params.items()}
         self.exp_avg_sq = {n: torch.zeros_like(p) for n, p in model.params.items()}
-        self.steps = [[torch.tensor(0.0) for _ in model.names] for _ in range(model.n_seeds)]
+        self.count = 0  # Adam steps taken; the seeds of a stack always step together
         for p in model.params.values():
             p.grad = torch.zeros_like(p)  # kept for the whole run, so the views below stay valid
 
@@ -90,7 +111,7 @@ class StackedAdam:
         self._params = views({n: p.detach() for n, p in model.params.items()})
         self._grads = views({n: p.grad for n, p in model.params.items()})
         self._exp_avg, self._exp_avg_sq = views(self.exp_avg), views(self.exp_avg_sq)
-        self._steps = [t for per_seed in self.steps for t in per_seed]
+        self._steps: list[Tensor] = []  # the fused kernel reads a step tensor per weight
 
     def zero_grad(self) -> None:
         for p in self.model.params.values():
@@ -98,8 +119,30 @@ class StackedAdam:
 
     @torch.no_grad()
     def step(self) -> None:
+        self.count += 1
+        if self.fused:
+            self._fused_step()
+            return
+        # torch.optim.Adam's foreach path (torch/optim/adam.py, _multi_tensor_adam) op for
+        # op, so the numbers are torch's; the bias corrections are worked out once, not
+        # per tensor, since every tensor has taken the same number of steps.
         group = self.param_groups[0]
         beta1, beta2 = group["betas"]
+        count = len(self._params)
+        torch._foreach_lerp_(self._exp_avg, self._grads, 1 - beta1)
+        torch._foreach_mul_(self._exp_avg_sq, beta2)
+        torch._foreach_addcmul_(self._exp_avg_sq, self._grads, self._grads, 1 - beta2)
+        step_size = (group["lr"] / (1 - beta1 ** float(self.count))) * -1
+        denom = torch._foreach_sqrt(self._exp_avg_sq)
+        torch._foreach_div_(denom, [(1 - beta2 ** float(self.count)) ** 0.5] * count)
+        torch._foreach_add_(denom, group["eps"])
+        torch._foreach_addcdiv_(self._params, self._exp_avg, denom, [step_size] * count)
+
+    def _fused_step(self) -> None:
+        group = self.param_groups[0]
+        beta1, beta2 = group["betas"]
+        if not self._steps:
+            self._steps = [torch.tensor(float(self.count - 1)) for _ in self._params]
         adam(
             self._params,
             self._grads,
@@ -107,8 +150,7 @@ class StackedAdam:
             self._exp_avg_sq,
             [],
             self._steps,
-            foreach=not self.fused,
-            fused=self.fused or None,
+            fused=True,
             amsgrad=False,
             beta1=beta1,
             beta2=beta2,
@@ -125,11 +167,10 @@ class StackedAdam:
         """What `torch.optim.Adam(model.parameters(), lr).state_dict()` holds for this seed."""
         state = {}
         for i, name in enumerate(self.model.names):
-            step = self.steps[seed][i]
-            if float(step) == 0:
+            if self.count == 0:
                 continue  # Adam has no state for a weight it never stepped
             state[i] = {
-                "step": step.clone(),
+                "step": torch.tensor(float(self.count)),
                 "exp_avg": self.exp_avg[name][seed].clone(),
                 "exp_avg_sq": self.exp_avg_sq[name][seed].clone(),
             }
@@ -139,10 +180,12 @@ class StackedAdam:
         return {"state": state, "param_groups": [group | {"params": list(range(len(self.model.names)))}]}
 
     def load_seed(self, seed: int, saved: dict) -> None:
+        """Restore the seed's moments and the step count (which the stack's seeds share)."""
         for i, name in enumerate(self.model.names):
             entry = saved["state"].get(i)
             if entry is None:
                 continue
-            self.steps[seed][i].copy_(entry["step"])
+            self.count = int(entry["step"])
+            self._steps = []
             self.exp_avg[name][seed].copy_(entry["exp_avg"])
             self.exp_avg_sq[name][seed].copy_(entry["exp_avg_sq"])
