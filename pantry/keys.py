@@ -63,6 +63,7 @@ EPISODES_FILE = "episodes.parquet"
 RESULTS_FILE = "results.parquet"
 ROLLOUTS_FILE = "rollouts.parquet"  # the report's rollout table
 REPORT_FILE = "REPORT.md"
+REPORT_INPUTS = "report_inputs.sha256"  # reproduce: what its report read (an unchanged one is kept)
 TRAIN_RRD = "train.rrd"
 MANIFEST_FILE = ".pantry-output.json"  # in every output folder: stage, config, files (pantry/outputs.py)
 

@@ -4,11 +4,12 @@
 imported here, so the generator starts without it.
 """
 
-from pantry.dataset.generate import ensure_dataset, generate_tables, write_dataset
+from pantry.dataset.generate import dataset_is_current, ensure_dataset, generate_tables, write_dataset
 from pantry.dataset.reader import dataset_file, fingerprint, is_dataset, read_info, read_tables
 
 __all__ = [
     "dataset_file",
+    "dataset_is_current",
     "ensure_dataset",
     "fingerprint",
     "generate_tables",

@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 
 from pantry import keys
 from pantry.config import EvaluateConfig, GenerateConfig, ModelConfig
-from pantry.dataset import ensure_dataset, fingerprint, is_dataset, read_info
+from pantry.dataset import dataset_is_current, ensure_dataset, fingerprint, is_dataset, read_info
 from pantry.dataset.tensors import load_dataset
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, locate, read_output, strict_json
@@ -53,12 +53,13 @@ def expand_datasets(entries: list[str]) -> list[str]:
     return paths
 
 
-def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str]) -> list[str]:
+def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str], generate: bool = True) -> list:
     """Dataset folders to score: `cfg.data` as given, or one fresh dataset per object count.
 
     Fresh datasets use the generator of the run's training data (same table, catalog
     and expert) and are cached under `data_root`, named by object count, seed and a
     hash of that generator config, so runs that share a generator share the files.
+    With `generate=False` nothing is written and a missing dataset's path is None.
     """
     if cfg.data:
         return expand_datasets(cfg.data)
@@ -77,7 +78,12 @@ def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str]) -> list[s
     paths = []
     for n in cfg.n_objects:
         out = f"{cfg.data_root}/n{n}_g{cfg.n_graphs}_s{cfg.seed}_{tag}"
-        ensure_dataset(generator_config(base, n, cfg.n_graphs, cfg.seed, out, cfg.progress))
+        generator = generator_config(base, n, cfg.n_graphs, cfg.seed, out, cfg.progress)
+        if generate:
+            ensure_dataset(generator)
+        elif not dataset_is_current(generator):
+            paths.append(None)
+            continue
         paths.append(out)
     return paths
 
@@ -113,6 +119,19 @@ def _previous(out: Path, checkpoint_sha: str, dataset_shas: list[str]) -> list[d
     except (OSError, ValueError, pa.ArrowException):
         pass
     return None
+
+
+def previous_evaluation(cfg: EvaluateConfig) -> list[dict] | None:
+    """The rows `evaluate_run(cfg)` would reuse, or None when it would score (without scoring)."""
+    try:
+        payload = load_checkpoint(cfg.run)
+        paths = evaluation_datasets(cfg, payload["config"]["data"], generate=False)
+        if None in paths:
+            return None
+        checkpoint_sha = hashlib.sha256((Path(cfg.run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+        return _previous(Path(cfg.out), checkpoint_sha, [fingerprint(p) for p in paths])
+    except (PantryError, OSError):
+        return None  # evaluate_run reports it
 
 
 def evaluate_run(cfg: EvaluateConfig) -> list[dict]:

@@ -29,19 +29,44 @@ from pantry.config import (
     TrainConfig,
 )
 from pantry.dataset import ensure_dataset
-from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generator_config
+from pantry.errors import PantryError
+from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generator_config, previous_evaluation
 from pantry.outputs import claim_folder
 
 Log = Callable[[str], None]
 
 
-def _pool_map(function: Callable, jobs: list, workers: int) -> list:
-    """`map` over worker processes (spawned: no forked torch thread pools), or in-process for one."""
-    if workers <= 1 or len(jobs) <= 1:
-        return [function(job) for job in jobs]
-    context = multiprocessing.get_context("spawn")
-    with futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        return list(pool.map(function, jobs))
+class Workers:
+    """One pool of worker processes for every stage, started when a stage first has work.
+
+    Spawned (no forked torch thread pools); each worker imports torch once, however
+    many stages it serves. A stage whose jobs are all up to date never starts it.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool: futures.ProcessPoolExecutor | None = None
+
+    def map(self, function: Callable, jobs: list, current: Callable | None = None) -> list:
+        """`function(job)` for every job; `current(job)`, checked here first, gives the
+        result of a job that is already done (or None), so only the rest go to workers."""
+        results: list = [current(job) if current else None for job in jobs]
+        todo = [i for i, r in enumerate(results) if r is None]
+        if self.workers <= 1 or len(todo) <= 1:
+            for i in todo:
+                results[i] = function(jobs[i])
+            return results
+        if self._pool is None:
+            context = multiprocessing.get_context("spawn")
+            self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+        for i, result in zip(todo, self._pool.map(function, [jobs[i] for i in todo]), strict=True):
+            results[i] = result
+        return results
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
 
 def _timed(name: str, log: Log, work: Callable[[], object]) -> object:
@@ -92,8 +117,8 @@ def rollout_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
     ]
 
 
-def _rollout(job: RolloutConfig) -> dict:
-    """Roll out `job`, unless OUT already holds this rollout of this very checkpoint."""
+def _rollout_done(job: RolloutConfig) -> dict | None:
+    """The metrics of an earlier rollout of `job` with this very checkpoint, else None."""
     out = Path(job.out)
     try:
         done = json.loads((out / keys.METRICS_JSON).read_text())
@@ -109,15 +134,38 @@ def _rollout(job: RolloutConfig) -> dict:
             return done
     except (OSError, ValueError, KeyError):
         pass
+    return None
+
+
+def _rollout(job: RolloutConfig) -> dict:
+    """Roll out `job`, unless OUT already holds this rollout of this very checkpoint."""
+    done = _rollout_done(job)
+    if done is not None:
+        return done
     from pantry.rollout.runner import rollout
 
     return rollout(job).metrics
 
 
-def _train(run: TrainConfig) -> dict:
-    from pantry.train.loop import train  # imported in the worker: keeps spawn start-up lean
+def _train_many(runs: list[TrainConfig]) -> list[dict]:
+    from pantry.train.loop import train_many  # imported in the worker: keeps spawn start-up lean
 
-    return train(run)
+    return train_many(runs)
+
+
+def _trained(runs: list[TrainConfig]) -> list[dict] | None:
+    """The final metrics of `runs` when every one is finished with this config, else None."""
+    from pantry.train.loop import run_state
+
+    finals = []
+    for run in runs:
+        try:
+            if run_state(run) != "done":
+                return None
+        except PantryError:
+            return None  # the worker reports it
+        finals.append(json.loads((Path(run.out) / keys.METRICS_JSON).read_text()) | {"up_to_date": True})
+    return finals
 
 
 def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:
@@ -125,11 +173,26 @@ def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:
     return evaluation_datasets(evaluation, [train_data])
 
 
+def _eval_datasets_there(job: tuple[EvaluateConfig, str]) -> list[str] | None:
+    evaluation, train_data = job
+    paths = evaluation_datasets(evaluation, [train_data], generate=False)
+    return None if None in paths else paths
+
+
+def _report_inputs(out: Path) -> str:
+    """sha256 over every file a report reads (metrics, evaluations, episodes): its freshness."""
+    digest = hashlib.sha256()
+    names = (keys.METRICS_JSON, keys.METRICS_PARQUET, keys.EVALUATION_FILE, keys.EPISODES_FILE)
+    for path in sorted(p for name in names for p in (out / "train").rglob(name)):
+        digest.update(str(path.relative_to(out)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
+
+
 def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     """Run the whole protocol into `cfg.out`; returns paths and headline figures."""
     start = time.perf_counter()
     # OUT holds the runs, evaluations, rollouts and report, each a committed output of its own.
-    claim_folder(cfg.out, "reproduce", files=("reproduce.yaml",))
+    claim_folder(cfg.out, "reproduce", files=("reproduce.yaml", keys.REPORT_INPUTS))
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     train_data = f"{cfg.data_root}/n{cfg.train_objects}_s{cfg.train_seed}"
     gen = generator_config(
@@ -146,41 +209,75 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         progress=False,
     )
 
-    def generate_eval() -> list[str]:
-        # One process per dataset: evaluation_datasets would generate them one after another.
-        jobs = [
-            dataclasses.replace(evaluation, n_objects=[n]) for n in sorted(cfg.eval_objects, reverse=True)
-        ]
-        _pool_map(_eval_datasets_job, [(job, train_data) for job in jobs], cfg.jobs)
-        return evaluation_datasets(evaluation, [train_data])
-
-    eval_data = _timed("generate evaluation data", log, generate_eval)
-
-    runs = train_configs(cfg, train_data)
-    finals = _timed(f"train {len(runs)} runs", log, lambda: _pool_map(_train, runs, cfg.jobs))
-
-    eval_jobs = [
-        dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))
-        for run in runs
-    ]
-    _timed(f"evaluate {len(eval_jobs)} runs", log, lambda: _pool_map(evaluate_run, eval_jobs, cfg.jobs))
-
-    rollouts = rollout_configs(cfg)
-    _timed(f"rollout {len(rollouts)} configs", log, lambda: _pool_map(_rollout, rollouts, cfg.jobs))
-
-    from pantry.report import write_report  # the last stage: imports everything above it
-
-    report_dir = Path(cfg.out) / "report"
-    _timed("report", log, lambda: write_report(Path(cfg.out), report_dir))
+    workers = Workers(cfg.jobs)
+    try:
+        eval_data, runs = _run_stages(cfg, log, workers, evaluation, train_data)
+    finally:
+        workers.close()
     write_text(Path(cfg.out) / "reproduce.yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)))
     log(f"[total] {time.perf_counter() - start:.1f} s")
     return {
         "train_data": train_data,
         "eval_data": eval_data,
         "runs": [r.out for r in runs],
-        "finals": finals,
-        "report": str(report_dir),
+        "finals": [final for group in runs_by_model(runs) for final in _trained(group) or []],
+        "report": str(Path(cfg.out) / "report"),
     }
+
+
+def runs_by_model(runs: list[TrainConfig]) -> list[list[TrainConfig]]:
+    """The runs grouped by model: each group's seeds train as one stack in one worker."""
+    groups: dict[str, list[TrainConfig]] = {}
+    for run in runs:
+        groups.setdefault(run.model.name, []).append(run)
+    return list(groups.values())
+
+
+def _run_stages(
+    cfg: ReproduceConfig, log: Log, workers: Workers, evaluation: EvaluateConfig, train_data: str
+) -> tuple[list[str], list[TrainConfig]]:
+    def generate_eval() -> list[str]:
+        # One job per dataset: evaluation_datasets would generate them one after another.
+        jobs = [
+            (dataclasses.replace(evaluation, n_objects=[n]), train_data)
+            for n in sorted(cfg.eval_objects, reverse=True)
+        ]
+        workers.map(_eval_datasets_job, jobs, _eval_datasets_there)
+        return evaluation_datasets(evaluation, [train_data])
+
+    eval_data = _timed("generate evaluation data", log, generate_eval)
+
+    runs = train_configs(cfg, train_data)
+    groups = runs_by_model(runs)
+    _timed(f"train {len(runs)} runs", log, lambda: workers.map(_train_many, groups, _trained))
+
+    eval_jobs = [
+        dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))
+        for run in runs
+    ]
+    _timed(
+        f"evaluate {len(eval_jobs)} runs",
+        log,
+        lambda: workers.map(evaluate_run, eval_jobs, previous_evaluation),
+    )
+
+    rollouts = rollout_configs(cfg)
+    _timed(f"rollout {len(rollouts)} configs", log, lambda: workers.map(_rollout, rollouts, _rollout_done))
+
+    report_dir = Path(cfg.out) / "report"
+    stamp = Path(cfg.out) / keys.REPORT_INPUTS
+
+    def report() -> None:
+        inputs = _report_inputs(Path(cfg.out))
+        if (report_dir / keys.REPORT_FILE).is_file() and stamp.is_file() and stamp.read_text() == inputs:
+            return  # nothing it reads changed since it was written
+        from pantry.report import write_report  # the last stage: imports everything above it
+
+        write_report(Path(cfg.out), report_dir)
+        write_text(stamp, inputs)
+
+    _timed("report", log, report)
+    return eval_data, runs
 
 
 def summarise_finals(finals: Iterable[dict]) -> dict[str, list[float]]:

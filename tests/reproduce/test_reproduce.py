@@ -11,6 +11,7 @@ import pytest
 
 from pantry import keys
 from pantry.cli.app import compose_config, to_schema
+from pantry.reproduce import protocol
 from pantry.reproduce.protocol import reproduce
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -53,15 +54,22 @@ def test_smoke_protocol_writes_every_artifact(smoke) -> None:
     assert f"{100 * sum(gnn_test) / len(gnn_test):.1f} %" in report
 
 
-def test_second_run_redoes_nothing(smoke) -> None:
+def test_second_run_redoes_nothing(smoke, monkeypatch) -> None:
     out, _ = smoke
     checkpoint = out / "train" / "gnn_s0" / keys.CHECKPOINT_FILE
-    stamp = checkpoint.stat().st_mtime_ns
-    reproduce(
-        to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"])),
+    report = out / "report" / keys.REPORT_FILE
+    stamps = checkpoint.stat().st_mtime_ns, report.stat().st_mtime_ns
+
+    def no_workers(*args, **kwargs):
+        raise AssertionError("an up-to-date protocol must not start worker processes")
+
+    monkeypatch.setattr(protocol.futures, "ProcessPoolExecutor", no_workers)
+    result = reproduce(
+        to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "jobs=2", "progress=false"])),
         lambda _: None,
     )
-    assert checkpoint.stat().st_mtime_ns == stamp
+    assert (checkpoint.stat().st_mtime_ns, report.stat().st_mtime_ns) == stamps
+    assert len(result["finals"]) == 6
 
 
 @pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
@@ -90,3 +98,15 @@ def test_two_job_sweep_through_a_launcher(launcher: str, smoke, tmp_path) -> Non
         run = tmp_path / "sweep" / f"gnn_s{seed}"
         assert (run / keys.CHECKPOINT_FILE).is_file() and (run / keys.METRICS_JSON).is_file()
     assert (tmp_path / "sweep" / "multirun.yaml").is_file()
+
+
+def test_basic_launcher_sweep_trains_the_seeds_in_one_stack(smoke, tmp_path) -> None:
+    out, _ = smoke
+    data = out / "datasets" / "n5_s0"
+    args = [PANTRY, "train", "-m", "seed=0,1", f"data={data}", "epochs=1", "progress=false"]
+    args.append(f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}")
+    result = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.count("wrote ") == 2
+    for seed in (0, 1):
+        assert (tmp_path / "sweep" / f"gnn_s{seed}" / keys.METRICS_JSON).is_file()
