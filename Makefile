@@ -30,8 +30,9 @@ test-all: setup
 lint: setup
 	$(VENV)/bin/ruff check pantry tests benchmarks
 
+# Every benchmark at a size that runs in under 5 minutes; one table in benchmarks/results.md.
 bench: setup
-	$(PY) benchmarks/generate.py
+	$(PY) benchmarks/run_all.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

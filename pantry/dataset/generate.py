@@ -411,6 +411,15 @@ def content_config(cfg: GenerateConfig) -> dict:
     return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
 
 
+def dataset_is_current(cfg: GenerateConfig) -> bool:
+    """True when `cfg.out` holds this exact dataset already (ensure_dataset would reuse it)."""
+    existing = check_out(cfg.out, "generate")
+    if existing is None:
+        return False
+    old = {k: v for k, v in (existing.config or {}).items() if k not in NOT_CONTENT}
+    return old == content_config(cfg)
+
+
 def ensure_dataset(cfg: GenerateConfig) -> tuple[dict, bool]:
     """(info, created): reuse `cfg.out` if it holds this exact dataset, else generate it.
 
