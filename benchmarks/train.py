@@ -36,11 +36,18 @@ from pantry.cli.app import compose_config, to_schema  # noqa: E402
 from pantry.dataset import write_dataset  # noqa: E402
 from pantry.dataset.tensors import load_dataset  # noqa: E402
 from pantry.model import GNN  # noqa: E402
-from pantry.train.loop import train_many  # noqa: E402
+from pantry.train.loop import train  # noqa: E402
 from pantry.train.metrics import summarise  # noqa: E402
 from pantry.train.split import split_indices  # noqa: E402
 
 SCORE_EVERY = 10
+
+try:  # one stack for many seeds; an older pantry trains them one after another
+    from pantry.train.loop import train_many
+except ImportError:  # pragma: no cover
+
+    def train_many(cfgs: list) -> list[dict]:
+        return [train(c) for c in cfgs]
 
 
 def floor(data: Path, out: Path, seed: int, epochs: int, batch_size: int = 32, lr: float = 3e-3) -> None:
