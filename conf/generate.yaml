@@ -11,4 +11,4 @@ n_graphs: 1000
 seed: 0
 out: datasets/n${n_objects}_s${seed}
 overwrite: false
-progress: true
+progress: auto     # a bar on a terminal, plain lines in a log; true | false

@@ -7,5 +7,5 @@ defaults:
   - _self_
   - profile: paper
 
-progress: true
+progress: auto     # a bar on a terminal, plain lines in a log; true | false
 jobs: 2

@@ -15,7 +15,9 @@ seed: 2000
 step_budget_factor: 3
 out: ${rollout_root:${run}}/rollout_${policy.name}_n${n_objects}
 log: true
-progress: true
+log_start: now      # log time of step 0: now (recorded in the log's config), ns since 1970, or ISO 8601
+log_step_seconds: 1.0
+progress: auto     # a bar on a terminal, plain lines in a log; true | false
 threads: 1
 world_from_run: true
 perception: truth  # truth | camera

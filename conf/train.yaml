@@ -15,7 +15,7 @@ split: graph
 out: runs/${model.name}_s${seed}
 resume: false
 rerun: "off"
-progress: true
+progress: auto     # a bar on a terminal, plain lines in a log; true | false
 evaluate:  # zero-shot evaluation into OUT/eval after training (e.g. evaluate.n_objects=[1,5,15])
   n_objects: []
   n_graphs: 1000

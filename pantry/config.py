@@ -14,6 +14,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
+from pantry.progress import progress_mode
+
 
 def _require(ok: bool, message: str) -> None:
     if not ok:
@@ -84,7 +86,7 @@ class GenerateConfig:
     seed: int = 0
     out: str = "datasets/n5_s0"
     overwrite: bool = False  # replace an existing dataset made with another config
-    progress: bool = True
+    progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     max_drop_fraction: float = 0.1  # more dropped scenes than this means the table is too crowded
     # The dataset is made of blocks of this many states, each from its own random stream: the
     # unit of worker processes and shards (a paper-sized dataset is one block).
@@ -96,6 +98,7 @@ class GenerateConfig:
     expert: ExpertConfig = field(default_factory=ExpertConfig)
 
     def __post_init__(self) -> None:
+        self.progress = progress_mode(self.progress)
         _require(self.n_objects >= 1, f"n_objects must be >= 1, got {self.n_objects!r}")
         _require(self.n_objects <= 1000, f"n_objects must be <= 1000, got {self.n_objects!r}")
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
@@ -197,7 +200,7 @@ class TrainConfig:
     overwrite: bool = False  # replace a finished run made with another config
     rerun: str = "off"  # off | save (OUT/train.rrd) | spawn | connect
     rerun_url: str = "rerun+http://127.0.0.1:9876/proxy"  # for rerun=connect
-    progress: bool = True
+    progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     threads: int = 1  # torch intra-op threads; small graphs run fastest on one
     score_every: int = 10  # train and val scored every k epochs (and first, last); test every epoch
     checkpoint_every: int = 10  # checkpoint and metrics.parquet every k epochs, and at the end
@@ -206,6 +209,7 @@ class TrainConfig:
     evaluate: ZeroShotConfig = field(default_factory=ZeroShotConfig)  # zero-shot after training
 
     def __post_init__(self) -> None:
+        self.progress = progress_mode(self.progress)
         if isinstance(self.data, str):
             self.data = [self.data]
         self.data = [str(d) for d in self.data]
@@ -240,12 +244,15 @@ class EvaluateConfig:
     seed: int = 1000  # evaluation scenes; must differ from every training dataset's seed
     data: list[str] = field(default_factory=list)  # explicit datasets instead of generating them
     data_root: str = "datasets/eval"  # where generated evaluation datasets are cached
+    split: str = ""  # train|test|val: score on those states of split_run's split.parquet instead
+    split_run: str = "${run}"  # whose split: another run's, to score a model on its test set
     out: str = "${run}/eval"
     overwrite: bool = False  # replace an evaluation made with another config
-    progress: bool = True
+    progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     threads: int = 1
 
     def __post_init__(self) -> None:
+        self.progress = progress_mode(self.progress)
         _require(
             len(self.n_objects) > 0 or len(self.data) > 0, "n_objects must list at least one object count"
         )
@@ -256,6 +263,8 @@ class EvaluateConfig:
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
         _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        splits = ("", "train", "test", "val")
+        _require(self.split in splits, f"split must be one of {splits}, got {self.split!r}")
 
 
 @dataclass
@@ -381,7 +390,12 @@ class RolloutConfig:
     out: str = "runs/rollout_expert_n15"
     overwrite: bool = False  # replace a rollout made with another config
     log: bool = True  # write rollouts.mcap (off only to measure what logging costs)
-    progress: bool = True
+    # Log time of the first step: "now" (the wall clock at the rollout's start; the
+    # resolved value is recorded in the log's config, so rerunning that config gives the
+    # same bytes), nanoseconds since 1970, or an ISO 8601 time (UTC unless it says).
+    log_start: str = "now"
+    log_step_seconds: float = 1.0  # log time between steps: Foxglove plays this fast at 1x
+    progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     threads: int = 1  # torch intra-op threads; one scene at a time runs fastest on one
     # Scenes must match what the model was trained on: with a run, the table, catalog
     # and expert come from its training dataset's info.json; false uses world/expert below.
@@ -395,6 +409,9 @@ class RolloutConfig:
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self) -> None:
+        self.progress = progress_mode(self.progress)
+        _require(self.log_step_seconds > 0, f"log_step_seconds must be > 0, got {self.log_step_seconds!r}")
+        self.log_start = str(self.log_start)
         _require(
             self.perception in PERCEPTIONS,
             f"perception must be one of {PERCEPTIONS}, got {self.perception!r}",
@@ -453,7 +470,7 @@ class ReproduceConfig:
     lr: float = 3e-3
     split: str = "graph"
     jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
-    progress: bool = True
+    progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     # Closed-loop rollouts of the first seed's run of `rollout_model` (the paper's section 3.2 loop).
     rollout_model: str = "gnn"
     rollout_policies: list[str] = field(default_factory=lambda: ["expert", "model", "masked", "random"])
@@ -464,6 +481,7 @@ class ReproduceConfig:
     expert: ExpertConfig = field(default_factory=ExpertConfig)
 
     def __post_init__(self) -> None:
+        self.progress = progress_mode(self.progress)
         for name in self.rollout_policies:
             PolicyConfig(name=name)  # names the bad policy
         _require(

@@ -66,6 +66,18 @@ REPORT_FILE = "REPORT.md"
 REPORT_INPUTS = "report_inputs.sha256"  # reproduce: what its report read (an unchanged one is kept)
 TRAIN_RRD = "train.rrd"
 MANIFEST_FILE = ".pantry-output.json"  # in every output folder: stage, config, files (pantry/outputs.py)
+SPLIT_FILE = "split.parquet"  # a run's split membership: one row per state of its training data
+SPLIT_DATASET = "dataset"  # split.parquet: the dataset path as the run's config names it
+SPLIT = "split"  # split.parquet and metrics.parquet: train, test or val
+SPLIT_NAMES = ("train", "test", "val")
+
+# --- metrics: metrics.parquet (per epoch and split), evaluation.parquet, metrics.json ---
+EPOCH = "epoch"
+LOSS = "loss"  # mean cross-entropy over the split's nodes
+ACCURACY = "accuracy"  # share of nodes whose argmax class is the expert's label
+RECALL = tuple(f"recall_{name}" for name in LABEL_NAMES)  # per true class, in code order
+METRIC_NAMES = (LOSS, ACCURACY, *RECALL)
+CONFUSION = tuple(f"n_{t}_as_{p}" for t in LABEL_NAMES for p in LABEL_NAMES)  # true t predicted p
 
 # --- Rerun: training metrics (metrics/<split>/<name> on the epoch timeline) ----
 TIMELINE_EPOCH = "epoch"
@@ -107,7 +119,12 @@ ENTITY_GOALS = "world/goals"  # world/goals/<i>
 ENTITY_MOVE = "world/move"
 ENTITY_LOG = "log"
 ENTITY_MOVE_LOG = "log/moves"
-ENTITY_PROBS = "metrics/probs"  # metrics/probs/<i>/<class name>
+ENTITY_EXPERT_MOVE = "world/expert_move"  # where the expert would move, when the model disagrees
+ENTITY_PROBS = "probs"  # bar charts of class probabilities at the selected step
+ENTITY_PROBS_CHOSEN = "probs/chosen"  # of the object the policy moved
+ENTITY_PROBS_EXPERT = "probs/expert"  # of the object the expert would move
+ENTITY_ERRORS = "errors"  # errors/<episode>: objects whose predicted class != the expert's label, per step
+ENTITY_TRAINING = "training"  # `pantry replay SWEEP`: training/<run>/<split>/<metric> on the epoch timeline
 
 # --- the simulated pipeline (perception=camera executor=arm; pantry.sim) -------
 SIM_COLLISION = "collision"  # the planned path cuts into another object: refused, nothing moved

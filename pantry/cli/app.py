@@ -24,6 +24,7 @@ from omegaconf.errors import OmegaConfBaseException
 import pantry
 from pantry.config import register_configs
 from pantry.errors import PantryError
+from pantry.progress import prefix_lines
 
 CONFIG_DIR_ENV = "PANTRY_CONFIG_DIR"
 # Flags that need Hydra's own command line (sweeps, help, config printing).
@@ -198,6 +199,12 @@ def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None], s
 
     @hydra.main(config_path=str(find_config_dir()), config_name=stage, version_base="1.3")
     def hydra_app(cfg: DictConfig) -> None:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        hydra_cfg = HydraConfig.get()
+        if hydra_cfg.mode == RunMode.MULTIRUN:  # jobs may run side by side: tag their lines
+            prefix_lines(f"[job {hydra_cfg.job.num}] ")
         try:
             task(cfg)
         except PantryError as err:

@@ -1,6 +1,8 @@
 """pantry evaluate run=runs/gnn_s0 n_objects=[1,2,...,15] out=runs/gnn_s0/eval
 
-Scores a trained run zero-shot on fresh datasets, one per object count.
+Scores a trained run zero-shot on fresh datasets, one per object count; with
+`split=test` (or train, val) on the states that `split_run` (default: the run
+itself) put in that split, as recorded in its split.parquet.
 """
 
 from __future__ import annotations

@@ -3,8 +3,10 @@
     pantry replay runs/gnn_s0/rollout/rollouts.mcap --save episodes.rrd
     pantry replay datasets/n5_s0 --episode 3 --spawn
 
-PATH is an MCAP rollout log (`pantry rollout`) or a dataset folder (`pantry
-generate`). With none of --save / --spawn / --connect it saves `<stem>.rrd` beside
+PATH is an MCAP rollout log (`pantry rollout`), a dataset folder (`pantry
+generate`), or a sweep folder of training runs: then every run's training metrics
+go into one recording, one entity path per run (`training/<run>/<split>/<metric>`),
+so seeds overlay in one plot. With none of --save / --spawn / --connect it saves `<stem>.rrd` beside
 PATH. A truncated log (a killed rollout) replays every episode it still holds.
 """
 
@@ -16,10 +18,12 @@ from pathlib import Path
 import rerun as rr
 
 from pantry import keys
+from pantry.dataset import is_dataset
 from pantry.errors import PantryError
 from pantry.replay.blueprint import replay_blueprint
 from pantry.replay.from_dataset import episodes_from_dataset
 from pantry.replay.to_rerun import log_episodes, save_rrd
+from pantry.replay.training import find_runs, save_training_rrd
 from pantry.rollout.log import read_rollout_log
 from pantry.rollout.records import Episode
 
@@ -30,7 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pantry replay", description="Stream a rollout log or a dataset folder to Rerun."
     )
-    parser.add_argument("path", type=Path, help="an MCAP rollout log or a dataset folder")
+    parser.add_argument("path", type=Path, help="an MCAP rollout log, a dataset folder or a sweep of runs")
     sink = parser.add_mutually_exclusive_group()
     sink.add_argument("--save", type=Path, metavar="FILE.rrd", help="write an .rrd file")
     sink.add_argument("--spawn", action="store_true", help="open a Rerun viewer")
@@ -70,12 +74,25 @@ def _select(episodes: list[Episode], episode: int | None, path: Path) -> list[Ep
     return chosen
 
 
+def _replay_sweep(path: Path, args: argparse.Namespace) -> int:
+    if args.spawn or args.connect or args.episode is not None:
+        raise PantryError(f"{path} is a sweep of training runs: replay it with --save FILE.rrd (or no flag)")
+    out = args.save if args.save is not None else _default_rrd(path)
+    if out.suffix != ".rrd":
+        raise PantryError(f"--save {out}: expected a file name ending in .rrd")
+    logged = save_training_rrd(path, out)
+    print(f"pantry replay: wrote the training metrics of {len(logged)} runs to {out}")
+    return 0
+
+
 def main(argv: list[str]) -> int:
     """Run `pantry replay` with `argv` (the words after `replay`); PantryError on bad input."""
     args = _parser().parse_args(argv)
     path: Path = args.path
     if not path.exists():
         raise PantryError(f"{path}: no such file or folder")
+    if path.is_dir() and not is_dataset(path) and find_runs(path):
+        return _replay_sweep(path, args)
     episodes, note = _load(path)
     if note is not None:
         print(f"pantry replay: {note}")

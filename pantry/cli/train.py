@@ -6,8 +6,11 @@ with `evaluate.n_objects=[...]` it then scores the run zero-shot into OUT/eval.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from omegaconf import DictConfig
 
+from pantry import keys
 from pantry.cli.app import to_schema
 from pantry.config import EvaluateConfig, TrainConfig
 from pantry.evaluate.zero_shot import evaluate_run
@@ -55,7 +58,11 @@ def _report(config: TrainConfig, final: dict) -> None:
         for split in ("train", "test", "val")
         if f"{split}_accuracy" in final
     )
-    print(f"{status} {config.out}: {config.model.name} after {final['epochs']} epochs, accuracy {accuracies}")
+    recording = f" (+ {keys.TRAIN_RRD})" if (Path(config.out) / keys.TRAIN_RRD).is_file() else ""
+    print(
+        f"{status} {config.out}{recording}: {config.model.name} after {final['epochs']} epochs, "
+        f"accuracy {accuracies}"
+    )
     zero_shot = config.evaluate
     if zero_shot.n_objects:
         eval_cfg = EvaluateConfig(

@@ -1,10 +1,12 @@
 """pantry.dataset: the Parquet contract, the generator and the readers.
 
 `pantry.dataset.tensors` (GraphDataset, load_dataset, ...) needs torch and is not
-imported here, so the generator starts without it.
+imported here, so the generator starts without it; `to_pyg` imports torch and
+PyTorch Geometric only when called.
 """
 
 from pantry.dataset.generate import dataset_is_current, ensure_dataset, generate_tables, write_dataset
+from pantry.dataset.pyg import to_pyg
 from pantry.dataset.reader import dataset_file, fingerprint, is_dataset, read_info, read_tables
 
 __all__ = [
@@ -16,5 +18,6 @@ __all__ = [
     "is_dataset",
     "read_info",
     "read_tables",
+    "to_pyg",
     "write_dataset",
 ]

@@ -12,8 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
-from tqdm import tqdm
 
 from pantry import __version__, keys
 from pantry.config import GenerateConfig
@@ -24,6 +22,8 @@ from pantry.dataset.schema import GRAPHS_SCHEMA, GRAPHS_SORTING, NODES_SCHEMA, N
 from pantry.errors import PantryError
 from pantry.expert.batch import solve_batch
 from pantry.outputs import check_out, commit_output, strict_json
+from pantry.parquet import parquet_bytes
+from pantry.progress import Progress
 from pantry.world.sampling import draws_per_scene, sample_scenes, table_from_config
 
 MIN_SCENES_FOR_DROP_CHECK = 20  # judge the drop rate early only once it means something
@@ -192,7 +192,7 @@ def generate_block(cfg: GenerateConfig, b: int) -> Block:
 
 
 def generate_blocks(
-    cfg: GenerateConfig, blocks: Iterable[int], workers: int = 1, progress: bool = False
+    cfg: GenerateConfig, blocks: Iterable[int], workers: int = 1, progress: str | bool = False
 ) -> list[Block]:
     """Blocks `blocks` of `cfg`'s dataset, in order, on `workers` processes.
 
@@ -200,9 +200,7 @@ def generate_blocks(
     itself and hand the blocks to `tables_from_blocks`: the bytes are the same.
     """
     blocks = list(blocks)
-    bar = tqdm(
-        total=len(blocks), desc=f"generate n={cfg.n_objects}", unit="block", disable=not progress, leave=False
-    )
+    bar = Progress(len(blocks), f"generate n={cfg.n_objects}", "blocks", progress)
     with bar:
         if workers <= 1 or len(blocks) <= 1:
             done = []
@@ -282,7 +280,7 @@ def build_tables(columns: dict[str, np.ndarray], names: list[str]) -> tuple[pa.T
 
 
 def generate_tables(
-    cfg: GenerateConfig, progress: bool = False, workers: int | None = None
+    cfg: GenerateConfig, progress: str | bool = False, workers: int | None = None
 ) -> tuple[pa.Table, pa.Table, GenerationStats]:
     """Sample scenes, solve them with the expert, and return (nodes, graphs) tables.
 
@@ -306,20 +304,6 @@ def _check_drop_rate(sampled: int, dropped: int, cfg: GenerateConfig, final: boo
             f"{sampled} scenes had no intermediate pose (limit "
             f"{cfg.max_drop_fraction:.0%}); use fewer objects or a larger table"
         )
-
-
-def _parquet_bytes(table: pa.Table, sorting: tuple[pq.SortingColumn, ...]) -> bytes:
-    sink = pa.BufferOutputStream()
-    # Fixed writer options: same table, same bytes.
-    pq.write_table(
-        table,
-        sink,
-        compression="zstd",
-        write_statistics=True,
-        use_dictionary=[keys.OBJECT_TYPE],
-        sorting_columns=sorting,
-    )
-    return sink.getvalue().to_pybytes()
 
 
 def build_info(
@@ -361,7 +345,7 @@ def build_info(
     return info
 
 
-def write_dataset(out: str | Path, cfg: GenerateConfig, progress: bool = False) -> dict:
+def write_dataset(out: str | Path, cfg: GenerateConfig, progress: str | bool = False) -> dict:
     """Generate the dataset for `cfg` into folder `out`, committed whole, and return its info."""
     # Claim the destination first, so an unwritable or foreign `out` fails before the work.
     with commit_output(out, "generate", overwrite=cfg.overwrite, config=content_config(cfg)) as tmp:
@@ -389,8 +373,8 @@ def _write_into(
 ) -> dict:
     """The dataset writer: files, info.json and card of a dataset, into the staging folder `tmp`."""
     blobs = {
-        keys.NODES_FILE: _parquet_bytes(nodes, NODES_SORTING),
-        keys.GRAPHS_FILE: _parquet_bytes(graphs, GRAPHS_SORTING),
+        keys.NODES_FILE: parquet_bytes(nodes, NODES_SORTING, use_dictionary=[keys.OBJECT_TYPE]),
+        keys.GRAPHS_FILE: parquet_bytes(graphs, GRAPHS_SORTING, use_dictionary=[keys.OBJECT_TYPE]),
     }
     digests = {name: hashlib.sha256(blob).hexdigest() for name, blob in blobs.items()}
     info = build_info(cfg, nodes, graphs, stats, digests)

@@ -19,15 +19,17 @@ from pantry.dataset import dataset_is_current, ensure_dataset, fingerprint, is_d
 from pantry.dataset.tensors import load_dataset
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, locate, read_output, strict_json
-from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
+from pantry.parquet import parquet_bytes
+from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint, model_from_checkpoint
 from pantry.train.metrics import confusion, predict, summarise
+from pantry.train.split import read_split
 
-CONFUSION_COLUMNS = [f"n_{t}_as_{p}" for t in keys.LABEL_NAMES for p in keys.LABEL_NAMES]
-METRIC_COLUMNS = ["accuracy", "loss", *(f"recall_{name}" for name in keys.LABEL_NAMES)]
+CONFUSION_COLUMNS = list(keys.CONFUSION)
+METRIC_COLUMNS = [keys.ACCURACY, keys.LOSS, *keys.RECALL]
 
 
 def generator_config(
-    base: dict, n_objects: int, n_graphs: int, seed: int, out: str, progress: bool
+    base: dict, n_objects: int, n_graphs: int, seed: int, out: str, progress: str | bool
 ) -> GenerateConfig:
     """The training data's generator config with another object count, size and seed."""
     merged = OmegaConf.merge(
@@ -88,9 +90,16 @@ def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str], generate:
     return paths
 
 
-def score_dataset(model: torch.nn.Module, model_cfg: ModelConfig, path: str) -> dict:
-    """One evaluation row: accuracy, recalls and confusion counts, or not applicable."""
+def score_dataset(
+    model: torch.nn.Module, model_cfg: ModelConfig, path: str, graph_ids: np.ndarray | None = None
+) -> dict:
+    """One evaluation row: accuracy, recalls and confusion counts, or not applicable.
+
+    `graph_ids` scores only those states (a run's split) instead of the whole dataset.
+    """
     data = load_dataset(path)
+    if graph_ids is not None:
+        data = data.subset(torch.from_numpy(np.asarray(graph_ids, dtype=np.int64)))
     sizes = sorted(set(data.n_objects.tolist()))
     row: dict = {
         "n_objects": sizes[0] if len(sizes) == 1 else -1,
@@ -152,23 +161,32 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     payload = load_checkpoint(run)
     model = model_from_checkpoint(payload)
     model_cfg = ModelConfig(**payload["config"]["model"])
-    paths = evaluation_datasets(cfg, payload["config"]["data"])
-    checkpoint_sha = hashlib.sha256((run / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+    if cfg.split:  # the states one run put in that split, whichever model scores them
+        split_run = locate(cfg.split_run)
+        chosen = {d: ids for d, ids in read_split(split_run, cfg.split).items() if len(ids)}
+        paths = list(chosen)
+    else:
+        chosen = {}
+        paths = evaluation_datasets(cfg, payload["config"]["data"])
+    checkpoint_sha = checkpoint_sha256(run)
     dataset_shas = [fingerprint(p) for p in paths]
+    if cfg.split:
+        split_sha = hashlib.sha256((split_run / keys.SPLIT_FILE).read_bytes()).hexdigest()
+        dataset_shas.append(f"{keys.SPLIT_FILE}:{cfg.split}:{split_sha}")
     previous = _previous(out, checkpoint_sha, dataset_shas) if existing is not None else None
     if previous is not None:
         return previous
-    rows = [score_dataset(model, model_cfg, p) for p in paths]
+    rows = [score_dataset(model, model_cfg, p, chosen.get(p)) for p in paths]
     rows.sort(key=lambda r: r["n_objects"])
     table = pa.Table.from_pylist(rows, schema=evaluation_schema())
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd")
     applicable = [r for r in rows if r["applicable"]]
     summary = {
         "run": cfg.run,
         "model": model_cfg.name,
         "seed": payload["config"]["seed"],
-        "evaluation_seed": cfg.seed,
+        "evaluation_seed": None if cfg.split else cfg.seed,
+        "split": cfg.split or None,
+        "split_run": cfg.split_run if cfg.split else None,
         "accuracy_by_n_objects": {str(r["n_objects"]): r["accuracy"] for r in applicable},
         "not_applicable": [r["n_objects"] for r in rows if not r["applicable"]],
         "mean_accuracy": float(np.mean([r["accuracy"] for r in applicable])) if applicable else None,
@@ -177,7 +195,7 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
         "dataset_sha256": dataset_shas,
     }
     with commit_output(out, "evaluate", overwrite=cfg.overwrite, config=content) as staging:
-        (staging / keys.EVALUATION_FILE).write_bytes(sink.getvalue().to_pybytes())
+        (staging / keys.EVALUATION_FILE).write_bytes(parquet_bytes(table))
         (staging / keys.METRICS_JSON).write_text(strict_json(summary))
     return rows
 

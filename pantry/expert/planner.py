@@ -37,13 +37,18 @@ def choose_node(scene: Scene, labels: np.ndarray) -> tuple[int, int]:
     before what they carry); ties go to the lowest index. Otherwise the highest
     `intermediate` object moves (tops of stacks first).
     """
+    return choose_from(scene.pos, scene.goal, labels)
+
+
+def choose_from(pos: np.ndarray, goal: np.ndarray, labels: np.ndarray) -> tuple[int, int]:
+    """choose_node on bare (n, 3) poses and goals: what a replay needs to mark the expert's move."""
     targets = np.flatnonzero(labels == TARGET)
     if len(targets):
         # lexsort sorts by the last key first: goal z, then index.
-        return int(targets[np.lexsort((targets, scene.goal[targets, 2]))[0]]), TARGET
+        return int(targets[np.lexsort((targets, goal[targets, 2]))[0]]), TARGET
     parked = np.flatnonzero(labels == INTERMEDIATE)
     if len(parked):
-        return int(parked[np.lexsort((parked, -scene.pos[parked, 2]))[0]]), INTERMEDIATE
+        return int(parked[np.lexsort((parked, -pos[parked, 2]))[0]]), INTERMEDIATE
     raise RuntimeError(
         "expert found no target or intermediate object in an unsolved scene "
         f"(labels {labels.tolist()}): this is a bug in the labelling rules"

@@ -10,45 +10,42 @@ AGGREGATIONS = ("add", "mean")
 
 
 class GraphConv(nn.Module):
-    r"""The graph neural network operator from the `"Weisfeiler and Leman Go
-    Neural: Higher-order Graph Neural Networks" <https://arxiv.org/abs/1810.02244>`_
-    paper (Morris et al., 2019), as implemented by ``torch_geometric.nn.GraphConv``.
+    r"""One round of message passing in which each object sums what its neighbours hold.
+
+    The paper's layer (section 4.1): every node keeps a transformed copy of itself and
+    adds a second transform of the sum (or mean) of its neighbours' features,
 
     .. math::
         \mathbf{x}^{\prime}_i = \mathbf{\Theta}_1 \mathbf{x}_i + \mathbf{\Theta}_2
         \bigoplus_{j \in \mathcal{N}(i)} e_{j,i} \cdot \mathbf{x}_j
 
-    where :math:`\bigoplus` is a sum (``aggr="add"``) or a mean (``aggr="mean"``) and
-    :math:`e_{j,i}` is the weight of the edge from source node :math:`j` to target
-    node :math:`i` (default: :math:`1`). :math:`\mathbf{\Theta}_2` is ``lin_rel`` and
-    carries the bias; :math:`\mathbf{\Theta}_1` is ``lin_root`` and has none, so a
-    state dict of PyG's layer loads into this one and back.
+    with :math:`\bigoplus` the sum (``aggr="add"``, the paper's) or the mean
+    (``aggr="mean"``: activations stay of one size whatever the object count) and
+    :math:`e_{j,i}` an optional edge weight, 1 when not given. This is the operator of
+    Morris et al. 2019 ("Weisfeiler and Leman go neural", arXiv:1810.02244) in the
+    parameterisation of PyTorch Geometric's ``GraphConv``: :math:`\mathbf{\Theta}_2`
+    is ``lin_rel`` and holds the only bias, :math:`\mathbf{\Theta}_1` is ``lin_root``,
+    so state dicts move between the two layers unchanged (tests/model/test_graph_conv.py
+    checks outputs and gradients against PyG's).
 
-    Two input forms give the same result:
+    It takes a graph in one of two forms, with the same result:
 
-    * ``forward(x, edge_index, edge_weight=None)``: any graph, messages flow from
-      ``edge_index[0]`` (source :math:`j`) to ``edge_index[1]`` (target :math:`i`).
-    * ``forward(x, batch=batch, n_graphs=None)``: a batch of complete graphs
-      without self-loops (every node a neighbour of every other node of its graph,
-      as in the paper's scenes). The neighbour sum is the graph's sum minus the
-      node itself, so no edge list is built and the cost is linear in the nodes.
+    * ``forward(x, edge_index, edge_weight=None)``: any graph; a message goes from
+      ``edge_index[0]`` (its source j) to ``edge_index[1]`` (its target i).
+    * ``forward(x, batch=batch, n_graphs=None)``: scenes as complete graphs without
+      self loops, nodes of a graph contiguous. Nothing is gathered per edge: the
+      neighbour sum of a node is its graph's sum minus itself, linear in the nodes.
 
     Args:
-        in_channels (int): Size of each input sample.
-        out_channels (int): Size of each output sample.
-        aggr (str, optional): The aggregation scheme to use
-            (:obj:`"add"`, :obj:`"mean"`). (default: :obj:`"add"`)
-        bias (bool, optional): If set to :obj:`False`, the layer will not learn
-            an additive bias. (default: :obj:`True`)
+        in_channels: features per input node.
+        out_channels: features per output node.
+        aggr: ``"add"`` (default) or ``"mean"`` over the neighbours.
+        bias: whether ``lin_rel`` learns a bias (default ``True``).
 
     Shapes:
-        - **input:**
-          node features :math:`(|\mathcal{V}|, F_{in})`,
-          edge indices :math:`(2, |\mathcal{E}|)` *(general form)*,
-          edge weights :math:`(|\mathcal{E}|)` *(optional)*,
-          or graph indices :math:`(|\mathcal{V}|)` *(complete-graph form; nodes of
-          a graph contiguous; :obj:`None` means one graph)*
-        - **output:** node features :math:`(|\mathcal{V}|, F_{out})`
+        - **input:** ``x`` :math:`(N, F_{in})`; ``edge_index`` :math:`(2, E)` and
+          ``edge_weight`` :math:`(E,)`, or ``batch`` :math:`(N,)` (``None``: one graph)
+        - **output:** :math:`(N, F_{out})`
     """
 
     def __init__(
@@ -93,21 +90,15 @@ class GraphConv(nn.Module):
 
     def _forward_edges(self, x: Tensor, edge_index: Tensor, edge_weight: Tensor | None) -> Tensor:
         source, target = edge_index[0], edge_index[1]  # (E,), (E,)
-        # Θ2 is linear, so it may act before the gather; do so when it shrinks the rows.
-        transform_first = self.out_channels < self.in_channels
-        h = F.linear(x, self.lin_rel.weight) if transform_first else x  # (N, C)
-        message = h.index_select(0, source)  # (E, C)
+        message = x.index_select(0, source)  # (E, F)
         if edge_weight is not None:
-            message = message * edge_weight.view(-1, 1)  # (E, C)
-        aggregated = h.new_zeros(h.shape[0], h.shape[1]).index_add_(0, target, message)  # (N, C)
+            message = message * edge_weight.view(-1, 1)  # (E, F)
+        aggregated = x.new_zeros(x.shape[0], x.shape[1]).index_add_(0, target, message)  # (N, F)
         if self.aggr == "mean":
             # PyG's mean divides by the number of incoming edges, not by their weights;
             # a node without any keeps a zero message.
             degree = torch.bincount(target, minlength=x.shape[0]).clamp_(min=1)  # (N,)
-            aggregated = aggregated / degree.unsqueeze(1).to(x.dtype)  # (N, C)
-        if transform_first:
-            out = self.lin_root(x) + aggregated  # (N, out)
-            return out if self.lin_rel.bias is None else out + self.lin_rel.bias
+            aggregated = aggregated / degree.unsqueeze(1).to(x.dtype)  # (N, F)
         return self.lin_rel(aggregated) + self.lin_root(x)  # (N, out)
 
     def _forward_complete(self, x: Tensor, batch: Tensor | None, n_graphs: int | None) -> Tensor:

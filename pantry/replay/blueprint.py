@@ -1,4 +1,4 @@
-"""The Rerun layout of a replay: the 3D scene, the move log, the class probabilities."""
+"""The Rerun layouts: a replay (scene, probabilities, errors, moves) and a sweep's training curves."""
 
 from __future__ import annotations
 
@@ -8,18 +8,43 @@ from pantry import keys
 
 
 def replay_blueprint() -> rrb.Blueprint:
-    """Scene on the left; moves and probabilities stacked on the right; scrub on `tick`."""
+    """The 3-D scene on the left; on the right the selected step's class probabilities (the
+    moved object's and the expert's), the errors per step of each episode, and the move log.
+    Scrub on `tick`."""
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(name="scene", origin=keys.ENTITY_WORLD),
             rrb.Vertical(
+                rrb.Horizontal(
+                    rrb.BarChartView(name="p(class) of the moved object", origin=keys.ENTITY_PROBS_CHOSEN),
+                    rrb.BarChartView(name="p(class) of the expert's object", origin=keys.ENTITY_PROBS_EXPERT),
+                ),
+                rrb.TimeSeriesView(name="wrong labels per step", origin=keys.ENTITY_ERRORS),
                 rrb.TextLogView(name="moves", origin=keys.ENTITY_LOG),
-                rrb.TimeSeriesView(name="class probabilities", origin=keys.ENTITY_PROBS),
-                row_shares=[1, 1],
+                row_shares=[1, 1, 1],
             ),
             column_shares=[3, 2],
         ),
         # The global counter: every episode one after another on one time axis.
         rrb.TimePanel(timeline=keys.TIMELINE_TICK),
+        collapse_panels=False,
+    )
+
+
+def training_blueprint(runs: list[str]) -> rrb.Blueprint:
+    """A sweep's training metrics: per split one plot of every run's accuracy, and the
+    training loss, on `epoch`. `runs`: the runs' entity paths (`training/<run>`)."""
+
+    def plot(name: str, split: str, metric: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            name=name, origin=keys.ENTITY_TRAINING, contents=[f"/{r}/{split}/{metric}" for r in runs]
+        )
+
+    return rrb.Blueprint(
+        rrb.Vertical(
+            *(plot(f"{split} accuracy", split, keys.ACCURACY) for split in keys.SPLIT_NAMES),
+            plot("train loss", "train", keys.LOSS),
+        ),
+        rrb.TimePanel(timeline=keys.TIMELINE_EPOCH),
         collapse_panels=False,
     )

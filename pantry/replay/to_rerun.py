@@ -1,4 +1,5 @@
-"""Stream episodes to Rerun: boxes coloured by class, goals, the move, a move log, probabilities.
+"""Stream episodes to Rerun for finding mistakes: boxes green where the model agrees with the
+expert and red where not, the chosen and the expert's move, probabilities, errors per step.
 
     rec = rr.RecordingStream(keys.RERUN_APP_ID); rec.spawn(default_blueprint=replay_blueprint())
     log_episodes(rec, read_rollout_log("runs/x/rollouts.mcap").episodes)
@@ -17,10 +18,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import rerun as rr
 
 from pantry import keys
 from pantry.atomic import temporary_path
+from pantry.expert.planner import choose_from
 from pantry.replay.blueprint import replay_blueprint
 from pantry.rollout.foxglove_scene import (
     GOAL_COLOR,
@@ -81,21 +84,101 @@ def _outcome_text(episode: Episode) -> tuple[str, str]:
     return text, rr.TextLogLevel.INFO if o.success else rr.TextLogLevel.WARN
 
 
-def _log_step(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> None:
+CORRECT_COLOR = (0.15, 0.65, 0.30, 1.0)  # the model agrees with the expert
+WRONG_COLOR = (0.85, 0.15, 0.15, 1.0)  # it does not: the objects to look at
+EXPERT_COLOR = (0.10, 0.45, 0.95, 1.0)  # the expert's move, when it differs from the policy's
+
+
+def _object_text(i: int, step: StepRecord, predicted: int | None) -> str:
+    """The box label: index, the model's class and the expert's, and the probabilities."""
+    expert = None if step.labels is None else keys.LABEL_NAMES[int(step.labels[i])]
+    if predicted is None:
+        return f"{i} {expert or '?'}"
+    model = keys.LABEL_NAMES[predicted]
+    mark = "" if expert is None else (" ✓" if model == expert else " ✗")
+    probs = " ".join(f"{name[0]}={step.probs[i, c]:.2f}" for c, name in enumerate(keys.LABEL_NAMES))
+    return f"{i} model={model} expert={expert or '?'}{mark} ({probs})"
+
+
+def _log_objects(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> int:
+    """Boxes coloured by correctness when the model predicted and the expert labelled
+    (by class otherwise); returns the number of wrong predictions."""
     header = episode.header
-    half = header.sizes / 2.0
-    classes = step.classes
+    predicted = None if step.probs is None else np.argmax(step.probs, axis=1)
+    judged = predicted is not None and step.labels is not None
+    wrong = 0
     for i in range(header.n_objects):
-        code = None if classes is None else int(classes[i])
-        name = "?" if code is None else keys.LABEL_NAMES[code]
+        guess = None if predicted is None else int(predicted[i])
+        if judged:
+            ok = guess == int(step.labels[i])
+            wrong += not ok
+            color = CORRECT_COLOR if ok else WRONG_COLOR
+        else:
+            classes = step.classes
+            color = class_color(None if classes is None else int(classes[i]))
         box = rr.Boxes3D(
             centers=[box_center(step.poses[i], header.sizes[i])],
-            half_sizes=[half[i]],
-            colors=[_rgba8(class_color(code))],
-            labels=[f"{i} {name}"],
+            half_sizes=[header.sizes[i] / 2.0],
+            colors=[_rgba8(color)],
+            labels=[_object_text(i, step, guess)],
             fill_mode="solid",
         )
-        rec.log(f"{keys.ENTITY_OBJECTS}/{i}", box)
+        hover = {"object_type": header.object_types[i]}
+        if step.labels is not None:
+            hover["expert"] = keys.LABEL_NAMES[int(step.labels[i])]
+        if guess is not None:
+            hover["model"] = keys.LABEL_NAMES[guess]
+            hover |= {f"p_{name}": float(step.probs[i, c]) for c, name in enumerate(keys.LABEL_NAMES)}
+        rec.log(f"{keys.ENTITY_OBJECTS}/{i}", box, rr.AnyValues(**hover))
+    return wrong
+
+
+def _log_expert_move(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> int | None:
+    """Mark the object the expert would move (its goal arrow for a target move); returns it."""
+    header = episode.header
+    if step.labels is None or not np.any((step.labels == keys.TARGET) | (step.labels == keys.INTERMEDIATE)):
+        rec.log(keys.ENTITY_EXPERT_MOVE, rr.Clear(recursive=False))
+        return None
+    node, kind = choose_from(step.poses, header.goals, step.labels)
+    if step.move is not None and step.move.node == node:  # same object: the policy's arrow says it
+        rec.log(keys.ENTITY_EXPERT_MOVE, rr.Clear(recursive=False))
+        return node
+    tail = box_center(step.poses[node], header.sizes[node])
+    if kind == keys.TARGET:
+        head = box_center(header.goals[node], header.sizes[node])
+        mark = rr.Arrows3D(
+            origins=[tail],
+            vectors=[head - tail],
+            colors=[_rgba8(EXPERT_COLOR)],
+            labels=["expert"],
+            radii=0.003,
+        )
+    else:  # the intermediate pose is the expert's scan; the object is what matters
+        top = tail + np.array([0.0, 0.0, header.sizes[node][2] / 2.0 + 0.02])
+        mark = rr.Points3D([top], colors=[_rgba8(EXPERT_COLOR)], labels=["expert: intermediate"], radii=0.01)
+    rec.log(keys.ENTITY_EXPERT_MOVE, mark)
+    return node
+
+
+def _log_probs(rec: rr.RecordingStream, step: StepRecord, expert_node: int | None) -> None:
+    if step.probs is None:
+        return
+    colors = {keys.ENTITY_PROBS_CHOSEN: CORRECT_COLOR, keys.ENTITY_PROBS_EXPERT: EXPERT_COLOR}
+    for path, node in (
+        (keys.ENTITY_PROBS_CHOSEN, None if step.move is None else step.move.node),
+        (keys.ENTITY_PROBS_EXPERT, expert_node),
+    ):
+        if node is None:
+            rec.log(path, rr.Clear(recursive=False))
+        else:
+            rec.log(path, rr.BarChart(step.probs[node].astype(np.float32), color=_rgba8(colors[path])))
+
+
+def _log_step(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> None:
+    header = episode.header
+    wrong = _log_objects(rec, episode, step)
+    if step.probs is not None and step.labels is not None:
+        rec.log(f"{keys.ENTITY_ERRORS}/{header.episode}", rr.Scalars(float(wrong)))
     if step.move is None:
         rec.log(keys.ENTITY_MOVE, rr.Clear(recursive=False))
     else:
@@ -107,23 +190,27 @@ def _log_step(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> No
             origins=[tail],
             vectors=[head - tail],
             colors=[_rgba8(color)],
-            labels=[keys.LABEL_NAMES[m.kind]],
+            labels=[f"chosen: {keys.LABEL_NAMES[m.kind]}"],
             radii=0.004,
         )
         rec.log(keys.ENTITY_MOVE, arrow)
         level = rr.TextLogLevel.INFO if step.legal else rr.TextLogLevel.WARN
         rec.log(keys.ENTITY_MOVE_LOG, rr.TextLog(_move_text(episode, step), level=level))
-    if step.probs is not None:
-        for i in range(header.n_objects):
-            for c, name in enumerate(keys.LABEL_NAMES):
-                rec.log(f"{keys.ENTITY_PROBS}/{i}/{name}", rr.Scalars(float(step.probs[i, c])))
+    expert_node = _log_expert_move(rec, episode, step)
+    _log_probs(rec, step, expert_node)
 
 
 def log_episode(rec: rr.RecordingStream, episode: Episode, tick: int) -> int:
     """Log one episode from `tick` on; returns the first tick after it."""
     header = episode.header
     _set_time(rec, tick, header.episode, 0)
-    for path in (keys.ENTITY_OBJECTS, keys.ENTITY_GOALS, keys.ENTITY_MOVE, keys.ENTITY_PROBS):
+    for path in (
+        keys.ENTITY_OBJECTS,
+        keys.ENTITY_GOALS,
+        keys.ENTITY_MOVE,
+        keys.ENTITY_EXPERT_MOVE,
+        keys.ENTITY_PROBS,
+    ):
         rec.log(path, rr.Clear(recursive=True))
     for i in range(header.n_objects):
         goal = rr.Boxes3D(

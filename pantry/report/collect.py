@@ -11,7 +11,6 @@ than a report that silently leaves a run out.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 from collections.abc import Iterable
@@ -25,7 +24,8 @@ from pantry import keys
 from pantry.dataset import read_info
 from pantry.errors import PantryError
 from pantry.outputs import OLD_TAG, locate, read_manifest
-from pantry.train.checkpoint import load_checkpoint
+from pantry.paths import resolve_recorded
+from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint
 
 CURVE_COLUMNS = ("epoch", "split", "accuracy")
 EVALUATION_COLUMNS = ("n_objects", "applicable", "accuracy")
@@ -143,21 +143,6 @@ def ordered_models(names: Iterable[str]) -> list[str]:
     names = set(names)
     rank = {m: i for i, m in enumerate(MODEL_ORDER)}
     return sorted(names, key=lambda m: (rank.get(base_name(m), len(rank)), base_name(m), m))
-
-
-def resolve_recorded(path: str, root: Path) -> Path:
-    """Where a recorded `path` (a dataset or run) lies: as given, else below an ancestor of the sweep.
-
-    Stages record paths as typed, relative to wherever they ran; a sweep folder
-    usually sits below that place (runs/paper under the checkout).
-    """
-    given = Path(path)
-    if given.is_absolute() or given.exists():
-        return given
-    for base in (root, *root.parents):
-        if (base / given).exists():
-            return base / given
-    return given
 
 
 def _natural(path: Path) -> list:
@@ -279,12 +264,8 @@ class _Owner:
 
     def by_hash(self) -> dict[str, Run]:
         if self._by_hash is None:  # hashing every checkpoint only when an output lies outside its run
-            self._by_hash = {_sha256(d / keys.CHECKPOINT_FILE): r for d, r in self.runs.items()}
+            self._by_hash = {checkpoint_sha256(d): r for d, r in self.runs.items()}
         return self._by_hash
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _datasets(runs: list[Run], root: Path) -> dict[str, dict | None]:

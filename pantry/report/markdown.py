@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from pantry import __version__, keys
 from pantry.report import paper
 from pantry.report.collect import Sweep, base_name, ordered_models
-from pantry.report.figures import confusion_matrices, row_normalised
+from pantry.report.figures import BAND_CAPTION, confusion_matrices, row_normalised
 from pantry.report.tables import dataset_rows, model_label, plural, summary_stats
 
 CAPTIONS = {
@@ -21,6 +21,12 @@ CAPTIONS = {
     "fig5": "Zero-shot accuracy per object count (paper figure 5)",
     "confusion": "Confusion matrices at the training object count",
     "rollout": "Rollout success per object count",
+}
+# What the drawing means, printed under each figure that has bands.
+BAND_NOTES = {
+    "fig6": BAND_CAPTION + "; dotted: the paper's level.",
+    "fig5": BAND_CAPTION + "; markers at the measured object counts only; dotted: the paper's claim.",
+    "rollout": BAND_CAPTION.replace("seeds", "runs") + "; markers at the measured object counts only.",
 }
 
 
@@ -154,7 +160,9 @@ def render(
 
 def _figure(figures: dict[str, str], skipped: dict[str, str], key: str) -> list[str]:
     if key in figures:
-        return [f"![{CAPTIONS[key]}]({figures[key]})", ""]
+        svg = figures[key].rsplit(".", 1)[0] + ".svg"
+        note = f"*{BAND_NOTES[key]}* " if key in BAND_NOTES else ""
+        return [f"![{CAPTIONS[key]}]({figures[key]})", "", f"{note}([SVG]({svg}))", ""]
     if key in skipped:
         return [f"*{CAPTIONS[key]}: not drawn, {skipped[key]}.*", ""]
     return []

@@ -13,7 +13,8 @@ import numpy as np
 import pyarrow as pa
 
 from pantry import keys
-from pantry.report.collect import Output, Run, Sweep, resolve_recorded
+from pantry.paths import resolve_recorded
+from pantry.report.collect import Output, Run, Sweep
 from pantry.rollout.outputs import headline_rates
 
 MODEL_LABELS = {"gnn": "GNN", "mlp": "NN (MLP)", "baseline": "baseline"}

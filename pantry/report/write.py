@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pyarrow as pa
-import pyarrow.parquet as pq
-
 from pantry import keys
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output
+from pantry.parquet import parquet_bytes
 from pantry.report import figures as draw
 from pantry.report.collect import collect_sweep
 from pantry.report.markdown import render
@@ -29,12 +27,6 @@ FIGURE_FILES = {
     "confusion": "confusion.png",
     "rollout": "rollout_success.png",
 }
-
-
-def _parquet_bytes(table: pa.Table) -> bytes:
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd")
-    return sink.getvalue().to_pybytes()
 
 
 def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) -> dict:
@@ -59,12 +51,15 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
     rollouts_table = to_table(rollout_rows(found), ROLLOUTS_SCHEMA)
     rollouts = rollouts_table.to_pylist()
 
-    pngs = {
+    drawn = {
         "fig6": draw.fig6_test_accuracy(curve_rows(found)),
         "fig5": draw.fig5_zero_shot(results),
         "confusion": draw.confusion_figure(results),
         "rollout": draw.rollout_success(rollouts),
     }
+    # Each figure twice: PNG for REPORT.md, SVG for papers and slides (same name, .svg).
+    pngs = {k: None if fig is None else draw.png_bytes(fig) for k, fig in drawn.items()}
+    svgs = {k: None if fig is None else draw.svg_bytes(fig) for k, fig in drawn.items()}
     reasons = {
         "fig6": "no run has a test split in its metrics.parquet",
         "fig5": "no run has a zero-shot evaluation (pantry evaluate)",
@@ -75,10 +70,14 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
     skipped = {k: reasons[k] for k, png in pngs.items() if png is None}
     report = render(found, results, rollouts, linked, skipped)
 
-    files = {keys.RESULTS_FILE: _parquet_bytes(results_table)}
+    files = {keys.RESULTS_FILE: parquet_bytes(results_table)}
     if rollouts:
-        files[keys.ROLLOUTS_FILE] = _parquet_bytes(rollouts_table)
-    files |= {f"{FIGURES_DIR}/{FIGURE_FILES[k]}": png for k, png in pngs.items() if png is not None}
+        files[keys.ROLLOUTS_FILE] = parquet_bytes(rollouts_table)
+    for key, png in pngs.items():
+        if png is not None:
+            path = f"{FIGURES_DIR}/{FIGURE_FILES[key]}"
+            files[path] = png
+            files[path.rsplit(".", 1)[0] + ".svg"] = svgs[key]
     files[keys.REPORT_FILE] = report.encode()
     # A fresh folder each time: files an older report had (a figure now skipped) go with it.
     with commit_output(out, "report", overwrite=overwrite, config=config) as staging:

@@ -122,7 +122,9 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
     out = Path(job.out)
     try:
         done = json.loads((out / keys.METRICS_JSON).read_text())
-        checkpoint = hashlib.sha256((Path(job.run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+        from pantry.train.checkpoint import checkpoint_sha256  # torch: only when a rollout is checked
+
+        checkpoint = checkpoint_sha256(job.run)
         same = (
             done["policy"],
             done["n_objects"],

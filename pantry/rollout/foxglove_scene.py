@@ -1,16 +1,16 @@
 """The 3D scene of a step as a `foxglove.SceneUpdate`, so a log opens in Foxglove's 3D panel.
 
-The schema below is a JSON Schema of Foxglove's SceneUpdate message
-(https://docs.foxglove.dev/docs/visualization/message-schemas/scene-update): the
-SceneEntity fields, with CubePrimitive and ArrowPrimitive described in full because
-those are the primitives we send; the other primitive lists are always empty here.
-Colours per label code are shared with the Rerun replay.
+The channel's schema is Foxglove's own JSON Schema of SceneUpdate (vendored from
+foxglove-sdk in pantry/rollout/schemas/); we send cubes and arrows, and every other
+primitive list empty. Colours per label code are shared with the Rerun replay.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Set as AbstractSet
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,108 +28,12 @@ STAGING_COLOR = (0.60, 0.52, 0.42, 1.0)
 ILLEGAL_COLOR = (0.90, 0.10, 0.10, 1.0)
 TABLE_THICKNESS = 0.01  # drawn just below z = 0 so boxes stand on it
 
-_NUM = {"type": "number"}
-_VECTOR3 = {
-    "title": "foxglove.Vector3",
-    "type": "object",
-    "properties": {"x": _NUM, "y": _NUM, "z": _NUM},
-}
-_QUATERNION = {
-    "title": "foxglove.Quaternion",
-    "type": "object",
-    "properties": {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM},
-}
-_POSE = {
-    "title": "foxglove.Pose",
-    "type": "object",
-    "properties": {"position": _VECTOR3, "orientation": _QUATERNION},
-}
-_COLOR = {
-    "title": "foxglove.Color",
-    "type": "object",
-    "properties": {"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM},
-}
-_TIME = {
-    "type": "object",
-    "title": "time",
-    "properties": {
-        "sec": {"type": "integer", "minimum": 0},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-}
-_DURATION = {
-    "type": "object",
-    "title": "duration",
-    "properties": {
-        "sec": {"type": "integer"},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-}
-_CUBE = {
-    "title": "foxglove.CubePrimitive",
-    "description": "A primitive representing a cube or rectangular prism",
-    "type": "object",
-    "properties": {"pose": _POSE, "size": _VECTOR3, "color": _COLOR},
-}
-_ARROW = {
-    "title": "foxglove.ArrowPrimitive",
-    "description": "A primitive representing an arrow",
-    "type": "object",
-    "properties": {
-        "pose": _POSE,
-        "shaft_length": _NUM,
-        "shaft_diameter": _NUM,
-        "head_length": _NUM,
-        "head_diameter": _NUM,
-        "color": _COLOR,
-    },
-}
+# The official JSON Schema of foxglove.SceneUpdate, copied unchanged from foxglove-sdk
+# (schemas/jsonschema/SceneUpdate.json at commit ca8a1ced73b2, MIT licence): Foxglove
+# and any MCAP tool then read our scene channel by the schema Foxglove itself publishes.
+SCENE_SCHEMA_FILE = Path(__file__).with_name("schemas") / "foxglove.SceneUpdate.json"
+SCENE_SCHEMA: dict[str, Any] = json.loads(SCENE_SCHEMA_FILE.read_text())
 _UNUSED_PRIMITIVES = ("spheres", "cylinders", "lines", "triangles", "texts", "models")
-_ENTITY = {
-    "title": "foxglove.SceneEntity",
-    "description": "A visual element in a 3D scene",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "frame_id": {"type": "string"},
-        "id": {"type": "string"},
-        "lifetime": _DURATION,
-        "frame_locked": {"type": "boolean"},
-        "metadata": {
-            "type": "array",
-            "items": {
-                "title": "foxglove.KeyValuePair",
-                "type": "object",
-                "properties": {"key": {"type": "string"}, "value": {"type": "string"}},
-            },
-        },
-        "arrows": {"type": "array", "items": _ARROW},
-        "cubes": {"type": "array", "items": _CUBE},
-        **{name: {"type": "array", "items": {"type": "object"}} for name in _UNUSED_PRIMITIVES},
-    },
-}
-_DELETION = {
-    "title": "foxglove.SceneEntityDeletion",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "type": {
-            "title": "foxglove.SceneEntityDeletionType",
-            "oneOf": [{"title": "MATCHING_ID", "const": 0}, {"title": "ALL", "const": 1}],
-        },
-        "id": {"type": "string"},
-    },
-}
-SCENE_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "title": keys.SCHEMA_SCENE,
-    "description": "An update to the entities displayed in a 3D scene",
-    "type": "object",
-    "properties": {
-        "deletions": {"type": "array", "items": _DELETION},
-        "entities": {"type": "array", "items": _ENTITY},
-    },
-}
 
 _IDENTITY = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
 
@@ -217,6 +121,44 @@ def _entity(entity_id: str, stamp: dict[str, int], **primitives: list) -> dict[s
     return entity
 
 
+TEXT_COLOR = (1.0, 1.0, 1.0, 1.0)
+TEXT_LIFT = 0.02  # the label floats this far above the box's top face
+
+
+def object_text(step: StepRecord, i: int, code: int | None) -> str:
+    """The label Foxglove shows over object i: its class, the expert's, the probabilities."""
+    parts = [f"{i} {'?' if code is None else keys.LABEL_NAMES[code]}"]
+    if step.labels is not None and step.probs is not None:
+        parts.append(f"expert {keys.LABEL_NAMES[int(step.labels[i])]}")
+    if step.probs is not None:
+        parts.append(" ".join(f"{name[0]} {step.probs[i, c]:.2f}" for c, name in enumerate(keys.LABEL_NAMES)))
+    return " | ".join(parts)
+
+
+def _object_entity(
+    header: EpisodeHeader, step: StepRecord, i: int, code: int | None, stamp: dict[str, int]
+) -> dict[str, Any]:
+    """Object i as a cube in its class colour with a floating text label."""
+    size = header.sizes[i]
+    center = box_center(step.poses[i], size)
+    cube = _cube(center, size, class_color(code))
+    top = center + np.array([0.0, 0.0, size[2] / 2.0 + TEXT_LIFT])
+    text = {
+        "pose": {"position": _vec(top), "orientation": dict(_IDENTITY)},
+        "billboard": True,
+        "font_size": 14.0,
+        "scale_invariant": True,
+        "color": _rgba(TEXT_COLOR),
+        "text": object_text(step, i, code),
+    }
+    meta = [{"key": "type", "value": header.object_types[i]}]
+    if code is not None:
+        meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
+    if step.labels is not None:
+        meta.append({"key": "expert", "value": keys.LABEL_NAMES[int(step.labels[i])]})
+    return _entity(f"object/{i}", stamp, cubes=[cube], texts=[text], metadata=meta)
+
+
 def scene_update(
     header: EpisodeHeader, step: StepRecord, time_ns: int, shown: set[str]
 ) -> tuple[dict[str, Any], set[str]]:
@@ -235,11 +177,7 @@ def scene_update(
     ]
     for i in range(header.n_objects):
         code = None if classes is None else int(classes[i])
-        cube = _cube(box_center(step.poses[i], sizes[i]), sizes[i], class_color(code))
-        meta = [{"key": "type", "value": header.object_types[i]}]
-        if code is not None:
-            meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
-        entities.append(_entity(f"object/{i}", stamp, cubes=[cube], metadata=meta))
+        entities.append(_object_entity(header, step, i, code, stamp))
         goal = _cube(box_center(header.goals[i], sizes[i]), sizes[i], GOAL_COLOR)
         entities.append(_entity(f"goal/{i}", stamp, cubes=[goal]))
     if step.move is not None:
@@ -293,7 +231,7 @@ class SceneEncoder:
         self._goals: list[str] = []
         self._ids: frozenset[str] = frozenset()  # what an update shows, without and with the arrow
         self._ids_with_move: frozenset[str] = frozenset()
-        self._objects: dict[tuple[int, bytes, int | None], str] = {}
+        self._objects: dict[tuple, str] = {}
 
     _dumps = staticmethod(lambda obj: json_text(obj))
 
@@ -326,15 +264,12 @@ class SceneEncoder:
         ]
 
     def _object(self, header: EpisodeHeader, step: StepRecord, i: int, pose: bytes, code: int | None) -> str:
-        key = (i, pose, code)
+        # The label text shows probabilities and the expert's label: both are in the key.
+        probs = None if step.probs is None else step.probs[i].tobytes()
+        label = None if step.labels is None else int(step.labels[i])
+        key = (i, pose, code, probs, label)
         if key not in self._objects:
-            sizes = header.sizes
-            cube = _cube(box_center(step.poses[i], sizes[i]), sizes[i], class_color(code))
-            meta = [{"key": "type", "value": header.object_types[i]}]
-            if code is not None:
-                meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
-            entity = _entity(f"object/{i}", {"sec": 0, "nsec": 0}, cubes=[cube], metadata=meta)
-            self._objects[key] = self._tail(entity)
+            self._objects[key] = self._tail(_object_entity(header, step, i, code, {"sec": 0, "nsec": 0}))
         return self._objects[key]
 
     def encode(

@@ -15,8 +15,10 @@ which the reader recovers.
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
+import time
 from collections.abc import Callable, Iterator
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
@@ -37,7 +39,7 @@ from pantry.rollout import log_messages as msgs
 from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_text
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
 
-STEP_NS = 1_000_000_000  # one step per second of log time: Foxglove plays a step a second
+STEP_NS = 1_000_000_000  # default: one step per second of log time, so Foxglove plays a step a second
 CHUNK_BYTES = 256 * 1024  # a chunk closes at the first step boundary past this size
 
 SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSON Schema)
@@ -48,6 +50,24 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSO
     keys.TOPIC_OUTCOME: (keys.SCHEMA_OUTCOME, msgs.OUTCOME_SCHEMA),
     keys.TOPIC_SCENE: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
 }
+
+
+def resolve_log_start(value: str) -> int:
+    """`log_start` as ns since 1970: "now" reads the wall clock, digits are ns, else ISO 8601."""
+    text = str(value).strip()
+    if text == "now":
+        return time.time_ns()
+    if text.isdigit():
+        return int(text)
+    try:
+        moment = datetime.datetime.fromisoformat(text)
+    except ValueError:
+        raise PantryError(
+            f"log_start must be now, nanoseconds since 1970 or an ISO 8601 time, got {value!r}"
+        ) from None
+    if moment.tzinfo is None:
+        moment = moment.replace(tzinfo=datetime.timezone.utc)
+    return round(moment.timestamp() * 1e6) * 1000
 
 
 def _json_bytes(obj: Any) -> bytes:
@@ -63,13 +83,24 @@ class RolloutLogWriter:
         config_yaml: the resolved config, stored as the attachment `config.yaml`.
         provenance: str -> str facts (git commit, checkpoint, versions), stored as the
             metadata record `pantry`.
+        start_ns: log time of the first step, ns since 1970 (see `resolve_log_start`).
+        step_ns: log time from one step to the next.
 
     Call `write_header`, then `write_step` per state in step order, then
     `write_outcome`, for each episode.
     """
 
-    def __init__(self, path: str | Path, *, config_yaml: str, provenance: dict[str, str]) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        config_yaml: str,
+        provenance: dict[str, str],
+        start_ns: int = 0,
+        step_ns: int = STEP_NS,
+    ) -> None:
         self.path = Path(path)
+        self._start_ns, self._step_ns = int(start_ns), int(step_ns)
         bad = {k: v for k, v in provenance.items() if not isinstance(v, str)}
         if bad:
             raise ValueError(f"provenance values must be strings, got {bad!r}")
@@ -140,9 +171,12 @@ class RolloutLogWriter:
     def _add_bytes(self, topic: str, tick: int, data: bytes) -> None:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
-        time_ns = tick * STEP_NS
+        time_ns = self._time_ns(tick)
         self._writer.add_message(self._channels[topic], log_time=time_ns, data=data, publish_time=time_ns)
         self._chunk_bytes += len(data)
+
+    def _time_ns(self, tick: int) -> int:
+        return self._start_ns + tick * self._step_ns
 
     def _close_chunk(self) -> None:
         assert self._writer is not None
@@ -182,7 +216,7 @@ class RolloutLogWriter:
         if step.move is not None:
             self._add(keys.TOPIC_MOVE, tick, msgs.to_move(step))
         # The scene is most of a step's bytes: the encoder reuses what did not change.
-        scene, self._shown = self._scenes.encode(header, step, tick * STEP_NS, self._shown)
+        scene, self._shown = self._scenes.encode(header, step, self._time_ns(tick), self._shown)
         self._add_bytes(keys.TOPIC_SCENE, tick, scene)
         if self._chunk_bytes > CHUNK_BYTES:
             self._close_chunk()

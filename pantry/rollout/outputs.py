@@ -14,12 +14,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from pantry import __version__, keys
 from pantry.config import RolloutConfig
 from pantry.errors import PantryError
 from pantry.outputs import check_out, strict_json
+from pantry.parquet import parquet_bytes
 from pantry.rollout import sim_metrics
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
@@ -164,8 +164,6 @@ def write_outputs(
         summary[keys.METRICS_SIM]["perception"] = cfg.perception
         summary[keys.METRICS_SIM]["executor"] = cfg.executor
         (out / sim_metrics.TIMING_FILE).write_text(strict_json(sim_metrics.timing(results)))
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd")  # fixed options: same bytes
-    (out / keys.EPISODES_FILE).write_bytes(sink.getvalue().to_pybytes())
+    (out / keys.EPISODES_FILE).write_bytes(parquet_bytes(table))
     (out / keys.METRICS_JSON).write_text(strict_json(summary))
     return RolloutSummary(out, summary)

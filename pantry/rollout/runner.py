@@ -23,16 +23,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-from tqdm import tqdm
 
 from pantry import __version__, keys
 from pantry.config import MODEL_POLICIES, RolloutConfig
 from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, Step, solve
 from pantry.outputs import commit_output
+from pantry.progress import Progress
 from pantry.rollout import records
 from pantry.rollout.expert_cache import ExpertCache
-from pantry.rollout.log import RolloutLogWriter
+from pantry.rollout.log import RolloutLogWriter, resolve_log_start
 from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
 from pantry.rollout.policies import ModelScorer, Policy, make_policy
 from pantry.rollout.trained_run import TrainedRun, load_run
@@ -241,6 +241,9 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     """Run `cfg.episodes` episodes of the configured policy and write OUT's three files."""
     torch.set_num_threads(cfg.threads)
     cfg, run = resolve_config(cfg)
+    # The clock is read once, and the value goes into the logged config: rerunning it
+    # reproduces the log byte for byte.
+    cfg = dataclasses.replace(cfg, log_start=str(resolve_log_start(cfg.log_start)))
     policy = build_policy(cfg, run)
     out = prepare_out(cfg)
     config_yaml = OmegaConf.to_yaml(OmegaConf.create(logged_config(cfg)))
@@ -253,19 +256,24 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     episodes = scenes if world is None else _standing(scenes, world)
     results: list[EpisodeResult] = []
     desc = f"rollout {policy.name} n={cfg.n_objects}"
-    bar = tqdm(total=cfg.episodes, desc=desc, unit="episode", disable=not cfg.progress, leave=False)
+    bar = Progress(cfg.episodes, desc, "episodes", cfg.progress)
     # All three files go into OUT's staging folder and replace OUT together at the end.
     with commit_output(out, "rollout", overwrite=cfg.overwrite, config=content_config(cfg)) as staging:
         log = None
         if cfg.log:
             facts = provenance(cfg, run)
-            log = RolloutLogWriter(staging / keys.ROLLOUT_MCAP, config_yaml=config_yaml, provenance=facts)
+            log = RolloutLogWriter(
+                staging / keys.ROLLOUT_MCAP,
+                config_yaml=config_yaml,
+                provenance=facts,
+                start_ns=int(cfg.log_start),
+                step_ns=round(cfg.log_step_seconds * 1e9),
+            )
         with log or contextlib.nullcontext():
             for episode, (k, scene, solution) in zip(range(cfg.episodes), episodes):
                 rng = np.random.default_rng([cfg.seed, k, RANDOM_STREAM])
                 results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k, world))
-                bar.update()
-                bar.set_postfix(success=f"{np.mean([r.success for r in results]):.2f}")
+                bar.update(success=f"{np.mean([r.success for r in results]):.2f}")
         bar.close()
         if world is not None:
             world.close()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,7 +12,8 @@ from pantry.config import ExpertConfig, ModelConfig, WorldConfig
 from pantry.dataset import read_info
 from pantry.errors import PantryError
 from pantry.outputs import read_output
-from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
+from pantry.paths import resolve_recorded
+from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint, model_from_checkpoint
 
 
 @dataclass
@@ -29,7 +29,7 @@ class TrainedRun:
     def world(self) -> tuple[WorldConfig, ExpertConfig]:
         """The table, catalog and expert of the run's first training dataset (its info.json)."""
         recorded = self.data[0]
-        path = _find_dataset(recorded, self.path)
+        path = resolve_recorded(recorded, self.path)
         try:
             generator = read_info(path)["config"]
             return WorldConfig(**generator["world"]), ExpertConfig(**generator["expert"])
@@ -54,16 +54,5 @@ def load_run(run: str | Path) -> TrainedRun:
     data = [data] if isinstance(data, str) else [str(d) for d in data]
     if not data:
         raise PantryError(f"{str(path / keys.CHECKPOINT_FILE)!r} names no training dataset")
-    digest = hashlib.sha256((path / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
+    digest = checkpoint_sha256(path)
     return TrainedRun(path, model_from_checkpoint(payload), model_config, digest, data)
-
-
-def _find_dataset(recorded: str, run: Path) -> Path:
-    """Where a dataset the run recorded (as typed, relative to where it trained) lies now."""
-    given = Path(recorded)
-    if given.is_absolute() or given.exists():
-        return given
-    for base in run.resolve().parents:  # runs/x trained from the checkout: try its ancestors
-        if (base / given).exists():
-            return base / given
-    return given

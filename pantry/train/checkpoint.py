@@ -6,6 +6,7 @@ reads them without executing anything.
 
 from __future__ import annotations
 
+import hashlib
 import io
 from pathlib import Path
 
@@ -73,3 +74,8 @@ def model_from_checkpoint(payload: dict, expected: ModelConfig | None = None) ->
             f"checkpoint weights do not fit model {cfg.name}: {str(err).splitlines()[0]}"
         ) from None
     return model
+
+
+def checkpoint_sha256(run: str | Path) -> str:
+    """sha256 of run folder `run`'s checkpoint file: names the exact weights an output used."""
+    return hashlib.sha256((Path(run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()

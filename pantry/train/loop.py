@@ -23,19 +23,21 @@ import pyarrow.parquet as pq
 import torch
 import torch.nn.functional as F
 from omegaconf import OmegaConf
-from tqdm import tqdm
 
 from pantry import __version__, keys
 from pantry.atomic import write_bytes
 from pantry.config import TrainConfig
+from pantry.dataset.reader import read_info
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, settle, staging_path, strict_json
+from pantry.parquet import parquet_bytes
+from pantry.progress import Progress
 from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
 from pantry.train.rerun_metrics import MetricsStream
-from pantry.train.split import split_indices
+from pantry.train.split import split_indices, split_table
 from pantry.train.stack import StackedAdam, StackedModel
 
 # Keys that change how a run is executed or shown, not what it computes.
@@ -50,7 +52,7 @@ NOT_CONTENT = (
     "evaluate",
     "checkpoint_every",
 )
-METRIC_NAMES = ["loss", "accuracy", *(f"recall_{name}" for name in keys.LABEL_NAMES)]
+METRIC_NAMES = list(keys.METRIC_NAMES)
 
 
 def content_config(cfg: TrainConfig, drop: tuple[str, ...] = ()) -> dict:
@@ -175,7 +177,14 @@ def open_member(cfg: TrainConfig, status: str, run: RunData, out: Path) -> Membe
     member.batch_order.manual_seed(cfg.seed)
     if status in ("resume", "extend"):
         resume(member)
+    write_split(cfg, run, out)
     return member
+
+
+def write_split(cfg: TrainConfig, run: RunData, out: Path) -> None:
+    """split.parquet: which state of which dataset went to train, test or val."""
+    counts = [read_info(path)["counts"]["graphs"] for path in cfg.data]
+    (out / keys.SPLIT_FILE).write_bytes(parquet_bytes(split_table(cfg.data, counts, run.splits)))
 
 
 def resume(member: Member) -> None:
@@ -282,7 +291,7 @@ def write_checkpoint(cohort: Cohort, k: int, epoch: int) -> None:
     """
     member = cohort.members[k]
     out = member.out
-    write_bytes(out / keys.METRICS_PARQUET, _parquet_bytes(_metrics_table(member.rows)))
+    write_bytes(out / keys.METRICS_PARQUET, parquet_bytes(_metrics_table(member.rows)))
     save_checkpoint(
         out / keys.CHECKPOINT_FILE,
         {
@@ -340,18 +349,12 @@ def train_cohort(cohort: Cohort) -> list[dict]:
         score_epoch(cohort, 0)
     open_streams(cohort)
     seeds = [m.cfg.seed for m in cohort.members]
-    bar = tqdm(
-        range(first, cfg.epochs + 1),
-        desc=f"train {cfg.model.name} s{seeds[0]}" + (f"+{len(seeds) - 1}" if len(seeds) > 1 else ""),
-        unit="epoch",
-        disable=not cfg.progress,
-        leave=False,
-    )
-    for epoch in bar:
+    desc = f"train {cfg.model.name} s{seeds[0]}" + (f"+{len(seeds) - 1}" if len(seeds) > 1 else "")
+    bar = Progress(cfg.epochs - first + 1, desc, "epochs", cfg.progress)
+    for epoch in range(first, cfg.epochs + 1):
         train_epoch(cohort)
         score_epoch(cohort, epoch)
-        if cfg.progress:
-            bar.set_postfix(_progress(cohort.members[0].rows, epoch))
+        bar.update(**_progress(cohort.members[0].rows, epoch))
         for k, member in enumerate(cohort.members):
             if checkpoint_due(member.cfg, epoch):
                 write_checkpoint(cohort, k, epoch)
@@ -428,14 +431,8 @@ def _progress(rows: list[dict], epoch: int) -> dict[str, str]:
 
 
 def _metrics_table(rows: list[dict]) -> pa.Table:
-    columns = {"epoch": pa.array([r["epoch"] for r in rows], pa.int32())}
-    columns["split"] = pa.array([r["split"] for r in rows], pa.string())
+    columns = {keys.EPOCH: pa.array([r["epoch"] for r in rows], pa.int32())}
+    columns[keys.SPLIT] = pa.array([r["split"] for r in rows], pa.string())
     for name in METRIC_NAMES:
         columns[name] = pa.array([r[name] for r in rows], pa.float64())
     return pa.table(columns)
-
-
-def _parquet_bytes(table: pa.Table) -> bytes:
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, compression="zstd")
-    return sink.getvalue().to_pybytes()

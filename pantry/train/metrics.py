@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from pantry.keys import LABEL_NAMES, N_CLASSES
+from pantry import keys
+from pantry.keys import N_CLASSES
 
 
 def confusion(pred: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -18,9 +19,9 @@ def summarise(logits: torch.Tensor, y: torch.Tensor) -> dict[str, float]:
     pred = logits.argmax(dim=1)
     counts = confusion(pred, y)
     support = counts.sum(dim=1)
-    row = {"loss": float(F.cross_entropy(logits, y)), "accuracy": float((pred == y).double().mean())}
-    for c, name in enumerate(LABEL_NAMES):
-        row[f"recall_{name}"] = int(counts[c, c]) / int(support[c]) if support[c] > 0 else float("nan")
+    row = {keys.LOSS: float(F.cross_entropy(logits, y)), keys.ACCURACY: float((pred == y).double().mean())}
+    for c, name in enumerate(keys.RECALL):
+        row[name] = int(counts[c, c]) / int(support[c]) if support[c] > 0 else float("nan")
     return row
 
 

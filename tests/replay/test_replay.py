@@ -100,11 +100,12 @@ def expected_rows(episodes: list[Episode]) -> Counter:
             want[f"{keys.ENTITY_GOALS}/{i}"] += 1
         want[keys.ENTITY_MOVE] += 1 + len(e.steps)  # the episode's clear, then arrow or clear
         want[keys.ENTITY_MOVE_LOG] += 1 + sum(s.move is not None for s in e.steps) + 1
+        want[keys.ENTITY_EXPERT_MOVE] += 1 + len(e.steps)  # the episode's clear, then mark or clear
         for s in e.steps:
-            if s.probs is not None:
-                for i in range(n):
-                    for name in keys.LABEL_NAMES:
-                        want[f"{keys.ENTITY_PROBS}/{i}/{name}"] += 1
+            if s.probs is not None:  # a bar chart or a clear, each step
+                want[keys.ENTITY_PROBS_CHOSEN] += 1
+                want[keys.ENTITY_PROBS_EXPERT] += 1
+                want[f"{keys.ENTITY_ERRORS}/{e.header.episode}"] += 1
     return want
 
 
@@ -172,6 +173,7 @@ def test_episode_selects_one_episode(tmp_path: Path, log_path: Path) -> None:
         k: v for k, v in want.items() if k.startswith("world/objects/")
     }
     assert not any(k.startswith(f"{keys.ENTITY_PROBS}/") for k in temporal)  # 1 has no probs
+    assert not any(k.startswith(f"{keys.ENTITY_ERRORS}/") for k in temporal)
 
 
 def test_an_absent_episode_is_a_user_error(log_path: Path) -> None:

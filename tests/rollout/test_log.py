@@ -213,8 +213,12 @@ def test_log_times_count_steps_not_the_clock(log_path: Path) -> None:
 
 def test_a_file_cut_in_half_gives_its_complete_chunks(tmp_path: Path, log_path, episodes) -> None:
     data = log_path.read_bytes()
+    with open(log_path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    # Cut inside the middle chunk (the file's head and tail are mostly the schemas).
+    middle = chunks[len(chunks) // 2]
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) // 2])
+    cut.write_bytes(data[: middle.chunk_start_offset + middle.chunk_length // 2])
     log = read_rollout_log(cut)
     assert log.truncated and log.messages > 0
     assert 1 <= len(log.episodes) < len(episodes)

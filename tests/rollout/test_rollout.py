@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from collections import Counter
 from pathlib import Path
 
@@ -179,8 +180,32 @@ def test_same_config_and_seed_give_the_same_bytes(trained_run: Path, model_rollo
     rows, _ = run(tmp_path, f"run={trained_run}", "policy=model", "n_objects=5", "episodes=20")
     assert (tmp_path / keys.EPISODES_FILE).read_bytes() == (model_rollout / keys.EPISODES_FILE).read_bytes()
     first = (tmp_path / keys.ROLLOUT_MCAP).read_bytes()
-    run(tmp_path, f"run={trained_run}", "policy=model", "n_objects=5", "episodes=20")
+    # log_start=now read the clock once and recorded it: that config reproduces the bytes
+    recorded = yaml.safe_load(read_rollout_log(tmp_path / keys.ROLLOUT_MCAP).config_yaml)["log_start"]
+    run(tmp_path, f"run={trained_run}", "policy=model", "n_objects=5", "episodes=20", f"log_start={recorded}")
     assert (tmp_path / keys.ROLLOUT_MCAP).read_bytes() == first
+
+
+def test_log_times_start_at_the_wall_clock_and_step_as_configured(trained_run: Path, tmp_path) -> None:
+    before = time.time_ns()
+    run(tmp_path / "now", "policy=expert", "n_objects=3", "episodes=2")
+    with open(tmp_path / "now" / keys.ROLLOUT_MCAP, "rb") as handle:
+        first = min(m.log_time for _, _, m in make_reader(handle).iter_messages())
+    assert before <= first <= time.time_ns()
+    run(
+        tmp_path / "fixed",
+        "policy=expert",
+        "n_objects=3",
+        "episodes=2",
+        "log_start=2026-03-01T12:00:00",
+        "log_step_seconds=0.5",
+    )
+    with open(tmp_path / "fixed" / keys.ROLLOUT_MCAP, "rb") as handle:
+        states = [
+            m.log_time for _, c, m in make_reader(handle).iter_messages() if c.topic == keys.TOPIC_STATE
+        ]
+    start = 1772366400 * 10**9  # 2026-03-01 12:00:00 UTC
+    assert states[0] == start and states[1] - states[0] == 500_000_000
 
 
 def test_every_policy_meets_the_same_scenes(trained_run: Path, model_rollout: Path, tmp_path: Path) -> None:

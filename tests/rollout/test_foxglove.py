@@ -1,0 +1,55 @@
+"""What Foxglove gets: the official schema, a label per object, and a layout for pantry's topics."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pantry import keys
+from pantry.rollout.foxglove_scene import SCENE_SCHEMA, object_text, scene_update
+from pantry.rollout.records import EpisodeHeader, Move, StepRecord, Table
+
+LAYOUT = Path(__file__).parents[2] / "docs" / "foxglove" / "pantry-rollout.layout.json"
+
+
+def _step() -> tuple[EpisodeHeader, StepRecord]:
+    sizes = np.full((2, 3), 0.05)
+    pos = np.array([[0.1, 0.1, 0.0], [0.3, 0.1, 0.0]])
+    header = EpisodeHeader(0, 0, 2, "gnn", ["a", "b"], sizes, pos, pos + 0.1, Table(0.8, 0.6, 0.3))
+    probs = np.array([[0.7, 0.2, 0.1], [0.1, 0.3, 0.6]])
+    return header, StepRecord(0, 0, pos, np.array([0, 1]), probs, Move(0, keys.TARGET, pos[0] + 0.1))
+
+
+def test_the_schema_is_foxgloves_own() -> None:
+    entity = SCENE_SCHEMA["properties"]["entities"]["items"]
+    assert SCENE_SCHEMA["title"] == keys.SCHEMA_SCENE
+    # the official schema describes every primitive, which the old hand subset did not
+    assert {"texts", "spheres", "models"} <= set(entity["properties"])
+    assert "text" in entity["properties"]["texts"]["items"]["properties"]
+
+
+def test_each_object_carries_a_text_label_with_both_classes_and_probabilities() -> None:
+    header, step = _step()
+    update, _ = scene_update(header, step, 5_000_000_000, set())
+    objects = {e["id"]: e for e in update["entities"] if e["id"].startswith("object/")}
+    (text,) = objects["object/1"]["texts"]
+    assert text["text"] == "1 intermediate | expert leave | t 0.10 l 0.30 i 0.60"
+    assert text["text"] == object_text(step, 1, 2)
+    assert text["pose"]["position"]["z"] > 0.05  # above the box's top face
+    assert {"key": "expert", "value": "leave"} in objects["object/1"]["metadata"]
+
+
+def test_the_saved_layout_shows_pantrys_topics() -> None:
+    layout = json.loads(LAYOUT.read_text())
+    panels = layout["configById"]
+    assert panels["3D!scene"]["topics"] == {keys.TOPIC_SCENE: {"visible": True}}
+    assert panels["3D!scene"]["followTf"] == keys.SCENE_FRAME_ID
+    shown = {p.get("topicPath") for p in panels.values()} - {None}
+    assert shown == {keys.TOPIC_PROBS, keys.TOPIC_MOVE, keys.TOPIC_OUTCOME}
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)  # every configured panel is placed
