@@ -6,18 +6,18 @@ answer for one object or for all of them in every step of their hot path.
 `pantry.world.transition` and `pantry.world.geometry` implement them, with the same
 tolerances and the same floating-point expressions) for a set of subject objects
 at once, one (subjects, n) array per coordinate, and keeps what is fixed for an
-episode (sizes, goal boxes). Tests check that it agrees with `move_violation` and
-`Scene.free` object by object on states reached by random play.
+episode (sizes, goal boxes). "Surrounded" is not re-derived here: it calls the
+world's `geometry.side_cover`, so the world and the rollout cannot disagree on it.
+Tests check the rest against `move_violation`, `Scene.free` and the independent
+reference (tests/reference) on random play and on touching boxes.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from pantry.world import Scene
+from pantry.world import Scene, geometry
 from pantry.world.geometry import GOAL_TOL, TOL
-
-ALL_SIDES = 0b1111  # a box is surrounded when all four of its side bits are set
 
 
 class LegalMoves:
@@ -47,23 +47,17 @@ class LegalMoves:
         """(m,) whether objects `rows` are graspable: nothing rests on them, not surrounded."""
         (lx, ly, lz), (hx, hy, hz) = lo.T, hi.T  # (n,) each; subjects s are rows, others k columns
         others = self.others[rows]  # (m, n)
-        lx_s, ly_s, lz_s = lx[rows, None], ly[rows, None], lz[rows, None]
+        lx_s, ly_s = lx[rows, None], ly[rows, None]
         hx_s, hy_s, hz_s = hx[rows, None], hy[rows, None], hz[rows, None]
         # geometry.rests_on: k covers s when k's bottom is at s's top and k's footprint centre on it.
         cx, cy = (lx + hx) / 2, (ly + hy) / 2
         on = (np.abs(lz - hz_s) <= TOL) & others
         on &= (cx >= lx_s - TOL) & (cx <= hx_s + TOL) & (cy >= ly_s - TOL) & (cy <= hy_s + TOL)
         covered = on.any(axis=1)
-        # geometry.side_cover / surrounded.
-        height = (np.minimum(hz_s, hz) - np.maximum(lz_s, lz) > TOL) & others
-        along_y = height & (np.minimum(hy_s, hy) - np.maximum(ly_s, ly) > TOL)  # faces s's x sides
-        along_x = height & (np.minimum(hx_s, hx) - np.maximum(lx_s, lx) > TOL)  # faces s's y sides
-        c = self.clearance
-        gaps = (lx - hx_s, lx_s - hx, ly - hy_s, ly_s - hy)  # beyond s's +x, -x, +y, -y face
-        bits = np.zeros(height.shape, dtype=np.uint8)
-        for bit, (gap, along) in enumerate(zip(gaps, (along_y, along_y, along_x, along_x))):
-            bits |= (along & (gap >= -TOL) & (gap < c)).view(np.uint8) << bit
-        surrounded = np.bitwise_or.reduce(bits, axis=1) == ALL_SIDES
+        # "Surrounded" is the world's own predicate (geometry.side_cover), not a copy:
+        # every side of subject s is blocked by some object other than s.
+        cover = geometry.side_cover(lo[rows], hi[rows], lo, hi, self.clearance)  # (m, n, 4)
+        surrounded = (cover & others[:, :, None]).any(axis=1).all(axis=-1)
         return ~covered & ~surrounded
 
     def targets(self, pos: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

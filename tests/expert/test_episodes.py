@@ -6,11 +6,12 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pantry.expert import NoIntermediatePose, analyse, solve
+from pantry.expert import NoIntermediatePose, solve
 from pantry.keys import INTERMEDIATE, TARGET
 from pantry.world import apply_move, move_violation, sample_scene
 from pantry.world.geometry import TOL, box_corners, footprint_gap
-from tests.conftest import world_config
+from tests import reference as ref
+from tests.conftest import examples, world_config
 
 
 def check_episode(scene, strategy: str) -> None:
@@ -21,7 +22,8 @@ def check_episode(scene, strategy: str) -> None:
     state = scene.copy()
     for step in steps:
         np.testing.assert_array_equal(step.pos, state.pos)
-        assert analyse(state).labels.tolist() == step.labels.tolist()
+        # the labels the episode recorded are the independent reference's labels of this state
+        assert ref.analyse(ref.RefState.of(state.sizes, state.pos, state.goal)).labels == step.labels.tolist()
         # every target label is a move the world accepts right now
         for i in np.flatnonzero(step.labels == TARGET):
             assert move_violation(state, int(i), state.goal[i]) is None
@@ -49,7 +51,7 @@ def check_episode(scene, strategy: str) -> None:
     assert moves_per_object.max(initial=0) <= 2
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(25), deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(1, 20),

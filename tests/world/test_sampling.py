@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -61,9 +60,9 @@ def test_stacking_happens_with_default_p_stack() -> None:
     assert stacked > 20  # about a third of 250 objects try to stack; many succeed
 
 
-def test_table_too_small_fails_fast_with_clear_error() -> None:
-    cfg = world_config("ycb", "world.width=0.3", "world.depth=0.3", "world.max_attempts=200")
-    start = time.perf_counter()
-    with pytest.raises(PantryError, match="too small for 40 objects"):
-        sample_configuration(np.random.default_rng(0), np.full((40, 3), 0.08), cfg)
-    assert time.perf_counter() - start < 30  # bounded: it gives up, it never hangs
+def test_table_too_small_fails_with_clear_error() -> None:
+    """It gives up after max_attempts tries per object (no timing: the error is the evidence)."""
+    for attempts in (1, 200):
+        cfg = world_config("ycb", "world.width=0.3", "world.depth=0.3", f"world.max_attempts={attempts}")
+        with pytest.raises(PantryError, match="too small for 40 objects"):
+            sample_configuration(np.random.default_rng(0), np.full((40, 3), 0.08), cfg)

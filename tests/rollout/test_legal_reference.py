@@ -1,0 +1,45 @@
+"""The rollout's vectorised legality agrees with the independent reference on edge states.
+
+Boxes that touch, nearly touch and sit at the gripper's clearance are where a copy
+of "surrounded" drifts from the world's; these states are built to sit there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+
+from pantry.rollout.legal import LegalMoves
+from pantry.world import Scene, Table
+from tests import reference as ref
+from tests.conftest import examples
+from tests.strategies import edge_states
+
+
+@settings(max_examples=examples(80), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=edge_states())
+def test_legal_moves_agree_with_reference_on_touching_boxes(case) -> None:
+    types, state = case
+    scene = Scene(types, state.sizes, state.pos, state.goal, Table())
+    target, free = LegalMoves(scene).targets(scene.pos)
+    assert free.tolist() == [ref.is_free(state, i) for i in range(state.n)]
+    want = [ref.move_problem(state, i, state.goal[i]) is None for i in range(state.n)]
+    assert target.tolist() == want
+
+
+def test_touching_neighbour_walls_an_object_in_for_the_rollout_too() -> None:
+    """Hand-derived: a cube with a cube touching each of its four faces is not free."""
+    c = 0.05
+    mid = [0.4, 0.3, 0.0]
+    walls = [[0.4 + c, 0.3, 0.0], [0.4 - c, 0.3, 0.0], [0.4, 0.3 + c, 0.0], [0.4, 0.3 - c, 0.0]]
+    pos = np.array([mid, *walls])
+    goal = pos + np.array([0.0, 0.0, 0.0])
+    goal[0] = [0.1, 0.1, 0.0]
+    scene = Scene(["cube"] * 5, [[c, c, c]] * 5, pos, goal, Table())
+    target, free = LegalMoves(scene).targets(scene.pos)
+    assert free.tolist() == [False, True, True, True, True]
+    assert not target[0]
+    # one wall a gripper's width away: free again
+    pos[1, 0] += 0.031
+    scene = Scene(["cube"] * 5, [[c, c, c]] * 5, pos, goal, Table())
+    assert LegalMoves(scene).targets(scene.pos)[1][0]
