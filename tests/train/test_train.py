@@ -221,3 +221,18 @@ def test_dense_batches_match_subset(data: Path) -> None:
         sub = part.subset(graphs[k])
         assert n_graphs == 4 and torch.equal(batch, sub.batch) and torch.equal(y[k], sub.y)
         assert torch.equal(x[k], torch.cat([sub.pos, sub.goal, sub.sizes], dim=1))
+
+
+def test_each_split_is_scored_on_its_own_graphs(data: Path, tmp_path) -> None:
+    """metrics.json's accuracies equal a plain count of right answers on each split's graphs."""
+    cfg = train_config(data, tmp_path, "epochs=2")
+    final = train(cfg)
+    model = model_from_checkpoint(load_checkpoint(tmp_path / keys.CHECKPOINT_FILE)).eval()
+    dataset = load_dataset(data)
+    splits = split_indices(dataset, cfg.split, cfg.train_fraction, cfg.test_fraction, cfg.seed)
+    for name, idx in splits.items():
+        part = dataset.subset(idx)
+        with torch.no_grad():
+            pred = model(part.features(), part.batch, part.n_graphs).argmax(dim=1).tolist()
+        right = sum(p == y for p, y in zip(pred, part.y.tolist()))
+        assert final[f"{name}_accuracy"] == pytest.approx(right / len(pred), abs=1e-12), name

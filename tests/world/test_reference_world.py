@@ -30,7 +30,9 @@ def probe_poses(rng: random.Random, state: ref.RefState, i: int, count: int) -> 
         k = rng.randrange(state.n)
         lo, hi = box(state.pos[k], state.sizes[k])
         gap = rng.choice(EDGE_GAPS)
-        if rng.random() < 0.3:  # on k's top, maybe at its rim
+        if rng.random() < 0.1:  # in mid-air above k: nothing carries it
+            poses.append(((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + rng.choice([0.01, 2e-9])))
+        elif rng.random() < 0.3:  # on k's top, maybe at its rim
             poses.append((rng.choice([lo[0], hi[0], (lo[0] + hi[0]) / 2]), rng.uniform(lo[1], hi[1]), hi[2]))
         else:
             poses.append((hi[0] + gap + sx / 2, rng.uniform(lo[1] - sy / 2, hi[1] + sy / 2), 0.0))
