@@ -6,6 +6,7 @@ import functools
 import os
 
 import pytest
+from hypothesis import Phase, settings
 
 # No analytics or telemetry from the tools under test.
 os.environ.setdefault("DVC_NO_ANALYTICS", "1")
@@ -38,6 +39,11 @@ def generate_config(*overrides: str):
 
 def world_config(catalog: str = "ycb", *overrides: str):
     return generate_config(f"world/objects={catalog}", *overrides).world
+
+
+# `--hypothesis-profile=fail-fast` reports a property test's first failure without
+# shrinking it: for runs that only ask "does any test fail?" (planting bugs by hand).
+settings.register_profile("fail-fast", phases=[Phase.explicit, Phase.reuse, Phase.generate])
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -134,6 +134,16 @@ def configuration(rng: random.Random, sizes, table: RefTable, anchors=(), keep=N
     return [placed[i] for i in range(len(sizes))]
 
 
+GOAL_OFFSETS = (0.0, 0.0, 0.0, 5e-7, -5e-7, 2e-6, 1e-4)
+
+
+def _near(rng: random.Random, pose: tuple) -> tuple:
+    """`pose`, or `pose` moved along x or y by one of GOAL_OFFSETS."""
+    offset = [0.0, 0.0, 0.0]
+    offset[rng.randrange(2)] = rng.choice(GOAL_OFFSETS)
+    return tuple(p + d for p, d in zip(pose, offset))
+
+
 @st.composite
 def edge_states(draw, max_n: int = 20, catalogs=("ycb", "cubes")) -> tuple[list[str], RefState]:
     """(object types, a valid state) whose boxes touch, nearly touch and stack."""
@@ -151,7 +161,8 @@ def edge_states(draw, max_n: int = 20, catalogs=("ycb", "cubes")) -> tuple[list[
         goal = configuration(rng, sizes, table)
         pos = None
         if goal is not None:
-            keep = [goal[i] if rng.random() < p_goal else None for i in range(n)]
+            # at the goal, or a hair off it (around the 1e-6 at-goal tolerance)
+            keep = [_near(rng, goal[i]) if rng.random() < p_goal else None for i in range(n)]
             anchors = [box(goal[i], sizes[i]) for i in range(n)]
             pos = configuration(rng, sizes, table, anchors=anchors, keep=keep, work_only=False)
         if pos is not None:

@@ -34,6 +34,12 @@ def test_final_accuracy_agrees_column() -> None:
     assert sorted(agrees.values()) == ["no", "yes", "yes"]
     by_mean = {row[5]: row[-1] for row in rows.values()}
     assert by_mean == {"98.0 %": "yes", "55.0 %": "no", "63.0 %": "yes"}
+    # min / mean / max over seeds, by hand
+    assert sorted(tuple(row[4:7]) for row in rows.values()) == [
+        ("50.0 %", "55.0 %", "60.0 %"),
+        ("61.0 %", "63.0 %", "65.0 %"),
+        ("97.0 %", "98.0 %", "99.0 %"),
+    ]
 
 
 def test_final_accuracy_below_the_bound_disagrees() -> None:
