@@ -29,6 +29,7 @@ test-all: setup
 
 lint: setup
 	$(VENV)/bin/ruff check pantry tests benchmarks
+	$(VENV)/bin/ruff format --check pantry tests benchmarks
 
 # Every benchmark at a size that runs in under 5 minutes; one table in benchmarks/results.md.
 bench: setup
