@@ -5,8 +5,10 @@
 
 Both generators follow the same rules (DESIGN.md sections 2-3); the reference
 (tests/reference/generator.py) is plain Python, one object at a time. Each row
-times both in the same run on one core and prints pantry / reference. The last
-line times 100k states at n = 5 with worker processes on every core.
+times both in the same run on one core (CPU seconds, best of --repeat,
+interleaved) and prints pantry / reference. The last line times 100k states at
+n = 5 with worker processes on every core: wall time, and the CPU seconds of
+all processes (on a busy machine the wall time says more about the neighbours).
 """
 
 from __future__ import annotations
@@ -41,9 +43,10 @@ def config(n: int, graphs: int, strategy: str, extra: list[str] = ()):
 
 
 def seconds(fn, *args, **kwargs) -> float:
-    start = time.perf_counter()
+    """CPU seconds of one call: both sides run in this process, and CPU time barely moves on a busy machine."""
+    start = time.process_time()
     fn(*args, **kwargs)
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def main() -> None:
@@ -64,16 +67,22 @@ def main() -> None:
         cfg = config(n, graphs, args.strategy)
         ref_graphs = max(20, int(REFERENCE_GRAPHS.get(n, 60) * args.scale))
         ours, theirs = float("inf"), float("inf")
-        for _ in range(args.repeat):  # interleaved, best of each: a busy machine slows both alike
+        for k in range(args.repeat):  # interleaved, best of each
             ours = min(ours, seconds(generate_tables, cfg))
-            theirs = min(
-                theirs,
-                seconds(
-                    reference_generate, n, ref_graphs, 0, strategy=args.strategy, max_drop_fraction=MAX_DROP
-                ),
-            )
+            if k == 0 or n < 30:  # one whole reference episode at n >= 30 takes many seconds
+                theirs = min(
+                    theirs,
+                    seconds(
+                        reference_generate,
+                        n,
+                        ref_graphs,
+                        0,
+                        strategy=args.strategy,
+                        max_drop_fraction=MAX_DROP,
+                    ),
+                )
         ours, theirs = graphs / ours, ref_graphs / theirs
-        print(f"{n:>4} {graphs:>7} {ours:>10.0f} {ref_graphs:>7} {theirs:>12.0f} {ours / theirs:>6.2f}x")
+        print(f"{n:>4} {graphs:>7} {ours:>10.0f} {ref_graphs:>7} {theirs:>12.1f} {ours / theirs:>6.2f}x")
     if args.large:
         if cores:
             os.sched_setaffinity(0, set(cores))
@@ -82,11 +91,16 @@ def main() -> None:
         if not kwargs:
             workers = 1  # a generator without worker processes
         cfg = config(5, args.large, args.strategy)
+        before = os.times()
         start = time.perf_counter()
         generate_tables(cfg, **kwargs)
         elapsed = time.perf_counter() - start
+        after = os.times()
+        # CPU seconds of this process and its workers: what the work costs however busy the machine is
+        cpu = sum(after[:4]) - sum(before[:4])
         print(
-            f"{args.large} states at n=5 on {workers} worker(s): {elapsed:.1f} s ({args.large / elapsed:.0f}/s)"
+            f"{args.large} states at n=5 on {workers} worker(s): {elapsed:.1f} s wall "
+            f"({args.large / elapsed:.0f}/s), {cpu:.1f} CPU s"
         )
 
 
