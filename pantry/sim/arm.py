@@ -174,8 +174,7 @@ class Arm:
     ) -> bool:
         """Whether the arm at joints `q` (and the box it carries at w) cuts into an obstacle."""
         sim = self.sim
-        for j, value in zip(self.panda.movable, q):
-            p.resetJointState(self.panda.body, j, float(value), physicsClientId=sim.client)
+        self.panda.place(q)
         hand = self.panda.hand_pose()[0]
         if w.carrying:  # the carried box's bottom face
             bottom = hand[2] + offset[2] - sim.sizes[i, 2] / 2

@@ -112,9 +112,18 @@ class Panda:
 
     def set_joints(self, q: np.ndarray) -> None:
         """Teleport the joints (planning, and the start of an episode); motors hold them there."""
-        for j, value in zip(self.movable, q):
-            p.resetJointState(self.body, j, float(value), 0.0, physicsClientId=self.client)
+        self.place(q)
         self.drive(q)
+
+    def place(self, q: np.ndarray) -> None:
+        """Put the joints at `q`, at rest, in one call (planning does this thousands of times a move)."""
+        p.resetJointStatesMultiDof(
+            self.body,
+            self.movable,
+            [[float(v)] for v in q],
+            [[0.0]] * len(self.movable),
+            physicsClientId=self.client,
+        )
 
     def drive(self, q: np.ndarray) -> None:
         """Position-control targets for rail, arm and fingers."""
@@ -238,8 +247,7 @@ class Panda:
             q = np.array(solution)
             q[8:10] = fingers
             q[0] = rail
-            for j, value in zip(self.movable, q):
-                p.resetJointState(self.body, j, float(value), physicsClientId=self.client)
+            self.place(q)
             miss = float(np.linalg.norm(self.hand_pose()[0] - target))
             if miss < 1e-4:
                 break
