@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 BENCHMARKS = {  # name -> arguments at make-bench size
     "generate": ["generate.py", "--scale", "0.3", "--repeat", "1", "--large", "20000"],
     "train": ["train.py", "--epochs", "100", "--repeats", "1"],
-    "graph_conv": ["graph_conv.py", "--objects", "5", "15", "100", "--repeats", "10"],
+    "graph_conv": ["graph_conv.py", "--objects", "5", "15", "50", "--repeats", "5"],
     "rollout": ["rollout.py", "--episodes", "5", "--repeats", "3"],
     "sim_step": ["sim_step.py", "5", "2"],
 }
