@@ -11,7 +11,7 @@ import pyarrow as pa
 import torch
 
 from pantry import keys
-from pantry.dataset.reader import fingerprint, read_tables
+from pantry.dataset.reader import read_verified
 
 
 @dataclass
@@ -67,7 +67,7 @@ def _tensor(table: pa.Table, names: Sequence[str]) -> torch.Tensor:
 
 def load_dataset(path: str | Path) -> GraphDataset:
     """Load one dataset folder into tensors."""
-    nodes, graphs, _ = read_tables(path)
+    nodes, graphs, _, digest = read_verified(path)  # one read: checked, hashed, parsed
     n_objects = torch.from_numpy(graphs.column(keys.N_OBJECTS).to_numpy().astype(np.int64))
     return GraphDataset(
         pos=_tensor(nodes, keys.POS),
@@ -77,7 +77,7 @@ def load_dataset(path: str | Path) -> GraphDataset:
         batch=torch.repeat_interleave(torch.arange(len(n_objects)), n_objects),
         n_objects=n_objects,
         episode=torch.from_numpy(graphs.column(keys.EPISODE_ID).to_numpy().astype(np.int64)),
-        fingerprints=(fingerprint(path),),
+        fingerprints=(digest,),
     )
 
 

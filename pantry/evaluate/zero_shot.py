@@ -55,13 +55,17 @@ def expand_datasets(entries: list[str]) -> list[str]:
     return paths
 
 
-def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str], generate: bool = True) -> list:
+def evaluation_datasets(
+    cfg: EvaluateConfig, training_data: list[str], generate: bool = True, recorded: list[dict] | None = None
+) -> list:
     """Dataset folders to score: `cfg.data` as given, or one fresh dataset per object count.
 
     Fresh datasets use the generator of the run's training data (same table, catalog
     and expert) and are cached under `data_root`, named by object count, seed and a
     hash of that generator config, so runs that share a generator share the files.
     With `generate=False` nothing is written and a missing dataset's path is None.
+    `recorded` is what the run recorded about its data when it trained (path, seed,
+    fingerprint): the leakage guard trusts that, not the datasets as they are now.
     """
     if cfg.data:
         return expand_datasets(cfg.data)
@@ -72,7 +76,16 @@ def evaluation_datasets(cfg: EvaluateConfig, training_data: list[str], generate:
         raise PantryError(
             f"cannot read the run's training dataset to copy its generator ({err}); pass data=[...]"
         ) from None
-    train_seeds = {read_info(d)["seed"] for d in training_data if Path(d).exists()}
+    if recorded:
+        for entry in recorded:
+            if Path(entry["path"]).exists() and fingerprint(entry["path"]) != entry["fingerprint"]:
+                raise PantryError(
+                    f"the run's training dataset {entry['path']!r} holds other data than the run trained "
+                    "on (its fingerprint changed since); retrain the run, or pass data=[...]"
+                )
+        train_seeds = {entry["seed"] for entry in recorded}
+    else:
+        train_seeds = {read_info(d)["seed"] for d in training_data if Path(d).exists()}
     if cfg.seed in train_seeds:
         raise PantryError(f"evaluation seed={cfg.seed} is also a training dataset seed; pick another seed")
     world = json.dumps({k: base.get(k) for k in ("world", "expert")}, sort_keys=True)
@@ -149,7 +162,7 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     An earlier evaluation of the same checkpoint on the same datasets is reused.
     """
     torch.set_num_threads(cfg.threads)
-    run, _ = read_output(cfg.run, "train", what="run")
+    run, manifest = read_output(cfg.run, "train", what="run")
     out = Path(cfg.out)
     content = content_config(cfg)
     existing = check_out(out, "evaluate")  # before any work: OUT must be free or an evaluation
@@ -167,7 +180,7 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
         paths = list(chosen)
     else:
         chosen = {}
-        paths = evaluation_datasets(cfg, payload["config"]["data"])
+        paths = evaluation_datasets(cfg, payload["config"]["data"], recorded=manifest.extra.get("data"))
     checkpoint_sha = checkpoint_sha256(run)
     dataset_shas = [fingerprint(p) for p in paths]
     if cfg.split:

@@ -21,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pantry import keys
-from pantry.dataset import read_info
+from pantry.dataset import fingerprint, read_info
 from pantry.errors import PantryError
 from pantry.outputs import OLD_TAG, locate, read_manifest
 from pantry.paths import resolve_recorded
@@ -54,6 +54,7 @@ class Run:
     evaluations: list[Output] = field(default_factory=list)
     rollouts: list[Output] = field(default_factory=list)
     variant: str = ""  # the settings that tell apart runs of one model in this sweep, e.g. "aggr=mean"
+    data_changed: list[str] = field(default_factory=list)  # training datasets that hold other data now
 
     @property
     def base_model(self) -> str:
@@ -100,6 +101,7 @@ def collect_sweep(sweep: str | Path) -> Sweep:
             f"a folder whose {keys.MANIFEST_FILE} says train)"
         )
     runs = {d: _read_run(d, root) for d in run_dirs}
+    _mark_changed_data(runs, root)
     owner = _Owner(root, runs)
     unmatched: list[Path] = []
     orphans: list[Output] = []
@@ -119,6 +121,22 @@ def collect_sweep(sweep: str | Path) -> Sweep:
     rank = {name: i for i, name in enumerate(ordered_models(r.model for r in runs.values()))}
     ordered = sorted(runs.values(), key=lambda r: (rank[r.model], r.seed, _natural(r.path)))
     return Sweep(root, ordered, orphans, unmatched, _datasets(ordered, root))
+
+
+def _mark_changed_data(runs: dict[Path, Run], root: Path) -> None:
+    """Note, per run, the training datasets whose fingerprint is not the one it recorded."""
+    now: dict[str, str | None] = {}
+    for folder, run in runs.items():
+        manifest = read_manifest(folder)
+        for entry in (manifest.extra.get("data") or []) if manifest else []:
+            path = str(entry.get("path"))
+            if path not in now:
+                try:
+                    now[path] = fingerprint(resolve_recorded(path, root))
+                except PantryError:
+                    now[path] = None  # gone or unreadable: the datasets table says so
+            if now[path] is not None and now[path] != entry.get("fingerprint"):
+                run.data_changed.append(path)
 
 
 def _label_variants(runs: list[Run]) -> None:

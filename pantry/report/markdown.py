@@ -248,7 +248,14 @@ def _datasets(sweep: Sweep) -> list[str]:
         mix = [f"{100 * d[name]:.1f} %" if d[name] is not None else "–" for name in keys.LABEL_NAMES]
         rows.append([d["role"], f"`{d['path']}`", d["n_objects"], d["graphs"], d["seed"], *mix])
     header = ["role", "dataset", "objects", "graphs", "seed", *keys.LABEL_NAMES]
-    return ["## Datasets and their label mix", "", *table(header, rows)]
+    changed = [
+        f"**Data changed since training:** run `{run.name}` trained on `{path}`, which holds other "
+        "data now (its fingerprint differs from the one the run recorded); its numbers do not "
+        "describe the dataset as it is."
+        for run in sweep.runs
+        for path in run.data_changed
+    ]
+    return ["## Datasets and their label mix", "", *table(header, rows), *(changed + [""] if changed else [])]
 
 
 def _configs(sweep: Sweep, runs: dict[str, dict]) -> list[str]:

@@ -49,10 +49,11 @@ def load_run(run: str | Path) -> TrainedRun:
     config = payload.get("config")
     if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
         raise PantryError(f"{str(path / keys.CHECKPOINT_FILE)!r} holds no training config")
+    model = model_from_checkpoint(payload)  # one line for an unknown model, bad shapes, NaN weights
     model_config = ModelConfig(**config["model"])
     data = config.get("data") or []
     data = [data] if isinstance(data, str) else [str(d) for d in data]
     if not data:
         raise PantryError(f"{str(path / keys.CHECKPOINT_FILE)!r} names no training dataset")
     digest = checkpoint_sha256(path)
-    return TrainedRun(path, model_from_checkpoint(payload), model_config, digest, data)
+    return TrainedRun(path, model, model_config, digest, data)

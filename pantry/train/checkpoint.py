@@ -52,6 +52,12 @@ def load_checkpoint(path: str | Path) -> dict:
         raise PantryError(f"{str(path)!r} is not a pantry checkpoint: {first}") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise PantryError(f"{str(path)!r} is not a pantry checkpoint (format {FORMAT!r} expected)")
+    config = payload.get("config")
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise PantryError(f"checkpoint {str(path)!r} holds no training config")
+    weights = payload.get("model")
+    if not isinstance(weights, dict) or not all(isinstance(t, torch.Tensor) for t in weights.values()):
+        raise PantryError(f"checkpoint {str(path)!r} holds no model weights")
     return payload
 
 
@@ -59,8 +65,18 @@ def model_from_checkpoint(payload: dict, expected: ModelConfig | None = None) ->
     """Rebuild the checkpoint's network and load its weights.
 
     With `expected`, refuse a checkpoint of a different model (name or shape).
+    Every failure is one line: an unknown model, weights of other shapes, NaN weights.
     """
-    cfg = ModelConfig(**payload["config"]["model"])
+    try:
+        cfg = ModelConfig(**payload["config"]["model"])
+    except (TypeError, ValueError, KeyError) as err:
+        raise PantryError(f"checkpoint holds an unusable model config: {str(err).splitlines()[0]}") from None
+    for name, tensor in payload["model"].items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise PantryError(
+                f"checkpoint weights {name!r} are not finite (NaN or inf): the run diverged; "
+                "retrain it (a smaller lr)"
+            )
     if expected is not None and cfg != expected:
         raise PantryError(
             f"checkpoint holds model {cfg.name} (hidden={cfg.hidden}, layers={cfg.layers}), "
@@ -69,7 +85,7 @@ def model_from_checkpoint(payload: dict, expected: ModelConfig | None = None) ->
     model = model_from_config(cfg)
     try:
         model.load_state_dict(payload["model"])
-    except RuntimeError as err:
+    except (RuntimeError, ValueError) as err:
         raise PantryError(
             f"checkpoint weights do not fit model {cfg.name}: {str(err).splitlines()[0]}"
         ) from None

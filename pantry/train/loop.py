@@ -27,7 +27,7 @@ from omegaconf import OmegaConf
 from pantry import __version__, keys
 from pantry.atomic import write_bytes
 from pantry.config import TrainConfig
-from pantry.dataset.reader import read_info
+from pantry.dataset.reader import fingerprint, read_info
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, settle, staging_path, strict_json
@@ -97,6 +97,8 @@ def run_state(cfg: TrainConfig) -> str:
         )
     payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
     same = content_config(cfg, ("epochs",)) == _content(payload["config"], ("epochs",))
+    if same:
+        _check_same_data(cfg, payload.get("fingerprints"))
     if same and payload["config"]["epochs"] == cfg.epochs:
         return "done"
     if cfg.resume and same:
@@ -114,6 +116,26 @@ def run_state(cfg: TrainConfig) -> str:
     raise PantryError(
         f"out={cfg.out!r} already holds a run with another config; pass overwrite=true to replace it"
     )
+
+
+def _check_same_data(cfg: TrainConfig, recorded: object) -> None:
+    """Refuse to call a run up to date (or extend it) when its datasets changed since it trained."""
+    now = [fingerprint(d) for d in cfg.data]
+    if recorded != now:
+        changed = [d for i, d in enumerate(cfg.data) if not isinstance(recorded, list) or
+                   i >= len(recorded) or recorded[i] != now[i]]  # fmt: skip
+        raise PantryError(
+            f"out={cfg.out!r} was trained on {', '.join(changed)}, which holds other data now "
+            "(its fingerprint changed since); pass overwrite=true to retrain on the data as it is"
+        )
+
+
+def data_record(cfg: TrainConfig, fingerprints: list[str]) -> list[dict]:
+    """What a run records about its training data: path, seed and fingerprint of each dataset."""
+    return [
+        {"path": d, "seed": read_info(d).get("seed"), "fingerprint": f}
+        for d, f in zip(cfg.data, fingerprints)
+    ]
 
 
 @dataclass
@@ -399,19 +421,27 @@ def train_many(cfgs: list[TrainConfig]) -> list[dict]:
         # last epoch is done (pantry.outputs): the old run goes, with its eval/, rollouts and
         # train.rrd, in the same step; a killed run stays resumable there.
         with contextlib.ExitStack() as commits:
-            members = [open_member(c, st, r, _stage(commits, c, st)) for _, c, st, r in group]
+            members = [open_member(c, st, r, _stage(commits, c, st, r)) for _, c, st, r in group]
             results = train_cohort(build_cohort(members))
         finals.update({i: final for (i, *_), final in zip(group, results, strict=True)})
     return [finals[i] for i in range(len(cfgs))]
 
 
-def _stage(commits: contextlib.ExitStack, cfg: TrainConfig, status: str) -> Path:
+def _stage(commits: contextlib.ExitStack, cfg: TrainConfig, status: str, run: RunData) -> Path:
     """Open OUT's staging folder for the run (a finished run's files copied in to extend it)."""
     out = Path(cfg.out)
     resume = status in ("resume", "extend")
     # overwrite=True: run_state has already decided that replacing OUT is what was asked.
     staging = commits.enter_context(
-        commit_output(out, "train", overwrite=True, config=content_config(cfg), resume=resume, resumable=True)
+        commit_output(
+            out,
+            "train",
+            overwrite=True,
+            config=content_config(cfg),
+            extra={"data": data_record(cfg, list(run.data.fingerprints))},  # evaluate's leakage guard
+            resume=resume,
+            resumable=True,
+        )
     )
     if status == "extend":  # copies: the finished run stays whole until the new one commits
         for name in (keys.CHECKPOINT_FILE, keys.METRICS_PARQUET):
