@@ -7,6 +7,8 @@ before any work starts, with a message that names it.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,6 +22,54 @@ from pantry.progress import progress_mode
 def _require(ok: bool, message: str) -> None:
     if not ok:
         raise ValueError(message)
+
+
+# Upper bounds, from memory and time: past them a run would fail on an allocation (or
+# never end) long after it started; here it fails at once with the limit named.
+MAX_OBJECTS = 1000  # objects per scene
+MAX_NODE_ROWS = 50_000_000  # n_graphs x n_objects: ~60 bytes a row, about 3 GiB while generating
+MAX_EPISODES = 1_000_000  # rollout episodes: results and the MCAP log grow with each
+MAX_GRID_CELLS = 4_000_000  # intermediate-pose scan per move: the table at grid_step resolution
+MAX_HIDDEN = 8192  # a hidden x hidden float32 layer is 256 MiB
+MAX_LAYERS = 64
+MAX_EPOCHS = 1_000_000
+MAX_SEEDS = 1000
+
+
+def _finite(config: object, prefix: str = "") -> None:
+    """Every float field (and float in a list or dict field) of `config` is a finite number."""
+
+    def check(name: str, value: object) -> None:
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{prefix}{name} must be a finite number, got {value!r}")
+        if isinstance(value, (list, tuple)):
+            for item in value:
+                check(name, item)
+        if isinstance(value, dict):
+            for key, item in value.items():
+                check(f"{name}.{key}", item)
+
+    for f in dataclasses.fields(config):
+        check(f.name, getattr(config, f.name))
+
+
+def _node_rows(n_graphs: int, n_objects: int, what: str) -> None:
+    _require(
+        n_graphs * n_objects <= MAX_NODE_ROWS,
+        f"{what}: {n_graphs} graphs x {n_objects} objects = {n_graphs * n_objects} node rows, more than "
+        f"the limit of {MAX_NODE_ROWS} (about 3 GiB in memory); generate several smaller datasets",
+    )
+
+
+def check_grid(world: WorldConfig, expert: ExpertConfig) -> None:
+    """The expert's scan for intermediate poses stays within MAX_GRID_CELLS cells per move."""
+    cells = (world.width / expert.grid_step) * ((world.depth + world.staging_depth) / expert.grid_step)
+    _require(
+        cells <= MAX_GRID_CELLS,
+        f"expert.grid_step={expert.grid_step!r} scans {cells:.3g} candidate poses per move on this "
+        f"table, more than the limit of {MAX_GRID_CELLS}; use grid_step >= "
+        f"{((world.width * (world.depth + world.staging_depth)) / MAX_GRID_CELLS) ** 0.5:.2g}",
+    )
 
 
 @dataclass
@@ -38,6 +88,7 @@ class WorldConfig:
     objects: dict[str, list[float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        _finite(self, "world.")
         for name in ("width", "depth", "staging_depth"):
             value = getattr(self, name)
             _require(value > 0, f"world.{name} must be > 0 metres, got {value!r}")
@@ -69,6 +120,7 @@ class ExpertConfig:
     grid_step: float = 0.01  # resolution of the scan for intermediate poses, metres
 
     def __post_init__(self) -> None:
+        _finite(self, "expert.")
         choices = ("staging", "nearest_free")
         _require(
             self.intermediate in choices,
@@ -99,9 +151,12 @@ class GenerateConfig:
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
+        _finite(self, "")
         _require(self.n_objects >= 1, f"n_objects must be >= 1, got {self.n_objects!r}")
-        _require(self.n_objects <= 1000, f"n_objects must be <= 1000, got {self.n_objects!r}")
+        _require(self.n_objects <= MAX_OBJECTS, f"n_objects must be <= {MAX_OBJECTS}, got {self.n_objects!r}")
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
+        _node_rows(self.n_graphs, self.n_objects, "n_graphs")
+        check_grid(self.world, self.expert)
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
         _require(bool(self.out), "out must name a folder, got an empty string")
         _require(
@@ -150,10 +205,13 @@ class ModelConfig:
     include_sizes: bool = False  # append the box sizes to the paper's (pos, goal) features
 
     def __post_init__(self) -> None:
+        _finite(self, "model.")
         choices = ("gnn", "mlp", "baseline", "relational")
         _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
         _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
+        _require(self.hidden <= MAX_HIDDEN, f"model.hidden must be <= {MAX_HIDDEN}, got {self.hidden!r}")
+        _require(self.layers <= MAX_LAYERS, f"model.layers must be <= {MAX_LAYERS}, got {self.layers!r}")
         aggrs = ("add", "mean", "max")
         _require(self.aggr in aggrs, f"model.aggr must be one of {aggrs}, got {self.aggr!r}")
         _require(
@@ -177,9 +235,14 @@ class ZeroShotConfig:
     data_root: str = "datasets/eval"  # generated evaluation datasets are cached here
 
     def __post_init__(self) -> None:
+        _finite(self, "evaluate.")
         for n in self.n_objects:
-            _require(n >= 1, f"object counts must all be >= 1, got {n!r}")
-        _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
+            _require(1 <= n <= MAX_OBJECTS, f"evaluate.n_objects must all be in 1..{MAX_OBJECTS}, got {n!r}")
+            _node_rows(self.n_graphs, n, "evaluate.n_graphs")
+        _require(self.n_graphs >= 1, f"evaluate.n_graphs must be >= 1, got {self.n_graphs!r}")
+        _node_rows(self.n_graphs, max(self.n_objects, default=1), "evaluate.n_graphs")
+        _require(self.seed >= 0, f"evaluate.seed must be >= 0, got {self.seed!r}")
+        _require(bool(self.data_root), "evaluate.data_root must name a folder, got an empty path")
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
 
 
@@ -210,12 +273,14 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
+        _finite(self, "")
         if isinstance(self.data, str):
             self.data = [self.data]
         self.data = [str(d) for d in self.data]
         _require(len(self.data) > 0 and all(self.data), f"data must name dataset folders, got {self.data!r}")
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
-        _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
+        _require(1 <= self.epochs <= MAX_EPOCHS, f"epochs must be in 1..{MAX_EPOCHS}, got {self.epochs!r}")
+        _require(bool(self.out), "out must name a folder, got an empty path")
         _require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
         _require(self.lr > 0, f"lr must be > 0, got {self.lr!r}")
         _require(
@@ -253,13 +318,15 @@ class EvaluateConfig:
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
+        _finite(self, "")
         _require(
             len(self.n_objects) > 0 or len(self.data) > 0, "n_objects must list at least one object count"
         )
         _require(bool(self.out), "out must name a folder, got an empty path")
         _require(bool(self.data_root), "data_root must name a folder, got an empty path")
         for n in self.n_objects:
-            _require(n >= 1, f"n_objects must all be >= 1, got {n!r}")
+            _require(1 <= n <= MAX_OBJECTS, f"n_objects must all be in 1..{MAX_OBJECTS}, got {n!r}")
+            _node_rows(self.n_graphs, n, "n_graphs")
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
         _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
@@ -412,6 +479,7 @@ class RolloutConfig:
         self.progress = progress_mode(self.progress)
         _require(self.log_step_seconds > 0, f"log_step_seconds must be > 0, got {self.log_step_seconds!r}")
         self.log_start = str(self.log_start)
+        _finite(self, "")
         _require(
             self.perception in PERCEPTIONS,
             f"perception must be one of {PERCEPTIONS}, got {self.perception!r}",
@@ -424,7 +492,11 @@ class RolloutConfig:
         )
         _require(self.n_objects >= 1, f"n_objects must be >= 1, got {self.n_objects!r}")
         _require(self.n_objects <= 1000, f"n_objects must be <= 1000, got {self.n_objects!r}")
-        _require(self.episodes >= 1, f"episodes must be >= 1, got {self.episodes!r}")
+        _require(
+            1 <= self.episodes <= MAX_EPISODES,
+            f"episodes must be in 1..{MAX_EPISODES}, got {self.episodes!r}",
+        )
+        check_grid(self.world, self.expert)
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
         _require(
             self.step_budget_factor >= 1,
@@ -482,24 +554,50 @@ class ReproduceConfig:
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
+        _finite(self, "")
         for name in self.rollout_policies:
             PolicyConfig(name=name)  # names the bad policy
         _require(
             not self.rollout_policies or self.rollout_model in self.models,
             f"rollout_model={self.rollout_model!r} must be one of the trained models {self.models}",
         )
-        _require(self.rollout_episodes >= 1, f"rollout_episodes must be >= 1, got {self.rollout_episodes!r}")
-        _require(self.train_objects >= 1, f"train_objects must be >= 1, got {self.train_objects!r}")
+        _require(
+            1 <= self.rollout_episodes <= MAX_EPISODES,
+            f"rollout_episodes must be in 1..{MAX_EPISODES}, got {self.rollout_episodes!r}",
+        )
+        _require(
+            1 <= self.train_objects <= MAX_OBJECTS,
+            f"train_objects must be in 1..{MAX_OBJECTS}, got {self.train_objects!r}",
+        )
         _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
+        _node_rows(self.train_graphs, self.train_objects, "train_graphs")
         _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")
+        for n in self.eval_objects:
+            _require(n <= MAX_OBJECTS, f"eval_objects must be <= {MAX_OBJECTS}, got {n!r}")
+            _node_rows(self.eval_graphs, n, "eval_graphs")
+        for n in self.rollout_objects:
+            _require(
+                1 <= n <= MAX_OBJECTS,
+                f"rollout_objects must be in 1..{MAX_OBJECTS}, got {self.rollout_objects!r}",
+            )
+        for name in ("train_seed", "eval_seed", "rollout_seed"):
+            _require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)!r}")
+        _require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
+        _require(self.lr > 0, f"lr must be > 0, got {self.lr!r}")
+        _require(
+            self.split in ("graph", "episode"), f"split must be 'graph' or 'episode', got {self.split!r}"
+        )
+        _require(bool(self.out), "out must name a folder, got an empty path")
+        _require(bool(self.data_root), "data_root must name a folder, got an empty path")
+        check_grid(self.world, self.expert)
         _require(self.eval_seed != self.train_seed, "eval_seed must differ from train_seed")
         _require(
             all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}"
         )
         for name in self.models:
             ModelConfig(name=name)  # names the bad model
-        _require(self.seeds >= 1, f"seeds must be >= 1, got {self.seeds!r}")
-        _require(self.epochs >= 1, f"epochs must be >= 1, got {self.epochs!r}")
+        _require(1 <= self.seeds <= MAX_SEEDS, f"seeds must be in 1..{MAX_SEEDS}, got {self.seeds!r}")
+        _require(1 <= self.epochs <= MAX_EPOCHS, f"epochs must be in 1..{MAX_EPOCHS}, got {self.epochs!r}")
         _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
         _require(
             len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"

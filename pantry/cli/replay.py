@@ -118,6 +118,8 @@ def main(argv: list[str]) -> int:
     out = args.save if args.save is not None else _default_rrd(path)
     if out.suffix != ".rrd":
         raise PantryError(f"--save {out}: expected a file name ending in .rrd")
+    if out.is_dir():
+        raise PantryError(f"--save {out}: is a folder; name a file ending in .rrd")
     summary = save_rrd(episodes, out)
     print(f"pantry replay: wrote {summary.episodes} episodes ({summary.steps} steps) to {out}")
     return 0

@@ -403,12 +403,37 @@ class _Scan:
                     break
                 # A cut file fails in many ways (short read, bad zstd frame, CRC, struct
                 # error, absurd length); each means the same: nothing after this is whole.
-                except Exception:
+                except Exception as err:
+                    if _ends_whole(self.path):
+                        # A cut file has no footer; this one has, so the damage is inside it:
+                        # report it rather than pass off the rest as "truncated".
+                        text = str(err).strip().splitlines()
+                        raise PantryError(
+                            f"{self.path}: corrupt: a record near byte {handle.tell()} fails to read "
+                            f"({text[0] if text else type(err).__name__}) although the file ends with "
+                            "a valid footer; it was damaged, not cut short"
+                        ) from None
                     break
                 if isinstance(record, Footer):
                     ended = True
                 yield record
             self.truncated = not ended
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+FOOTER_BYTES = 1 + 8 + 20  # opcode, record length, (summary start, summary offset start, crc)
+
+
+def _ends_whole(path: Path) -> bool:
+    """True when `path` ends as a finished MCAP file does: a footer record, then the magic."""
+    size = path.stat().st_size
+    if size < len(MCAP_MAGIC) * 2 + FOOTER_BYTES:
+        return False
+    with open(path, "rb") as handle:
+        handle.seek(size - len(MCAP_MAGIC) - FOOTER_BYTES)
+        tail = handle.read()
+    footer, magic = tail[:FOOTER_BYTES], tail[FOOTER_BYTES:]
+    return magic == MCAP_MAGIC and footer[0] == 0x02 and int.from_bytes(footer[1:9], "little") == 20
 
 
 def iter_episodes(path: str | Path) -> Iterator[Episode]:

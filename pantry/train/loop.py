@@ -36,7 +36,7 @@ from pantry.progress import Progress
 from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
-from pantry.train.rerun_metrics import MetricsStream
+from pantry.train.rerun_metrics import MetricsStream, check_reachable
 from pantry.train.split import split_indices, split_table
 from pantry.train.stack import StackedAdam, StackedModel
 
@@ -189,6 +189,11 @@ def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:
             f"holds scenes of {sorted(set(data.n_objects.tolist()))} objects"
         )
     splits = split_indices(data, cfg.split, cfg.train_fraction, cfg.test_fraction, cfg.seed)
+    if len(splits.get("train", [])) == 0:
+        raise PantryError(
+            f"train_fraction={cfg.train_fraction} of {data.n_graphs} graphs (split={cfg.split}) leaves "
+            "the training split empty; use a larger train_fraction or more data"
+        )
     return RunData(data, splits, {name: data.subset(idx) for name, idx in splits.items() if len(idx)})
 
 
@@ -406,6 +411,8 @@ def train_many(cfgs: list[TrainConfig]) -> list[dict]:
         if status == "done":
             finals[i] = json.loads((Path(cfg.out) / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
         else:
+            if cfg.rerun == "connect":  # before any training: the SDK would only fail at the end
+                check_reachable(cfg.rerun_url)
             todo.append((i, cfg, status))
     datasets: dict[tuple[str, ...], GraphDataset] = {}  # seeds of one config read the data once
     groups: dict[tuple, list[tuple[int, TrainConfig, str, RunData]]] = {}

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import urlparse
 
 from pantry.errors import PantryError
 from pantry.keys import ENTITY_METRICS as METRICS_ROOT
@@ -16,6 +18,27 @@ if TYPE_CHECKING:
     import rerun.blueprint as rrb
 
 APPLICATION_ID = "pantry_train"
+CONNECT_TIMEOUT_S = 2.0
+
+
+def check_reachable(url: str) -> None:
+    """For rerun=connect: fail at once, before any training, when nothing listens at `url`.
+
+    The Rerun SDK buffers silently for a dead address and would only fail (or hang)
+    when the run flushes at its end.
+    """
+    parsed = urlparse(url)
+    if not parsed.hostname or parsed.port is None:
+        raise PantryError(
+            f"rerun_url={url!r} names no host and port (e.g. rerun+http://127.0.0.1:9876/proxy)"
+        )
+    try:
+        socket.create_connection((parsed.hostname, parsed.port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as err:
+        raise PantryError(
+            f"rerun=connect: nothing listens at {parsed.hostname}:{parsed.port} "
+            f"({err.strerror or err}); start a Rerun viewer there, or use rerun=save"
+        ) from None
 
 
 def metric_path(split: str, name: str) -> str:
