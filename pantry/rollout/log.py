@@ -19,6 +19,7 @@ import datetime
 import json
 import os
 import time
+import zlib
 from collections.abc import Callable, Iterator
 from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
@@ -418,6 +419,11 @@ class _Scan:
                     ended = True
                 yield record
             self.truncated = not ended
+            if ended and not _summary_crc_ok(self.path):
+                raise PantryError(
+                    f"{self.path}: corrupt: its summary section fails the footer's CRC; "
+                    "it was damaged, not cut short"
+                )
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -434,6 +440,17 @@ def _ends_whole(path: Path) -> bool:
         tail = handle.read()
     footer, magic = tail[:FOOTER_BYTES], tail[FOOTER_BYTES:]
     return magic == MCAP_MAGIC and footer[0] == 0x02 and int.from_bytes(footer[1:9], "little") == 20
+
+
+def _summary_crc_ok(path: Path) -> bool:
+    """The footer's CRC over the summary section (and the footer's own offsets) holds."""
+    data = path.read_bytes()
+    footer = data[-len(MCAP_MAGIC) - FOOTER_BYTES : -len(MCAP_MAGIC)]
+    start = int.from_bytes(footer[9:17], "little")
+    crc = int.from_bytes(footer[25:29], "little")
+    if start == 0 or crc == 0:  # no summary, or a writer that left the CRC out
+        return True
+    return zlib.crc32(data[start : len(data) - len(MCAP_MAGIC) - 4]) == crc
 
 
 def iter_episodes(path: str | Path) -> Iterator[Episode]:

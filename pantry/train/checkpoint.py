@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import warnings
 from pathlib import Path
 
 import torch
@@ -46,7 +47,9 @@ def load_checkpoint(path: str | Path) -> dict:
     if not path.is_file():
         raise PantryError(f"checkpoint {str(path)!r} does not exist")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch warns about foreign pickles: the error below says it
+            warnings.simplefilter("ignore")
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch.load raises many types for a foreign file (struct.error, ...)
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise PantryError(f"{str(path)!r} is not a pantry checkpoint: {first}") from None

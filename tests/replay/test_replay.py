@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import os
@@ -286,6 +287,10 @@ def write_dataset(folder: Path) -> tuple[pa.Table, pa.Table, dict]:
     (folder / keys.META_DIR).mkdir()
     pq.write_table(nodes_t, folder / keys.NODES_FILE)
     pq.write_table(graphs_t, folder / keys.GRAPHS_FILE)
+    # the reader checks every file against these digests
+    info["sha256"] = {
+        n: hashlib.sha256((folder / n).read_bytes()).hexdigest() for n in (keys.NODES_FILE, keys.GRAPHS_FILE)
+    }
     (folder / keys.INFO_FILE).write_text(json.dumps(info))
     return nodes_t, graphs_t, info
 
