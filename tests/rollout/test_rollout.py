@@ -248,7 +248,7 @@ def test_model_scorer_reuses_its_buffer_and_matches_the_plain_forward(trained_ru
         (["policy=model"], "policy=model needs run=DIR"),
         (["policy=masked"], "policy=masked needs run=DIR"),
         (["n_objects=0"], "n_objects must be >= 1, got 0"),
-        (["episodes=0"], "episodes must be >= 1, got 0"),
+        (["episodes=0"], "episodes must be in 1..1000000, got 0"),
         (["step_budget_factor=0"], "step_budget_factor must be >= 1"),
         (["policy=greedy"], "policy/greedy"),
         (["world.width=wide"], "Value 'wide' of type 'str' could not be converted to Float"),
