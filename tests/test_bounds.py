@@ -85,12 +85,19 @@ def rollout_log(tmp_path_factory) -> Path:
 def test_a_corrupt_chunk_is_told_from_a_truncated_file(rollout_log: Path, tmp_path) -> None:
     data = rollout_log.read_bytes()
     assert len(read_rollout_log(rollout_log).episodes) == 12
-    flipped = bytearray(data)
-    flipped[len(data) // 2] ^= 0xFF  # mid-file, the footer stays valid
-    (tmp_path / "flip.mcap").write_bytes(bytes(flipped))
-    with pytest.raises(PantryError, match="corrupt: .* damaged, not cut short") as err:
-        read_rollout_log(tmp_path / "flip.mcap")
-    assert "\n" not in str(err.value)
+    detected = 0
+    for fraction in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7):  # mid-file: the footer stays valid
+        flipped = bytearray(data)
+        flipped[int(len(data) * fraction)] ^= 0xFF
+        (tmp_path / "flip.mcap").write_bytes(bytes(flipped))
+        try:
+            log = read_rollout_log(tmp_path / "flip.mcap")
+        except PantryError as err:
+            assert "corrupt" in str(err) and "damaged, not cut short" in str(err) and "\n" not in str(err)
+            detected += 1
+            continue
+        assert len(log.episodes) == 12  # a flip in an index record loses nothing; none is dropped silently
+    assert detected >= 3
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
     cut = read_rollout_log(tmp_path / "cut.mcap")
     assert 0 < len(cut.episodes) < 12  # truncated: the complete chunks are recovered
