@@ -242,7 +242,10 @@ def test_a_new_run_takes_its_old_runs_derived_files_with_it(base: Path, tmp_path
     assert (run / "eval" / keys.METRICS_JSON).is_file()
     _train(base, run, 1)
     assert sorted(p.name for p in run.iterdir()) == sorted(
-        [keys.MANIFEST_FILE, keys.CHECKPOINT_FILE, keys.METRICS_JSON, keys.METRICS_PARQUET, keys.CONFIG_YAML]
+        [
+            keys.MANIFEST_FILE, keys.CHECKPOINT_FILE, keys.METRICS_JSON, keys.METRICS_PARQUET,
+            keys.CONFIG_YAML, keys.SPLIT_FILE,
+        ]  # fmt: skip
     )
 
 
