@@ -243,8 +243,12 @@ def test_a_new_run_takes_its_old_runs_derived_files_with_it(base: Path, tmp_path
     _train(base, run, 1)
     assert sorted(p.name for p in run.iterdir()) == sorted(
         [
-            keys.MANIFEST_FILE, keys.CHECKPOINT_FILE, keys.METRICS_JSON, keys.METRICS_PARQUET,
-            keys.CONFIG_YAML, keys.SPLIT_FILE,
+            keys.MANIFEST_FILE,
+            keys.CHECKPOINT_FILE,
+            keys.METRICS_JSON,
+            keys.METRICS_PARQUET,
+            keys.CONFIG_YAML,
+            keys.SPLIT_FILE,
         ]  # fmt: skip
     )
 
