@@ -11,7 +11,7 @@ seed: 0
 epochs: 100
 batch_size: 32
 lr: 3.0e-3
-split: graph
+split: episode  # the paper shuffles states (split=graph), which leaks between train and test
 out: runs/${model.name}_s${seed}
 resume: false
 rerun: "off"

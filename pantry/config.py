@@ -11,12 +11,18 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
+import pantry
+from pantry.errors import PantryError
 from pantry.progress import progress_mode
+
+CONFIG_DIR_ENV = "PANTRY_CONFIG_DIR"
 
 
 def _require(ok: bool, message: str) -> None:
@@ -197,26 +203,39 @@ class MergeConfig:
 class ModelConfig:
     """A network of `pantry.model` (DESIGN.md section 5); defaults are the paper's."""
 
-    name: str = "gnn"  # gnn | mlp | baseline | relational (see conf/model/)
+    name: str = "gnn"  # gnn | mlp | baseline | relational | attention (see conf/model/)
     hidden: int = 50  # the paper's layer width
-    layers: int = 2  # hidden layers (GraphConv for gnn, Linear for mlp)
-    aggr: str = "add"  # GraphConv neighbour aggregation: add (the paper) or mean
+    layers: int = 2  # hidden layers (GraphConv for gnn, Linear for mlp, rounds, encoder layers)
+    # GraphConv neighbour aggregation: add (the paper) or mean; the relational network also
+    # takes max and several joined by '+' (max+mean: concatenated)
+    aggr: str = "add"
     n_objects: int = 5  # mlp only: the fixed scene size its input is built for
     include_sizes: bool = False  # append the box sizes to the paper's (pos, goal) features
+    residual: bool = False  # relational: residual node updates from the second round on
+    norm: bool = False  # relational: LayerNorm on the node states after every round
+    heads: int = 4  # attention: heads per layer (must divide hidden)
 
     def __post_init__(self) -> None:
         _finite(self, "model.")
-        choices = ("gnn", "mlp", "baseline", "relational")
+        choices = ("gnn", "mlp", "baseline", "relational", "attention")
         _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
         _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
         _require(self.hidden <= MAX_HIDDEN, f"model.hidden must be <= {MAX_HIDDEN}, got {self.hidden!r}")
         _require(self.layers <= MAX_LAYERS, f"model.layers must be <= {MAX_LAYERS}, got {self.layers!r}")
         aggrs = ("add", "mean", "max")
-        _require(self.aggr in aggrs, f"model.aggr must be one of {aggrs}, got {self.aggr!r}")
+        parts = self.aggr.split("+")
         _require(
-            not (self.aggr == "max" and self.name in ("gnn", "baseline")),
-            f"model.aggr=max needs model=relational; GraphConv ({self.name}) sums or averages",
+            all(p in aggrs for p in parts) and len(set(parts)) == len(parts),
+            f"model.aggr must be one of {aggrs} or several joined by '+', got {self.aggr!r}",
+        )
+        _require(
+            self.name == "relational" or self.aggr in ("add", "mean"),
+            f"model.aggr={self.aggr} needs model=relational; GraphConv ({self.name}) sums or averages",
+        )
+        _require(
+            self.name != "attention" or (self.heads >= 1 and self.hidden % self.heads == 0),
+            f"model.heads must be >= 1 and divide model.hidden={self.hidden}, got {self.heads!r}",
         )
         _require(self.n_objects >= 1, f"model.n_objects must be >= 1, got {self.n_objects!r}")
 
@@ -255,7 +274,9 @@ class TrainConfig:
     epochs: int = 100
     batch_size: int = 32  # graphs per optimiser step (the paper does not say)
     lr: float = 3e-3  # the paper's learning rate, Adam
-    split: str = "graph"  # graph (the paper: states shuffled) | episode (no episode on both sides)
+    # episode: no episode's states on both sides (honest); graph: the paper's shuffle of states,
+    # which puts neighbouring states of one episode in train and test alike (it leaks)
+    split: str = "episode"
     train_fraction: float = 0.7
     test_fraction: float = 0.2  # the rest (10 %) is validation
     out: str = "runs/gnn_s0"
@@ -540,7 +561,7 @@ class ReproduceConfig:
     epochs: int = 100
     batch_size: int = 32
     lr: float = 3e-3
-    split: str = "graph"
+    split: str = "episode"  # profile=paper sets graph, the paper's (leaky) split, beside fresh states
     jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
     progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     # Closed-loop rollouts of the first seed's run of `rollout_model` (the paper's section 3.2 loop).
@@ -594,14 +615,48 @@ class ReproduceConfig:
         _require(
             all(n >= 1 for n in self.eval_objects), f"eval_objects must be >= 1, got {self.eval_objects!r}"
         )
-        for name in self.models:
-            ModelConfig(name=name)  # names the bad model
+        for name in self.models:  # each a conf/model/ option, built as `pantry train model=NAME` does
+            try:
+                model_config(name)
+            except PantryError as err:
+                raise ValueError(str(err)) from None
         _require(1 <= self.seeds <= MAX_SEEDS, f"seeds must be in 1..{MAX_SEEDS}, got {self.seeds!r}")
         _require(1 <= self.epochs <= MAX_EPOCHS, f"epochs must be in 1..{MAX_EPOCHS}, got {self.epochs!r}")
         _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
         _require(
             len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
         )
+
+
+def find_config_dir() -> Path:
+    """The `conf/` folder: $PANTRY_CONFIG_DIR, else the checkout pantry runs from, else above cwd."""
+    if os.environ.get(CONFIG_DIR_ENV):
+        path = Path(os.environ[CONFIG_DIR_ENV]).resolve()
+        if not (path / "generate.yaml").is_file():
+            raise PantryError(
+                f"{CONFIG_DIR_ENV}={str(path)!r} is not a pantry conf folder (no generate.yaml)"
+            )
+        return path
+    candidates = [Path(pantry.__file__).resolve().parent.parent / "conf"]
+    cwd = Path.cwd().resolve()
+    candidates += [parent / "conf" for parent in (cwd, *cwd.parents)]
+    for path in candidates:
+        if (path / "generate.yaml").is_file():
+            return path
+    raise PantryError(f"cannot find pantry's conf/ folder: run inside the checkout or set {CONFIG_DIR_ENV}")
+
+
+def model_config(option: str, **overrides: Any) -> ModelConfig:
+    """The model of `conf/model/<option>.yaml`, exactly as `pantry train model=<option>` builds it."""
+    path = find_config_dir() / "model" / f"{option}.yaml"
+    if not path.is_file():
+        choices = sorted(p.stem for p in path.parent.glob("*.yaml"))
+        raise PantryError(f"model {option!r} has no config {str(path)!r}; choose one of {choices}")
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(ModelConfig), OmegaConf.load(path), overrides)
+        return OmegaConf.to_object(merged)
+    except (OmegaConfBaseException, ValueError) as err:
+        raise PantryError(f"conf/model/{option}.yaml: {str(err).splitlines()[0]}") from None
 
 
 STAGE_SCHEMAS: dict[str, Any] = {

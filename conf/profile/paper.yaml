@@ -13,3 +13,6 @@ epochs: 100
 rollout_policies: [expert, model, masked, random]
 rollout_objects: [5, 15]
 rollout_episodes: 100
+# The paper's split by state: it leaks (states of one episode on both sides); REPORT.md shows
+# the accuracy on fresh states beside it.
+split: graph

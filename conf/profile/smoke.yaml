@@ -13,3 +13,4 @@ jobs: 1
 rollout_policies: [expert, masked]
 rollout_objects: [5]
 rollout_episodes: 3
+split: graph

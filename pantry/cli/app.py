@@ -10,10 +10,8 @@ Hydra flags go through `hydra.main` unchanged.
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Callable
-from pathlib import Path
 
 import hydra
 from hydra import compose, initialize_config_dir
@@ -21,12 +19,10 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-import pantry
-from pantry.config import register_configs
+from pantry.config import CONFIG_DIR_ENV, find_config_dir, register_configs  # noqa: F401 (re-exported)
 from pantry.errors import PantryError
 from pantry.progress import prefix_lines
 
-CONFIG_DIR_ENV = "PANTRY_CONFIG_DIR"
 # Flags that need Hydra's own command line (sweeps, help, config printing).
 HYDRA_FLAGS = {
     "-m",
@@ -44,24 +40,6 @@ HYDRA_FLAGS = {
     "-sc",
     "--version",
 }
-
-
-def find_config_dir() -> Path:
-    """The `conf/` folder: $PANTRY_CONFIG_DIR, else the checkout pantry runs from, else above cwd."""
-    if os.environ.get(CONFIG_DIR_ENV):
-        path = Path(os.environ[CONFIG_DIR_ENV]).resolve()
-        if not (path / "generate.yaml").is_file():
-            raise PantryError(
-                f"{CONFIG_DIR_ENV}={str(path)!r} is not a pantry conf folder (no generate.yaml)"
-            )
-        return path
-    candidates = [Path(pantry.__file__).resolve().parent.parent / "conf"]
-    cwd = Path.cwd().resolve()
-    candidates += [parent / "conf" for parent in (cwd, *cwd.parents)]
-    for path in candidates:
-        if (path / "generate.yaml").is_file():
-            return path
-    raise PantryError(f"cannot find pantry's conf/ folder: run inside the checkout or set {CONFIG_DIR_ENV}")
 
 
 def _one_line(err: BaseException) -> str:

@@ -61,8 +61,23 @@ def per_run(results: list[dict]) -> dict[str, dict]:
     return runs
 
 
+def fresh_accuracy(results: list[dict], model: str) -> float | None:
+    """Mean accuracy of `model`'s runs on fresh states (new episodes, another seed) at the
+    object count each was trained on: what the test split claims, without the leak."""
+    fresh = [
+        r["accuracy"]
+        for r in results
+        if r["model"] == model
+        and r["source"] == "eval"
+        and r["train_n_objects"] is not None
+        and r["n_objects"] == r["train_n_objects"]
+    ]
+    return sum(fresh) / len(fresh) if fresh else None
+
+
 def final_accuracy_rows(results: list[dict]) -> list[list[object]]:
-    """Per model: runs, seeds, epochs, test accuracy min/mean/max, the paper's figure."""
+    """Per model: runs, seeds, epochs, split, test accuracy min/mean/max, the mean on fresh
+    states, the paper's figure."""
     runs = list(per_run(results).values())
     rows = []
     for name in ordered_models(r["model"] for r in runs):
@@ -77,9 +92,11 @@ def final_accuracy_rows(results: list[dict]) -> list[list[object]]:
                 len(mine),
                 _values(mine, "seed"),
                 _values(mine, "epochs"),
+                _values(mine, "split"),
                 percent(lo),
                 percent(mean),
                 percent(hi),
+                percent(fresh_accuracy(results, name)),
                 claim.text if claim else "–",
                 agrees,
             ]
@@ -129,10 +146,14 @@ def render(
         "",
         f"Final test accuracy of each run, min / mean / max over its seeds "
         f"(the paper: {paper.PAPER_SEEDS} seeds). *agrees*: our mean is above the paper's bound (>) "
-        f"or within {100 * paper.APPROX_TOLERANCE:.0f} points of its figure (≈).",
+        f"or within {100 * paper.APPROX_TOLERANCE:.0f} points of its figure (≈). "
+        "*split graph* is the paper's: it shuffles states, so states of one episode, one move "
+        "apart, sit in both train and test, and the test accuracy leaks; *split episode* keeps "
+        "episodes whole. *fresh* is the mean accuracy on fresh states (new episodes from "
+        "another seed) at the training object count, the honest figure.",
         "",
         *table(
-            ["model", "runs", "seeds", "epochs", "min", "mean", "max", "paper", "agrees"],
+            ["model", "runs", "seeds", "epochs", "split", "min", "mean", "max", "fresh", "paper", "agrees"],
             final_accuracy_rows(results),
         ),
         *_figure(figures, skipped, "fig6"),

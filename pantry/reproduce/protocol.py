@@ -22,11 +22,11 @@ from pantry import keys
 from pantry.atomic import write_text
 from pantry.config import (
     EvaluateConfig,
-    ModelConfig,
     PolicyConfig,
     ReproduceConfig,
     RolloutConfig,
     TrainConfig,
+    model_config,
 )
 from pantry.dataset import ensure_dataset
 from pantry.errors import PantryError
@@ -80,6 +80,10 @@ def train_configs(cfg: ReproduceConfig, train_data: str) -> list[TrainConfig]:
     """One training run per model and seed, under OUT/train/<model>_s<seed>."""
     runs = []
     for name in cfg.models:
+        # conf/model/<name>.yaml, as `pantry train model=<name>` builds it; the mlp's input
+        # width follows the training scenes
+        extra = {"n_objects": cfg.train_objects} if name == "mlp" else {}
+        model = model_config(name, **extra)
         for seed in range(cfg.seeds):
             runs.append(
                 TrainConfig(
@@ -91,7 +95,7 @@ def train_configs(cfg: ReproduceConfig, train_data: str) -> list[TrainConfig]:
                     split=cfg.split,
                     out=f"{cfg.out}/train/{name}_s{seed}",
                     progress=False,
-                    model=ModelConfig(name=name, n_objects=cfg.train_objects),
+                    model=model,
                 )
             )
     return runs

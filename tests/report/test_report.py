@@ -162,7 +162,15 @@ def test_report_numbers_equal_those_recomputed_from_results(report) -> None:
     paper = {"gnn": "> 95 %", "mlp": "≈ 80 %", "baseline": "≈ 62 %"}
     for model in MODELS:
         tests = [r["test_accuracy"] for r in per_run.values() if r["model"] == model]
-        line = _row([labels[model], 2, "0, 1", 3, *_stats(tests), paper[model]])
+        split = per_run[f"train/{model}_s0"]["split"]
+        # fresh: the evaluation at each run's own training count (5 objects here), averaged
+        fresh = [
+            r["accuracy"]
+            for r in rows
+            if r["model"] == model and r["source"] == "eval" and r["n_objects"] == 5
+        ]
+        fresh_cell = percent(float(np.mean(fresh))) if fresh else "–"  # the baseline: no evaluation
+        line = _row([labels[model], 2, "0, 1", 3, split, *_stats(tests), fresh_cell, paper[model]])
         assert line in text, line
     for n in (1, 5):
         accs = [r["accuracy"] for r in rows if r["model"] == "gnn" and r["n_objects"] == n]

@@ -110,3 +110,26 @@ def test_basic_launcher_sweep_trains_the_seeds_in_one_stack(smoke, tmp_path) -> 
     assert result.stdout.count("wrote ") == 2
     for seed in (0, 1):
         assert (tmp_path / "sweep" / f"gnn_s{seed}" / keys.METRICS_JSON).is_file()
+
+
+def test_every_model_is_built_from_its_conf_model_file(tmp_path) -> None:
+    """`models=[...]` builds each network exactly as its conf/model/<name>.yaml says."""
+    import yaml
+
+    from pantry.reproduce.protocol import train_configs
+
+    names = sorted(p.stem for p in (ROOT / "conf" / "model").glob("*.yaml"))
+    cfg = to_schema(
+        compose_config(
+            "reproduce",
+            ["profile=smoke", f"out={tmp_path}", f"models=[{','.join(names)}]", "rollout_policies=[]"],
+        )
+    )
+    runs = {Path(r.out).name.rsplit("_s", 1)[0]: r for r in train_configs(cfg, "data") if r.seed == 0}
+    assert sorted(runs) == names
+    for name in names:
+        written = yaml.safe_load((ROOT / "conf" / "model" / f"{name}.yaml").read_text())
+        built = runs[name].model
+        for key, value in written.items():
+            if not (name == "mlp" and key == "n_objects"):  # the mlp's input follows train_objects
+                assert getattr(built, key) == value, (name, key)

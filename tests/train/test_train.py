@@ -44,14 +44,27 @@ def test_every_model_config_composes_and_runs(name: str, data: Path, tmp_path) -
 
     model = model_from_config(cfg.model)
     batch = load_dataset(data).subset(torch.arange(4))
-    logits = model(batch.features(), batch.batch, batch.n_graphs)
+    logits = model(batch.features(cfg.model.include_sizes), batch.batch, batch.n_graphs)
     assert logits.shape == (20, keys.N_CLASSES)
+
+
+def _fresh_accuracy(run: Path, fresh: Path) -> float:
+    """Accuracy of the run's checkpoint on every state of another dataset (new episodes)."""
+    from pantry.train.metrics import predict
+
+    net = model_from_checkpoint(load_checkpoint(run))
+    part = load_dataset(fresh)
+    logits = predict(net, part.features(), part.batch, part.n_graphs)
+    return float((logits.argmax(1) == part.y).double().mean())
 
 
 def test_gnn_learns_more_than_the_baseline(data: Path, tmp_path) -> None:
     gnn = train(train_config(data, tmp_path / "gnn", "model=gnn", "epochs=40"))
     base = train(train_config(data, tmp_path / "base", "model=baseline", "epochs=40"))
-    assert gnn["test_accuracy"] > base["test_accuracy"] + 0.03
+    # scored on 300 fresh states: the episode split's own test split is only ~80 states
+    write_dataset(tmp_path / "fresh", generate_config("n_graphs=300", "seed=6"))
+    fresh = {name: _fresh_accuracy(tmp_path / name, tmp_path / "fresh") for name in ("gnn", "base")}
+    assert fresh["gnn"] > fresh["base"] + 0.03, fresh
     assert gnn["train_accuracy"] > base["train_accuracy"] + 0.05
     # the baseline can only learn the label frequencies: about the share of `leave`
     labels = load_dataset(data).y
