@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from torch import nn
 
+from pantry.model.attention import Attention
 from pantry.model.baseline import Baseline
 from pantry.model.gnn import GNN
 from pantry.model.graph_conv import GraphConv
@@ -19,6 +20,7 @@ MODELS: dict[str, type[nn.Module]] = {
     "mlp": MLP,
     "baseline": Baseline,
     "relational": Relational,
+    "attention": Attention,
 }
 
 
@@ -29,4 +31,4 @@ def build_model(name: str, **kwargs: object) -> nn.Module:
     return MODELS[name](**kwargs)
 
 
-__all__ = ["MLP", "GNN", "MODELS", "Baseline", "GraphConv", "Relational", "build_model"]
+__all__ = ["MLP", "Attention", "GNN", "MODELS", "Baseline", "GraphConv", "Relational", "build_model"]

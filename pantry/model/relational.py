@@ -7,9 +7,17 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from pantry.keys import N_CLASSES
-from pantry.model.graph_conv import equal_graph_size
+from pantry.model.dense import dense_layout, flat_output
 
 AGGREGATIONS = ("max", "mean", "add")
+
+
+def parse_aggregations(aggr: str) -> tuple[str, ...]:
+    """``"max+mean"`` -> ("max", "mean"): the aggregations whose results are concatenated."""
+    parts = tuple(aggr.split("+"))
+    if not parts or any(p not in AGGREGATIONS for p in parts) or len(set(parts)) != len(parts):
+        raise ValueError(f"aggr must be one of {AGGREGATIONS} or several joined by '+', got {aggr!r}")
+    return parts
 
 
 class Relational(nn.Module):
@@ -68,7 +76,15 @@ class Relational(nn.Module):
         layers (int, optional): Rounds of message passing. (default: :obj:`2`)
         n_classes (int, optional): Output logits per node. (default: :obj:`3`)
         aggr (str, optional): The aggregation over neighbours
-            (:obj:`"max"`, :obj:`"mean"`, :obj:`"add"`). (default: :obj:`"max"`)
+            (:obj:`"max"`, :obj:`"mean"`, :obj:`"add"`), or several joined by ``+``
+            (e.g. :obj:`"max+mean"`), whose results are concatenated into
+            :math:`\mathbf{m}_i`: the max says whether some neighbour shows a relation,
+            the mean or sum how many do. (default: :obj:`"max"`)
+        residual (bool, optional): From the second round on, add the update to the node
+            state, :math:`\mathbf{h}^{(\ell+1)} = \mathbf{h}^{(\ell)} + \ldots`, so that
+            deeper networks start near the shallower one. (default: :obj:`False`)
+        norm (bool, optional): A LayerNorm over each node state after every round
+            (per node, so the equivariance and the invariance stay). (default: :obj:`False`)
 
     Shapes:
         - **input:**
@@ -86,17 +102,19 @@ class Relational(nn.Module):
         layers: int = 2,  # two hops: blocked-by chains and "would surround" need a neighbour's view
         n_classes: int = N_CLASSES,  # target, leave, intermediate
         aggr: str = "max",  # "is there some j that ..." is a max; it also stays flat in n
+        residual: bool = False,
+        norm: bool = False,
     ) -> None:
         super().__init__()
         if in_features not in (6, 9):
             raise ValueError(f"in_features must be 6 (pos, goal) or 9 (pos, goal, size), got {in_features!r}")
         if layers < 1:
             raise ValueError(f"layers must be >= 1, got {layers!r}")
-        if aggr not in AGGREGATIONS:
-            raise ValueError(f"aggr must be one of {AGGREGATIONS}, got {aggr!r}")
+        self.aggregations = parse_aggregations(aggr)
         self.in_features = in_features
         self.hidden = hidden
         self.aggr = aggr
+        self.residual = residual
         self.include_sizes = in_features == 9
         n_sizes = 3 if self.include_sizes else 0
         self.node_features = 5 + n_sizes  # goal - pos (3), pos_z, goal_z, sizes
@@ -105,40 +123,31 @@ class Relational(nn.Module):
         # Θ1 over [h_i, h_j, r_ij], Θ2 on the pair's hidden layer, Θ3 and Θ4 for the update.
         self.lin_edge = nn.ModuleList(nn.Linear(2 * w + self.pair_features, hidden) for w in widths[:-1])
         self.lin_message = nn.ModuleList(nn.Linear(hidden, hidden) for _ in widths[:-1])
-        self.lin_update = nn.ModuleList(nn.Linear(w + hidden, hidden) for w in widths[:-1])
+        width_m = hidden * len(self.aggregations)
+        self.lin_update = nn.ModuleList(nn.Linear(w + width_m, hidden) for w in widths[:-1])
         self.lin_node = nn.ModuleList(nn.Linear(hidden, hidden) for _ in widths[:-1])
+        self.norms = nn.ModuleList(nn.LayerNorm(hidden) if norm else nn.Identity() for _ in widths[:-1])
         self.head = nn.Linear(hidden, n_classes)
         self.reset_parameters()
 
     def reset_parameters(self) -> None:
-        """Re-draw every weight (``nn.Linear``'s Kaiming-uniform init)."""
+        """Re-draw every weight (``nn.Linear``'s Kaiming-uniform init; LayerNorm to identity)."""
         for module in self.modules():
-            if isinstance(module, nn.Linear):
+            if isinstance(module, (nn.Linear, nn.LayerNorm)):
                 module.reset_parameters()
 
     def forward(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
         """Logits (N, n_classes) for node features x (N, F) of n_graphs complete graphs."""
         if x.shape[1] != self.in_features:
             raise ValueError(f"expected {self.in_features} node features, got x of shape {tuple(x.shape)}")
-        n = equal_graph_size(batch, n_graphs)
-        if n is not None:  # every batch of a single-count dataset: a view, no copy
-            dense = x.reshape(n_graphs, n, self.in_features)  # (G, n, F)
-            # Only the diagonal is masked; one (1, n, n) mask serves every graph.
-            pairs = ~torch.eye(n, dtype=torch.bool, device=x.device).unsqueeze(0)  # (1, n, n)
-            return self.forward_dense(dense, pairs).reshape(x.shape[0], -1)  # (N, C)
-        # Mixed sizes: pad every graph to the largest, and mask the padding out of the pairs.
-        sizes = torch.bincount(batch, minlength=n_graphs)  # (G,)
-        n_max = int(sizes.max())
-        order = torch.argsort(batch, stable=True)  # (N,) nodes grouped by graph, in input order
-        starts = torch.cumsum(sizes, 0) - sizes  # (G,)
-        rank = torch.empty_like(batch)  # (N,) position of each node in its graph
-        rank[order] = torch.arange(x.shape[0], device=x.device) - starts[batch[order]]
-        dense = x.new_zeros(n_graphs, n_max, self.in_features)  # (G, n_max, F)
-        dense[batch, rank] = x
-        valid = torch.arange(n_max, device=x.device) < sizes.unsqueeze(1)  # (G, n_max)
-        eye = torch.eye(n_max, dtype=torch.bool, device=x.device)  # (n_max, n_max)
-        pairs = valid.unsqueeze(2) & valid.unsqueeze(1) & ~eye  # (G, n_max, n_max)
-        return self.forward_dense(dense, pairs)[batch, rank]  # (N, C)
+        dense, valid, rank = dense_layout(x, batch, n_graphs)  # (G, n, F)
+        n = dense.shape[1]
+        eye = torch.eye(n, dtype=torch.bool, device=x.device)  # (n, n)
+        if valid is None:  # one size: only the diagonal is masked, one (1, n, n) mask for all
+            pairs = ~eye.unsqueeze(0)  # (1, n, n)
+        else:  # mixed sizes: the padding is masked out of the pairs too
+            pairs = valid.unsqueeze(2) & valid.unsqueeze(1) & ~eye  # (G, n, n)
+        return flat_output(self.forward_dense(dense, pairs), batch, rank)  # (N, C)
 
     def forward_dense(self, x: Tensor, pairs: Tensor) -> Tensor:
         """Logits (G, n, C) for graphs laid out as (G, n, F); ``pairs[g, i, j]``: j sends to i."""
@@ -148,8 +157,8 @@ class Relational(nn.Module):
         geometry = torch.cat([pos, goal, sizes], dim=-1)  # (G, n, 6 + S), only differences reach Θ1
         mask = pairs.unsqueeze(-1)  # (G or 1, n, n, 1)
         degree = pairs.sum(dim=2, keepdim=True).clamp_(min=1)  # (G or 1, n, 1), for the mean
-        for edge, message, update, node in zip(
-            self.lin_edge, self.lin_message, self.lin_update, self.lin_node, strict=True
+        for edge, message, update, node, norm in zip(
+            self.lin_edge, self.lin_message, self.lin_update, self.lin_node, self.norms, strict=True
         ):
             receiver, sender = self._split_edge_weight(edge.weight, h.shape[-1])
             node_terms = torch.cat([h, geometry], dim=-1)  # (G, n, width + 6 + S)
@@ -160,13 +169,18 @@ class Relational(nn.Module):
             messages = message(hidden_ij).relu_().masked_fill(~mask, 0.0)  # (G, n, n, H), >= 0
             # Messages are >= 0, so the zeros outside `pairs` never win a max: the max over
             # neighbours, or 0 for a node that has none; the sum and mean ignore them too.
-            if self.aggr == "max":
-                m = messages.amax(dim=2)  # (G, n, H)
-            else:
-                m = messages.sum(dim=2)  # (G, n, H)
-                m = m / degree if self.aggr == "mean" else m
-            h = node(update(torch.cat([h, m], dim=-1)).relu_()).relu_()  # (G, n, H)
+            m = torch.cat([self._aggregate(messages, degree, a) for a in self.aggregations], dim=-1)
+            new = node(update(torch.cat([h, m], dim=-1)).relu_()).relu_()  # (G, n, H)
+            h = norm(h + new if self.residual and h.shape[-1] == new.shape[-1] else new)
         return self.head(h)  # (G, n, C)
+
+    @staticmethod
+    def _aggregate(messages: Tensor, degree: Tensor, aggr: str) -> Tensor:
+        """(G, n, n, H) messages, zero outside the pairs, -> (G, n, H) per receiver."""
+        if aggr == "max":
+            return messages.amax(dim=2)
+        total = messages.sum(dim=2)
+        return total / degree if aggr == "mean" else total
 
     def _split_edge_weight(self, weight: Tensor, width: int) -> tuple[Tensor, Tensor]:
         """Θ1's columns regrouped into the weights of the receiver's and the sender's node terms.
@@ -186,4 +200,7 @@ class Relational(nn.Module):
         return receiver, sender
 
     def extra_repr(self) -> str:
-        return f"in_features={self.in_features}, hidden={self.hidden}, aggr={self.aggr!r}"
+        return (
+            f"in_features={self.in_features}, hidden={self.hidden}, aggr={self.aggr!r}, "
+            f"residual={self.residual}"
+        )

@@ -23,13 +23,12 @@ FORMAT = "pantry-checkpoint-1"
 
 
 def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
-    return build_model(
-        cfg.name,
-        in_features=cfg.in_features,
-        hidden=cfg.hidden,
-        layers=cfg.layers,
-        **({"n_objects": cfg.n_objects} if cfg.name == "mlp" else {"aggr": cfg.aggr}),
-    )
+    specific = {
+        "mlp": {"n_objects": cfg.n_objects},
+        "relational": {"aggr": cfg.aggr, "residual": cfg.residual, "norm": cfg.norm},
+        "attention": {"heads": cfg.heads},
+    }.get(cfg.name, {"aggr": cfg.aggr})
+    return build_model(cfg.name, in_features=cfg.in_features, hidden=cfg.hidden, layers=cfg.layers, **specific)
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:

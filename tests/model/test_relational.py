@@ -19,6 +19,12 @@ from pantry.train.loop import train
 
 TOL = {"rtol": 1e-5, "atol": 1e-5}
 AGGRS = ("max", "mean", "add")
+# the extended network: combined aggregations, residual updates, LayerNorm
+VARIANTS = (
+    {"aggr": "max+mean"},
+    {"aggr": "max+add", "residual": True},
+    {"aggr": "max+mean", "residual": True, "norm": True},
+)
 
 
 def batch_of(sizes: list[int]) -> Tensor:
@@ -31,9 +37,17 @@ def scenes(sizes: list[int], in_features: int = 6, seed: int = 0) -> tuple[Tenso
     return x, batch_of(sizes), len(sizes)
 
 
-def model(aggr: str = "max", in_features: int = 6, hidden: int = 16, seed: int = 0) -> Relational:
+def model(
+    aggr: str = "max", in_features: int = 6, hidden: int = 16, seed: int = 0, layers: int = 2, **extra
+) -> Relational:
     torch.manual_seed(seed)
-    return Relational(in_features=in_features, hidden=hidden, aggr=aggr).eval()
+    net = Relational(in_features=in_features, hidden=hidden, aggr=aggr, layers=layers, **extra).eval()
+    with torch.no_grad():  # LayerNorm starts as the identity; draw it so that a mistake shows
+        for module in net.modules():
+            if isinstance(module, torch.nn.LayerNorm):
+                module.weight.uniform_(0.5, 1.5)
+                module.bias.uniform_(-0.5, 0.5)
+    return net
 
 
 def pairwise_reference(net: Relational, x: Tensor) -> Tensor:
@@ -42,8 +56,8 @@ def pairwise_reference(net: Relational, x: Tensor) -> Tensor:
     sizes = x[:, 6:9]  # (n, 3) or (n, 0)
     h = torch.cat([goal - pos, pos[:, 2:3], goal[:, 2:3], sizes], dim=1)  # (n, 5 + S)
     n = x.shape[0]
-    for edge, message, update, node in zip(
-        net.lin_edge, net.lin_message, net.lin_update, net.lin_node, strict=True
+    for edge, message, update, node, norm in zip(
+        net.lin_edge, net.lin_message, net.lin_update, net.lin_node, net.norms, strict=True
     ):
         rows = []
         for i in range(n):
@@ -61,15 +75,23 @@ def pairwise_reference(net: Relational, x: Tensor) -> Tensor:
                 ]
                 z = torch.cat([h[i], h[j], *r])  # (2 width + 12 + 2S,)
                 received.append(message(edge(z).relu()).relu())  # (H,)
-            if not received:
-                m = h.new_zeros(net.hidden)
-            elif net.aggr == "max":
-                m = torch.stack(received).amax(0)
-            elif net.aggr == "mean":
-                m = torch.stack(received).mean(0)
-            else:
-                m = torch.stack(received).sum(0)
-            rows.append(node(update(torch.cat([h[i], m])).relu()).relu())  # (H,)
+            parts = []
+            for aggr in net.aggr.split("+"):
+                if not received:
+                    parts.append(h.new_zeros(net.hidden))
+                elif aggr == "max":
+                    parts.append(torch.stack(received).amax(0))
+                elif aggr == "mean":
+                    parts.append(torch.stack(received).mean(0))
+                else:
+                    parts.append(torch.stack(received).sum(0))
+            new = node(update(torch.cat([h[i], *parts])).relu()).relu()  # (H,)
+            if net.residual and h.shape[1] == net.hidden:
+                new = h[i] + new
+            if isinstance(norm, torch.nn.LayerNorm):  # by hand: over the H features of one node
+                mu, var = new.mean(), new.var(unbiased=False)
+                new = (new - mu) / torch.sqrt(var + norm.eps) * norm.weight + norm.bias
+            rows.append(new)
         h = torch.stack(rows)  # (n, H)
     return net.head(h)  # (n, C)
 
@@ -89,7 +111,7 @@ def test_registered_and_refuses_bad_arguments() -> None:
     assert isinstance(build_model("relational", aggr="mean"), Relational)
     with pytest.raises(ValueError, match="in_features must be 6 .* or 9 .*, got 7"):
         Relational(in_features=7)
-    with pytest.raises(ValueError, match=r"aggr must be one of \('max', 'mean', 'add'\), got 'min'"):
+    with pytest.raises(ValueError, match=r"aggr must be one of .* or several joined by '\+', got 'min'"):
         Relational(aggr="min")
     with pytest.raises(ValueError, match="layers must be >= 1, got 0"):
         Relational(layers=0)
@@ -98,10 +120,11 @@ def test_registered_and_refuses_bad_arguments() -> None:
         Relational(in_features=9)(x, batch, n_graphs)
 
 
+@pytest.mark.parametrize("extra", [{}, *VARIANTS])
 @pytest.mark.parametrize("sizes", [[5] * 4, [3, 1, 7, 5], [1] * 3])
-def test_output_shapes(sizes: list[int]) -> None:
+def test_output_shapes(sizes: list[int], extra: dict) -> None:
     x, batch, n_graphs = scenes(sizes)
-    logits = Relational()(x, batch, n_graphs)
+    logits = Relational(layers=3, **extra)(x, batch, n_graphs)
     assert logits.shape == (sum(sizes), N_CLASSES) and logits.dtype == torch.float32
     assert torch.isfinite(logits).all()
 
@@ -116,6 +139,43 @@ def test_dense_form_equals_the_pairwise_definition(aggr: str, in_features: int) 
         fast = net(x, batch, n_graphs)  # (N, C)
         slow = torch.cat([pairwise_reference(net, x[batch == g]) for g in range(n_graphs)])
     torch.testing.assert_close(fast, slow, **TOL)
+
+
+@pytest.mark.parametrize("extra", VARIANTS)
+def test_extended_network_equals_the_pairwise_definition(extra: dict) -> None:
+    net = model(in_features=9, layers=3, **extra)
+    sizes = [4, 1, 3, 6]
+    x, batch, n_graphs = scenes(sizes, 9, seed=5)
+    with torch.no_grad():
+        fast = net(x, batch, n_graphs)  # (N, C): mixed sizes, the padded path
+        slow = torch.cat([pairwise_reference(net, x[batch == g]) for g in range(n_graphs)])
+        alone = torch.cat(
+            [net(x[batch == g], torch.zeros(n, dtype=torch.int64), 1) for g, n in enumerate(sizes)]
+        )
+    torch.testing.assert_close(fast, slow, **TOL)
+    torch.testing.assert_close(fast, alone, **TOL)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    n=st.integers(1, 9),
+    seed=st.integers(0, 2**16),
+    extra=st.sampled_from(VARIANTS),
+    dx=st.floats(-0.5, 0.5),
+    dy=st.floats(-0.5, 0.5),
+)
+def test_extended_network_symmetries(n: int, seed: int, extra: dict, dx: float, dy: float) -> None:
+    """Permuting the objects permutes the logits; sliding the scene in x, y changes nothing."""
+    net = model(in_features=9, layers=3, **extra)
+    x, batch, _ = scenes([n], 9, seed=seed)
+    perm = torch.randperm(n, generator=torch.Generator().manual_seed(seed))  # (n,)
+    shifted = x.clone()
+    shifted[:, [0, 3]] += dx
+    shifted[:, [1, 4]] += dy
+    with torch.no_grad():
+        base = net(x, batch, 1)
+        torch.testing.assert_close(net(x[perm], batch, 1), base[perm], **TOL)
+        torch.testing.assert_close(net(shifted, batch, 1), base, **TOL)
 
 
 @pytest.mark.parametrize("aggr", AGGRS)
