@@ -90,8 +90,19 @@ class WorldConfig:
     p_stack: float = 0.35  # chance that a sampled object tries to go on top of another
     max_levels: int = 3  # stacks never get taller than this many objects
     max_attempts: int = 1000  # placement tries per object before the table counts as full
+    # 0: the work area is fixed. k > 0: scenes of more than k objects get a work area whose
+    # width and depth grow by sqrt(n / k), so that every object has the room it has at k
+    # (world=table_large), and 20, 30, 50 or 100 objects sample as easily as k do.
+    grow_from: int = 0
     # object type -> (sx, sy, sz) in metres; filled from conf/world/objects/*.yaml
     objects: dict[str, list[float]] = field(default_factory=dict)
+
+    def sized_for(self, n_objects: int) -> WorldConfig:
+        """This world for scenes of `n_objects`: itself, or with the grown work area."""
+        if self.grow_from <= 0 or n_objects <= self.grow_from:
+            return self
+        scale = (n_objects / self.grow_from) ** 0.5
+        return dataclasses.replace(self, width=self.width * scale, depth=self.depth * scale, grow_from=0)
 
     def __post_init__(self) -> None:
         _finite(self, "world.")
@@ -106,6 +117,7 @@ class WorldConfig:
         _require(0 <= self.p_stack <= 1, f"world.p_stack must be in [0, 1], got {self.p_stack!r}")
         _require(self.max_levels >= 1, f"world.max_levels must be >= 1, got {self.max_levels!r}")
         _require(self.max_attempts >= 1, f"world.max_attempts must be >= 1, got {self.max_attempts!r}")
+        _require(self.grow_from >= 0, f"world.grow_from must be >= 0, got {self.grow_from!r}")
         for name, size in self.objects.items():
             _require(
                 len(size) == 3 and all(s > 0 for s in size),
@@ -289,6 +301,11 @@ class TrainConfig:
     score_every: int = 10  # train and val scored every k epochs (and first, last); test every epoch
     checkpoint_every: int = 10  # checkpoint and metrics.parquet every k epochs, and at the end
     fused: bool = False  # Adam's fused kernel: faster steps, last-bit differences in the weights
+    # Training for generalisation (pantry/train/schedule.py)
+    lr_schedule: str = "constant"  # constant (the paper) | cosine | onecycle
+    class_weighted: bool = False  # inverse-frequency class weights in the loss
+    patience: int = 0  # > 0: stop after this many epochs without a better val accuracy
+    select: str = "last"  # last: the last epoch's weights | best_val: the best val accuracy's
     model: ModelConfig = field(default_factory=ModelConfig)
     evaluate: ZeroShotConfig = field(default_factory=ZeroShotConfig)  # zero-shot after training
 
@@ -316,6 +333,12 @@ class TrainConfig:
         modes = ("off", "save", "spawn", "connect")
         _require(self.rerun in modes, f"rerun must be one of {modes}, got {self.rerun!r}")
         _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        schedules = ("constant", "cosine", "onecycle")
+        _require(
+            self.lr_schedule in schedules, f"lr_schedule must be one of {schedules}, got {self.lr_schedule!r}"
+        )
+        _require(self.patience >= 0, f"patience must be >= 0 (0: off), got {self.patience!r}")
+        _require(self.select in ("last", "best_val"), f"select must be last or best_val, got {self.select!r}")
         _require(self.score_every >= 1, f"score_every must be >= 1, got {self.score_every!r}")
         _require(self.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {self.checkpoint_every!r}")
 
@@ -451,15 +474,15 @@ PERCEPTIONS = ("truth", "camera")  # what the policy sees: the simulator's poses
 EXECUTORS = ("teleport", "arm")  # how a move happens: the world's transition, or a simulated pick-and-place
 
 
-POLICIES = ("expert", "model", "masked", "random")
-MODEL_POLICIES = ("model", "masked")  # the policies that need a trained run
+POLICIES = ("expert", "model", "masked", "random", "verified")
+MODEL_POLICIES = ("model", "masked", "verified")  # the policies that need a trained run
 
 
 @dataclass
 class PolicyConfig:
     """Who picks the moves (conf/policy/): the expert, a trained run, or chance."""
 
-    name: str = "expert"  # expert | model | masked | random
+    name: str = "expert"  # expert | model | masked | random | verified
 
     def __post_init__(self) -> None:
         _require(self.name in POLICIES, f"policy.name must be one of {POLICIES}, got {self.name!r}")

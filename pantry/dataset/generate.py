@@ -127,7 +127,7 @@ def generate_block(cfg: GenerateConfig, b: int) -> Block:
     Its last episode is cut to fill the block exactly.
     """
     n, want = cfg.n_objects, block_states(cfg, b)
-    table = table_from_config(cfg.world)
+    table = table_from_config(cfg.world.sized_for(n))  # world=table_large grows with n
     stream = np.random.SeedSequence(cfg.seed, spawn_key=(b,))
     rng = np.random.default_rng(stream)
     spares: dict[int, np.random.Generator] = {}

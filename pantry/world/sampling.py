@@ -154,6 +154,7 @@ def sample_scenes(
     then its start and goal configurations, independently. `more(s, k)` gives
     scene s further numbers for tries past its table (start and goal alike).
     """
+    cfg = cfg.sized_for(n_objects)  # world=table_large: the work area grows with the count
     n_scenes, n = len(uniforms), n_objects
     names = list(cfg.objects)
     catalog = np.array([cfg.objects[t] for t in names], dtype=np.float64).reshape(len(names), 3)
@@ -173,6 +174,7 @@ def sample_configuration(rng: np.random.Generator, sizes: np.ndarray, cfg: World
 
 def sample_scene(rng: np.random.Generator, n_objects: int, cfg: WorldConfig) -> Scene:
     """A scene of `n_objects` catalog objects with independent start and goal configurations."""
+    cfg = cfg.sized_for(n_objects)  # world=table_large: the work area grows with the count
     uniforms = rng.random((1, draws_per_scene(n_objects)))
     codes, sizes, start, goal = sample_scenes(uniforms, n_objects, cfg, lambda _, k: rng.random(k))
     names = list(cfg.objects)
