@@ -37,6 +37,7 @@ from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
 from pantry.train.rerun_metrics import MetricsStream, check_reachable
+from pantry.train.schedule import lr_at, set_lr
 from pantry.train.split import split_indices, split_table
 from pantry.train.stack import StackedAdam, StackedModel
 
@@ -379,6 +380,7 @@ def train_cohort(cohort: Cohort) -> list[dict]:
     desc = f"train {cfg.model.name} s{seeds[0]}" + (f"+{len(seeds) - 1}" if len(seeds) > 1 else "")
     bar = Progress(cfg.epochs - first + 1, desc, "epochs", cfg.progress)
     for epoch in range(first, cfg.epochs + 1):
+        set_lr(cohort.optimiser, lr_at(cfg.lr_schedule, cfg.lr, epoch, cfg.epochs))  # lr_schedule
         train_epoch(cohort)
         score_epoch(cohort, epoch)
         bar.update(**_progress(cohort.members[0].rows, epoch))
