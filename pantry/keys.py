@@ -85,7 +85,8 @@ ENTITY_METRICS = "metrics"
 
 # --- rollout log (MCAP) and replay (Rerun); DESIGN.md section 6 ---------------
 # (appended by the rollout-log / replay work: pantry/rollout/log.py, pantry/replay/)
-OUTCOME_REASONS = ("solved", "illegal_move", "step_budget", "no_move")  # no_move: no legal move exists
+# no_move: no legal move exists; loop: the step budget ran out after a state came back
+OUTCOME_REASONS = ("solved", "illegal_move", "step_budget", "no_move", "loop")
 
 # MCAP: one file holds every episode; our own messages are JSON with JSON Schemas.
 TOPIC_EPISODE = "/pantry/episode"  # one EpisodeHeader per episode, first

@@ -11,6 +11,8 @@ that applies decisions and ends episodes is `pantry.rollout.runner`.
 - `masked`: the same probabilities, but only among the moves the world allows
   now (`pantry.rollout.legal`), best first: a learned heuristic inside a symbolic check.
 - `random`: a uniformly random move among the same candidates (seeded): the floor.
+- `verified` (`pantry.rollout.verified`): the masked ranking, each move checked by the
+  transition function and refused if it returns to a state of the episode.
 """
 
 from __future__ import annotations
@@ -191,4 +193,8 @@ def make_policy(name: str, scorer: ModelScorer | None = None) -> Policy:
         return ModelPolicy(scorer)
     if name == "masked":
         return MaskedPolicy(scorer)
+    if name == "verified":
+        from pantry.rollout.verified import VerifiedPolicy  # it builds on this module
+
+        return VerifiedPolicy(scorer)
     raise ValueError(f"unknown policy {name!r}")

@@ -113,6 +113,7 @@ def run_episode(
     state = scene.copy()
     if world is not None:
         world.reset(scene, [cfg.seed, scene_index, SIM_STREAM])
+    seen, looped = {state.pos.round(6).tobytes()}, False  # a state that comes back is a loop
     while True:
         if world is not None:  # the policy sees what the robot believes, measured anew each step
             state = world.observe(state)
@@ -120,6 +121,7 @@ def run_episode(
             result.success, result.reason = True, "solved"
             break
         if result.steps >= cfg.step_budget:
+            result.reason = "loop" if looped else "step_budget"
             break
         labels = expert.labels(state) if want_labels else None
         clock = time.perf_counter()
@@ -146,6 +148,9 @@ def run_episode(
             result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
             break
         state = apply_move(state, decision.node, decision.dest)  # a refusal here is a bug: it raises
+        key = state.pos.round(6).tobytes()
+        looped = looped or key in seen
+        seen.add(key)
     if world is not None:
         result.sim = world.stats
     if log is not None:
