@@ -28,7 +28,9 @@ def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
         "relational": {"aggr": cfg.aggr, "residual": cfg.residual, "norm": cfg.norm},
         "attention": {"heads": cfg.heads},
     }.get(cfg.name, {"aggr": cfg.aggr})
-    return build_model(cfg.name, in_features=cfg.in_features, hidden=cfg.hidden, layers=cfg.layers, **specific)
+    return build_model(
+        cfg.name, in_features=cfg.in_features, hidden=cfg.hidden, layers=cfg.layers, **specific
+    )
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:
