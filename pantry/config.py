@@ -578,8 +578,10 @@ class ReproduceConfig:
 
     out: str = "runs/paper"
     data_root: str = "datasets"  # training and evaluation datasets go here (DVC outputs)
-    train_objects: int = 5  # the paper trains on 5-object scenes ...
-    train_graphs: int = 1000  # ... 1000 of them
+    # the paper trains on 5-object scenes, 1000 of them; a list of counts mixes one dataset of
+    # train_graphs states per count (profile=beyond: every count 1..10)
+    train_objects: Any = 5
+    train_graphs: int = 1000
     train_seed: int = 0
     eval_objects: list[int] = field(default_factory=lambda: list(range(1, 16)))
     eval_graphs: int = 1000
@@ -590,6 +592,8 @@ class ReproduceConfig:
     batch_size: int = 32
     lr: float = 3e-3
     split: str = "episode"  # profile=paper sets graph, the paper's (leaky) split, beside fresh states
+    # further `pantry train` options for every run (e.g. lr_schedule: cosine, select: best_val)
+    train_options: dict[str, Any] = field(default_factory=dict)
     jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
     progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     # Closed-loop rollouts of the first seed's run of `rollout_model` (the paper's section 3.2 loop).
@@ -614,10 +618,19 @@ class ReproduceConfig:
             1 <= self.rollout_episodes <= MAX_EPISODES,
             f"rollout_episodes must be in 1..{MAX_EPISODES}, got {self.rollout_episodes!r}",
         )
+        if isinstance(self.train_objects, int) and not isinstance(self.train_objects, bool):
+            self.train_objects = [self.train_objects]
+        self.train_objects = list(self.train_objects)
         _require(
-            1 <= self.train_objects <= MAX_OBJECTS,
-            f"train_objects must be in 1..{MAX_OBJECTS}, got {self.train_objects!r}",
+            len(self.train_objects) > 0 and all(isinstance(n, int) and 1 <= n <= MAX_OBJECTS for n in self.train_objects),
+            f"train_objects must be a count in 1..{MAX_OBJECTS} or a list of them, got {self.train_objects!r}",
         )
+        known = {f.name for f in dataclasses.fields(TrainConfig)}
+        for key in self.train_options:
+            _require(
+                key in known and key not in ("data", "seed", "out", "model", "evaluate"),
+                f"train_options.{key} is not a `pantry train` option this protocol lets a profile set",
+            )
         _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
         _node_rows(self.train_graphs, self.train_objects, "train_graphs")
         _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")

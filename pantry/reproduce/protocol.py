@@ -76,18 +76,18 @@ def _timed(name: str, log: Log, work: Callable[[], object]) -> object:
     return result
 
 
-def train_configs(cfg: ReproduceConfig, train_data: str) -> list[TrainConfig]:
+def train_configs(cfg: ReproduceConfig, train_data: list[str]) -> list[TrainConfig]:
     """One training run per model and seed, under OUT/train/<model>_s<seed>."""
     runs = []
     for name in cfg.models:
         # conf/model/<name>.yaml, as `pantry train model=<name>` builds it; the mlp's input
         # width follows the training scenes
-        extra = {"n_objects": cfg.train_objects} if name == "mlp" else {}
+        extra = {"n_objects": cfg.train_objects[0]} if name == "mlp" else {}
         model = model_config(name, **extra)
         for seed in range(cfg.seeds):
             runs.append(
                 TrainConfig(
-                    data=[train_data],
+                    data=list(train_data),
                     seed=seed,
                     epochs=cfg.epochs,
                     batch_size=cfg.batch_size,
@@ -96,6 +96,7 @@ def train_configs(cfg: ReproduceConfig, train_data: str) -> list[TrainConfig]:
                     out=f"{cfg.out}/train/{name}_s{seed}",
                     progress=False,
                     model=model,
+                    **cfg.train_options,
                 )
             )
     return runs
@@ -174,14 +175,14 @@ def _trained(runs: list[TrainConfig]) -> list[dict] | None:
     return finals
 
 
-def _eval_datasets_job(job: tuple[EvaluateConfig, str]) -> list[str]:
+def _eval_datasets_job(job: tuple[EvaluateConfig, list[str]]) -> list[str]:
     evaluation, train_data = job
-    return evaluation_datasets(evaluation, [train_data])
+    return evaluation_datasets(evaluation, train_data)
 
 
-def _eval_datasets_there(job: tuple[EvaluateConfig, str]) -> list[str] | None:
+def _eval_datasets_there(job: tuple[EvaluateConfig, list[str]]) -> list[str] | None:
     evaluation, train_data = job
-    paths = evaluation_datasets(evaluation, [train_data], generate=False)
+    paths = evaluation_datasets(evaluation, train_data, generate=False)
     return None if None in paths else paths
 
 
@@ -200,11 +201,12 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     # OUT holds the runs, evaluations, rollouts and report, each a committed output of its own.
     claim_folder(cfg.out, "reproduce", files=("reproduce.yaml", keys.REPORT_INPUTS))
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
-    train_data = f"{cfg.data_root}/n{cfg.train_objects}_s{cfg.train_seed}"
-    gen = generator_config(
-        base, cfg.train_objects, cfg.train_graphs, cfg.train_seed, train_data, cfg.progress
-    )
-    _timed("generate training data", log, lambda: ensure_dataset(gen))
+    train_data = [f"{cfg.data_root}/n{n}_s{cfg.train_seed}" for n in cfg.train_objects]
+    gens = [
+        generator_config(base, n, cfg.train_graphs, cfg.train_seed, path, cfg.progress)
+        for n, path in zip(cfg.train_objects, train_data, strict=True)
+    ]
+    _timed("generate training data", log, lambda: [ensure_dataset(gen) for gen in gens])
 
     evaluation = EvaluateConfig(
         run="",
@@ -235,12 +237,12 @@ def runs_by_model(runs: list[TrainConfig]) -> list[list[TrainConfig]]:
     """The runs grouped by model: each group's seeds train as one stack in one worker."""
     groups: dict[str, list[TrainConfig]] = {}
     for run in runs:
-        groups.setdefault(run.model.name, []).append(run)
+        groups.setdefault(Path(run.out).name.rsplit("_s", 1)[0], []).append(run)  # conf/model option
     return list(groups.values())
 
 
 def _run_stages(
-    cfg: ReproduceConfig, log: Log, workers: Workers, evaluation: EvaluateConfig, train_data: str
+    cfg: ReproduceConfig, log: Log, workers: Workers, evaluation: EvaluateConfig, train_data: list[str]
 ) -> tuple[list[str], list[TrainConfig]]:
     def generate_eval() -> list[str]:
         # One job per dataset: evaluation_datasets would generate them one after another.
@@ -249,7 +251,7 @@ def _run_stages(
             for n in sorted(cfg.eval_objects, reverse=True)
         ]
         workers.map(_eval_datasets_job, jobs, _eval_datasets_there)
-        return evaluation_datasets(evaluation, [train_data])
+        return evaluation_datasets(evaluation, train_data)
 
     eval_data = _timed("generate evaluation data", log, generate_eval)
 

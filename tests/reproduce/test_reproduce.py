@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -125,7 +126,7 @@ def test_every_model_is_built_from_its_conf_model_file(tmp_path) -> None:
             ["profile=smoke", f"out={tmp_path}", f"models=[{','.join(names)}]", "rollout_policies=[]"],
         )
     )
-    runs = {Path(r.out).name.rsplit("_s", 1)[0]: r for r in train_configs(cfg, "data") if r.seed == 0}
+    runs = {Path(r.out).name.rsplit("_s", 1)[0]: r for r in train_configs(cfg, ["data"]) if r.seed == 0}
     assert sorted(runs) == names
     for name in names:
         written = yaml.safe_load((ROOT / "conf" / "model" / f"{name}.yaml").read_text())
@@ -133,3 +134,23 @@ def test_every_model_is_built_from_its_conf_model_file(tmp_path) -> None:
         for key, value in written.items():
             if not (name == "mlp" and key == "n_objects"):  # the mlp's input follows train_objects
                 assert getattr(built, key) == value, (name, key)
+
+
+def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
+    """profile=beyond on tiny sizes: mixed training counts, the new models, the verified planner."""
+    out = tmp_path / "beyond"
+    lines: list[str] = []
+    reproduce(
+        to_schema(compose_config("reproduce", ["profile=beyond_smoke", f"out={out}", "progress=false"])),
+        lines.append,
+    )
+    results = pq.read_table(out / "report" / keys.RESULTS_FILE).to_pylist()
+    assert {r["run"] for r in results} == {f"train/{m}_s0" for m in ("gnn", "relational_plus", "attention")}
+    assert {r["n_objects"] for r in results if r["source"] == "eval"} == {1, 5, 12}
+    rollouts = pq.read_table(out / "report" / keys.ROLLOUTS_FILE).to_pylist()
+    assert {(r["policy"], r["n_objects"]) for r in rollouts} == {
+        (p, n) for p in ("expert", "masked", "verified") for n in (5, 12)
+    }
+    # the 12-object scenes sampled on the grown table (world=table_large)
+    info = json.loads(next((out / "datasets" / "eval").glob("n12_*/info.json")).read_text())
+    assert info["config"]["world"]["grow_from"] == 10

@@ -1,0 +1,23 @@
+# @package _global_
+# profile=beyond on tiny sizes, for CI: the same code paths in well under a minute.
+defaults:
+  - override /world: table_large
+out: runs/beyond_smoke
+data_root: ${out}/datasets
+train_objects: [1, 3, 5]
+train_graphs: 40
+eval_objects: [1, 5, 12]
+eval_graphs: 20
+models: [gnn, relational_plus, attention]
+seeds: 1
+epochs: 2
+batch_size: 32
+split: episode
+jobs: 1
+train_options:
+  lr_schedule: cosine
+  select: best_val
+rollout_model: relational_plus
+rollout_policies: [expert, masked, verified]
+rollout_objects: [5, 12]
+rollout_episodes: 2
