@@ -602,6 +602,13 @@ class ReproduceConfig:
     rollout_objects: list[int] = field(default_factory=lambda: [5, 15])
     rollout_episodes: int = 100
     rollout_seed: int = 2000
+    # Plans against the shortest (profile=beyond): the expert, the optimal planner (n <= 6) and
+    # the rollout model's masked and verified policies on the same scenes; and the expert's
+    # staging against nearest_free intermediate poses by steps and travel. Empty lists: skipped.
+    optimal_objects: list[int] = field(default_factory=list)
+    strategy_objects: list[int] = field(default_factory=list)
+    optimal_scenes: int = 20
+    optimal_seed: int = 3000
     world: WorldConfig = field(default_factory=WorldConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
 
@@ -614,6 +621,11 @@ class ReproduceConfig:
             not self.rollout_policies or self.rollout_model in self.models,
             f"rollout_model={self.rollout_model!r} must be one of the trained models {self.models}",
         )
+        _require(
+            all(1 <= n <= 8 for n in self.optimal_objects),
+            f"optimal_objects must be counts in 1..8 (the search grows fast), got {self.optimal_objects!r}",
+        )
+        _require(self.optimal_scenes >= 1, f"optimal_scenes must be >= 1, got {self.optimal_scenes!r}")
         _require(
             1 <= self.rollout_episodes <= MAX_EPISODES,
             f"rollout_episodes must be in 1..{MAX_EPISODES}, got {self.rollout_episodes!r}",

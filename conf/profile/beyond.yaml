@@ -23,3 +23,6 @@ rollout_model: relational_plus
 rollout_policies: [expert, model, masked, verified]
 rollout_objects: [5, 15, 30, 50]
 rollout_episodes: 100
+optimal_objects: [2, 3, 4, 5, 6]
+strategy_objects: [5, 15, 30]
+optimal_scenes: 20

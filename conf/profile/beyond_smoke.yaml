@@ -21,3 +21,6 @@ rollout_model: relational_plus
 rollout_policies: [expert, masked, verified]
 rollout_objects: [5, 12]
 rollout_episodes: 2
+optimal_objects: [3]
+strategy_objects: [5]
+optimal_scenes: 2

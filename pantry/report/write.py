@@ -9,6 +9,7 @@ from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output
 from pantry.parquet import parquet_bytes
 from pantry.report import figures as draw
+from pantry.report.beyond import beyond_section
 from pantry.report.collect import collect_sweep
 from pantry.report.markdown import render
 from pantry.report.tables import (
@@ -69,6 +70,8 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
     linked = {k: f"{FIGURES_DIR}/{FIGURE_FILES[k]}" for k, png in pngs.items() if png is not None}
     skipped = {k: reasons[k] for k, png in pngs.items() if png is None}
     report = render(found, results, rollouts, linked, skipped)
+    beyond = beyond_section(found.root, results)  # profile=beyond's tables, when it wrote them
+    report = report.rstrip("\n") + "\n\n" + "\n".join(beyond) if beyond else report
 
     files = {keys.RESULTS_FILE: parquet_bytes(results_table)}
     if rollouts:

@@ -34,6 +34,7 @@ from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generat
 from pantry.outputs import claim_folder
 
 Log = Callable[[str], None]
+STAGE_SECONDS = "stage_seconds.json"  # wall time per stage, read by the report's beyond section
 
 
 class Workers:
@@ -195,11 +196,49 @@ def _report_inputs(out: Path) -> str:
     return digest.hexdigest()
 
 
+def _recording(log: Log, seconds: dict[str, float]) -> Log:
+    """`log`, also keeping each `[stage] 12.3 s` line's seconds in `seconds`."""
+
+    def record(line: str) -> None:
+        if line.startswith("[") and line.endswith(" s") and "] " in line:
+            stage, value = line[1:-2].split("] ", 1)
+            seconds[stage] = float(value)
+        log(line)
+
+    return record
+
+
+def _optimality(cfg: ReproduceConfig) -> None:
+    """OUT/optimal/{plan_lengths,strategies}.parquet (pantry.rollout.optimality)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pantry.atomic import write_bytes
+    from pantry.rollout.optimality import plan_length_rows, strategy_rows
+
+    out = Path(cfg.out) / "optimal"
+    run = f"{cfg.out}/train/{cfg.rollout_model}_s0"
+    tables = {
+        "plan_lengths.parquet": plan_length_rows(
+            run, cfg.world, cfg.expert, cfg.optimal_objects, cfg.optimal_scenes, cfg.optimal_seed
+        ),
+        "strategies.parquet": strategy_rows(
+            cfg.world, cfg.expert.grid_step, cfg.strategy_objects, cfg.optimal_scenes, cfg.optimal_seed
+        ),
+    }
+    for name, rows in tables.items():
+        if rows:
+            sink = pa.BufferOutputStream()
+            pq.write_table(pa.Table.from_pylist(rows), sink, compression="zstd")
+            write_bytes(out / name, sink.getvalue().to_pybytes())
+
+
 def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     """Run the whole protocol into `cfg.out`; returns paths and headline figures."""
     start = time.perf_counter()
     # OUT holds the runs, evaluations, rollouts and report, each a committed output of its own.
-    claim_folder(cfg.out, "reproduce", files=("reproduce.yaml", keys.REPORT_INPUTS))
+    claim_folder(cfg.out, "reproduce", files=("reproduce.yaml", keys.REPORT_INPUTS, STAGE_SECONDS))
+    log = _recording(log, stage_seconds := {})
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     train_data = [f"{cfg.data_root}/n{n}_s{cfg.train_seed}" for n in cfg.train_objects]
     gens = [
@@ -219,7 +258,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
 
     workers = Workers(cfg.jobs)
     try:
-        eval_data, runs = _run_stages(cfg, log, workers, evaluation, train_data)
+        eval_data, runs = _run_stages(cfg, log, workers, evaluation, train_data, stage_seconds)
     finally:
         workers.close()
     write_text(Path(cfg.out) / "reproduce.yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)))
@@ -242,7 +281,12 @@ def runs_by_model(runs: list[TrainConfig]) -> list[list[TrainConfig]]:
 
 
 def _run_stages(
-    cfg: ReproduceConfig, log: Log, workers: Workers, evaluation: EvaluateConfig, train_data: list[str]
+    cfg: ReproduceConfig,
+    log: Log,
+    workers: Workers,
+    evaluation: EvaluateConfig,
+    train_data: list[str],
+    stage_seconds: dict[str, float],
 ) -> tuple[list[str], list[TrainConfig]]:
     def generate_eval() -> list[str]:
         # One job per dataset: evaluation_datasets would generate them one after another.
@@ -272,6 +316,11 @@ def _run_stages(
     rollouts = rollout_configs(cfg)
     _timed(f"rollout {len(rollouts)} configs", log, lambda: workers.map(_rollout, rollouts, _rollout_done))
 
+    if cfg.optimal_objects or cfg.strategy_objects:
+        _timed("plans against the shortest", log, lambda: _optimality(cfg))
+
+    # wall time per stage, for the report's beyond-the-paper section (not a reproducible artifact)
+    write_text(Path(cfg.out) / STAGE_SECONDS, json.dumps(stage_seconds, indent=2) + "\n")
     report_dir = Path(cfg.out) / "report"
     stamp = Path(cfg.out) / keys.REPORT_INPUTS
 
