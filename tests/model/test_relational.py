@@ -268,11 +268,12 @@ def data(tmp_path_factory) -> Path:
     return out
 
 
-def test_relational_learns_more_than_the_gnn(data: Path, tmp_path) -> None:
+@pytest.mark.parametrize("name", ["relational", "relational_plus"])
+def test_relational_learns_more_than_the_gnn(name: str, data: Path, tmp_path) -> None:
     def run(name: str) -> dict:
         overrides = [f"data={data}", f"out={tmp_path / name}", f"model={name}", "epochs=30", "progress=false"]
         return train(to_schema(compose_config("train", overrides)))
 
-    gnn, relational = run("gnn"), run("relational")
+    gnn, relational = run("gnn"), run(name)
     assert relational["test_accuracy"] > gnn["test_accuracy"] + 0.05
     assert relational["train_accuracy"] > gnn["train_accuracy"] + 0.05
