@@ -88,3 +88,28 @@ def test_explicit_data_folders_expand(runs: Path) -> None:
 def test_evaluation_seed_must_differ_from_training_seed(runs: Path) -> None:
     with pytest.raises(PantryError, match="also a training dataset seed"):
         evaluate(runs, "gnn", "seed=2", f"out={runs / 'gnn' / 'eval_leak'}")
+
+
+def test_scoring_in_chunks_equals_one_pass(monkeypatch) -> None:
+    """Large scenes are scored a few graphs per pass; the logits are those of one pass."""
+    import torch
+
+    from pantry.dataset.tensors import GraphDataset
+    from pantry.evaluate import zero_shot
+    from pantry.model import Relational
+
+    sizes = torch.tensor([3, 5, 1, 4, 4, 2])
+    n_nodes = int(sizes.sum())
+    x = torch.rand(n_nodes, 6, generator=torch.Generator().manual_seed(0))
+    zeros = torch.zeros(n_nodes, 3)
+    batch = torch.repeat_interleave(torch.arange(len(sizes)), sizes)
+    data = GraphDataset(
+        x[:, :3], x[:, 3:], zeros, torch.zeros(n_nodes, dtype=torch.int64), batch, sizes, torch.arange(6)
+    )
+    torch.manual_seed(0)
+    net = Relational(hidden=8).eval()
+    whole = zero_shot.predict_in_chunks(net, data, False)
+    monkeypatch.setattr(zero_shot, "PAIRS_PER_PASS", 30)  # one or two graphs per pass
+    torch.testing.assert_close(zero_shot.predict_in_chunks(net, data, False), whole, rtol=1e-6, atol=1e-6)
+    with torch.no_grad():
+        torch.testing.assert_close(whole, net(x, batch, len(sizes)), rtol=1e-6, atol=1e-6)

@@ -3,6 +3,7 @@ and equal to a plain breadth-first search written here."""
 
 from __future__ import annotations
 
+import contextlib
 from collections import deque
 
 import numpy as np
@@ -28,10 +29,8 @@ def bfs_length(scene, limit: int = 12) -> int:
         for i in range(state.n):
             dests = [state.goal[i]]
             for strategy in ("staging", "nearest_free"):
-                try:
+                with contextlib.suppress(NoIntermediatePose):
                     dests.append(intermediate_pose(state, i, strategy, STEP))
-                except NoIntermediatePose:
-                    pass
             for dest in dests:
                 try:
                     after = apply_move(state, i, dest)
