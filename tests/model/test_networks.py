@@ -103,7 +103,9 @@ def test_build_model_passes_kwargs_and_refuses_unknown_names() -> None:
     model = build_model("gnn", in_features=9, hidden=8, layers=3, aggr="mean")
     assert isinstance(model, GNN) and len(model.convs) == 3 and model.convs[0].in_channels == 9
     assert isinstance(build_model("mlp", n_objects=7), MLP)
-    with pytest.raises(ValueError, match=r"\['attention', 'baseline', 'gnn', 'mlp', 'relational'\], got 'gcn'"):
+    with pytest.raises(
+        ValueError, match=r"\['attention', 'baseline', 'gnn', 'mlp', 'relational'\], got 'gcn'"
+    ):
         build_model("gcn")
 
 
