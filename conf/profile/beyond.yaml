@@ -1,7 +1,9 @@
 # @package _global_
 # Beyond the paper (issue 9): models trained on scenes of every count 1..10 on the growing table
 # (world=table_large), scored on fresh states of 1..15, 20, 30, 50 and 100 objects, and run in
-# the closed loop at 5..50 objects. `pantry reproduce profile=beyond` (about 30 min on 2 cores).
+# the closed loop at 5..50 objects. `pantry reproduce profile=beyond`. Sized for 30 min on 2 free
+# cores, not yet timed end to end (a relational_plus epoch on 2.8k states took 25 s on a loaded
+# machine, the gnn's 1.7 s): lower seeds, epochs or train_graphs if it runs longer.
 defaults:
   - override /world: table_large
 out: runs/beyond
