@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -152,5 +151,7 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
         (p, n) for p in ("expert", "masked", "verified") for n in (5, 12)
     }
     # the 12-object scenes sampled on the grown table (world=table_large)
-    info = json.loads(next((out / "datasets" / "eval").glob("n12_*/info.json")).read_text())
+    from pantry.dataset import read_info
+
+    info = read_info(next((out / "datasets" / "eval").glob("n12_*")))
     assert info["config"]["world"]["grow_from"] == 10
