@@ -20,7 +20,6 @@ lr: 0.003
 split: episode
 train_options:
   lr_schedule: cosine
-  select: best_val
 rollout_model: relational_plus
 rollout_policies: [expert, model, masked, verified]
 rollout_objects: [5, 15, 30, 50]

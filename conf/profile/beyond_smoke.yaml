@@ -16,7 +16,6 @@ split: episode
 jobs: 1
 train_options:
   lr_schedule: cosine
-  select: best_val
 rollout_model: relational_plus
 rollout_policies: [expert, masked, verified]
 rollout_objects: [5, 12]
