@@ -56,7 +56,7 @@ def test_stacked_training_matches_a_plain_loop(data: Path, tmp_path) -> None:
     cfg = config(data, tmp_path / "run", 2, "epochs=2")
     train_many([cfg, config(data, tmp_path / "other", 9, "epochs=2")])
     dataset = load_dataset(data)
-    train_part = dataset.subset(split_indices(dataset, "graph", 0.7, 0.2, seed=2)["train"])
+    train_part = dataset.subset(split_indices(dataset, cfg.split, 0.7, 0.2, seed=2)["train"])
     torch.manual_seed(2)
     model = model_from_config(cfg.model)
     optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
