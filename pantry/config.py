@@ -634,7 +634,8 @@ class ReproduceConfig:
             self.train_objects = [self.train_objects]
         self.train_objects = list(self.train_objects)
         _require(
-            len(self.train_objects) > 0 and all(isinstance(n, int) and 1 <= n <= MAX_OBJECTS for n in self.train_objects),
+            len(self.train_objects) > 0
+            and all(isinstance(n, int) and 1 <= n <= MAX_OBJECTS for n in self.train_objects),
             f"train_objects must be a count in 1..{MAX_OBJECTS} or a list of them, got {self.train_objects!r}",
         )
         known = {f.name for f in dataclasses.fields(TrainConfig)}
@@ -644,7 +645,7 @@ class ReproduceConfig:
                 f"train_options.{key} is not a `pantry train` option this protocol lets a profile set",
             )
         _require(self.train_graphs >= 10, f"train_graphs must be >= 10, got {self.train_graphs!r}")
-        _node_rows(self.train_graphs, self.train_objects, "train_graphs")
+        _node_rows(self.train_graphs, max(self.train_objects), "train_graphs")  # per count
         _require(self.eval_graphs >= 1, f"eval_graphs must be >= 1, got {self.eval_graphs!r}")
         for n in self.eval_objects:
             _require(n <= MAX_OBJECTS, f"eval_objects must be <= {MAX_OBJECTS}, got {n!r}")
