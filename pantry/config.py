@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -587,7 +588,9 @@ class ReproduceConfig:
     eval_graphs: int = 1000
     eval_seed: int = 1000
     models: list[str] = field(default_factory=lambda: ["gnn", "mlp", "baseline"])
-    seeds: int = 10  # the paper's curves: min, mean and max over 10 seeds
+    # The paper's curves: min, mean and max over 10 seeds. A list (what dvc.yaml's matrix
+    # needs, from the same profile file); a count n means seeds 0..n-1.
+    seeds: Any = field(default_factory=lambda: list(range(10)))
     epochs: int = 100
     batch_size: int = 32
     lr: float = 3e-3
@@ -674,7 +677,17 @@ class ReproduceConfig:
                 model_config(name)
             except PantryError as err:
                 raise ValueError(str(err)) from None
-        _require(1 <= self.seeds <= MAX_SEEDS, f"seeds must be in 1..{MAX_SEEDS}, got {self.seeds!r}")
+        if isinstance(self.seeds, int) and not isinstance(self.seeds, bool):
+            _require(self.seeds >= 1, f"seeds must be >= 1 (a count) or a list of seeds, got {self.seeds!r}")
+            self.seeds = list(range(self.seeds))
+        _require(
+            isinstance(self.seeds, list)
+            and len(self.seeds) > 0
+            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in self.seeds),
+            f"seeds must be a count >= 1 or a non-empty list of seeds >= 0, got {self.seeds!r}",
+        )
+        _require(len(set(self.seeds)) == len(self.seeds), f"seeds must not repeat, got {self.seeds!r}")
+        _require(len(self.seeds) <= MAX_SEEDS, f"seeds must list at most {MAX_SEEDS}, got {len(self.seeds)}")
         _require(1 <= self.epochs <= MAX_EPOCHS, f"epochs must be in 1..{MAX_EPOCHS}, got {self.epochs!r}")
         _require(self.jobs >= 1, f"jobs must be >= 1, got {self.jobs!r}")
         _require(
@@ -724,10 +737,22 @@ STAGE_SCHEMAS: dict[str, Any] = {
 }
 
 
+SWEEP_ID_ENV = "PANTRY_SWEEP_ID"
+
+
+def sweep_id() -> str:
+    """`<date>-<time>-<pid>` of the process that launched the sweep (kept in the environment)."""
+    if not os.environ.get(SWEEP_ID_ENV):
+        os.environ[SWEEP_ID_ENV] = time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}"
+    return os.environ[SWEEP_ID_ENV]
+
+
 def register_configs() -> None:
     """Register every stage schema under `<stage>_schema` for the root configs' defaults."""
     # `${parent:${out}}` puts a sweep's multirun.yaml beside the runs it launched.
     OmegaConf.register_new_resolver("parent", lambda path: os.path.dirname(str(path)) or ".", replace=True)
+    # `${sweep_id:}`: one name per sweep, the same in the launcher and in every worker it starts.
+    OmegaConf.register_new_resolver("sweep_id", sweep_id, replace=True)
     # `${rollout_root:${run}}`: a rollout's default `out` sits in its run's folder, else runs/.
     OmegaConf.register_new_resolver("rollout_root", lambda run: str(run) if run else "runs", replace=True)
     store = ConfigStore.instance()

@@ -1,8 +1,18 @@
-"""The DVC pipeline: dvc.yaml parses, and its first stages run under `dvc repro` on tiny params."""
+"""The DVC pipeline, run for real: in a scratch git repository made from this checkout.
+
+The pipeline test runs a tiny profile (one model, one seed, one evaluation count)
+so that its six stages fit CI; the paper's and smoke profiles go through the very
+same dvc.yaml. DVC's analytics are off and its site cache lives in the scratch
+folder.
+"""
 
 from __future__ import annotations
 
+import ast
+import hashlib
+import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -11,57 +21,280 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pantry.dataset import read_info
+from pantry import keys
+from pantry.cli.app import compose_config, to_schema
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-DVC = BIN / "dvc"
+DVC = str(BIN / "dvc")
+PROFILE = "conf/profile/paper.yaml"
+WORLD = "conf/world/table.yaml"
+# Small enough for CI, and every stage kind still runs: generate, generate_eval, train, evaluate,
+# rollout, report.
+TINY = {
+    "train_graphs": 40,
+    "eval_objects": [3],
+    "eval_graphs": 20,
+    "models": ["gnn"],
+    "seeds": [0],
+    "epochs": 2,
+    "rollout_policies": ["masked"],
+    "rollout_objects": [3],
+    "rollout_episodes": 2,
+}
+TINY_STAGES = {"generate", "generate_eval@3", "train@gnn-0", "evaluate@gnn-0", "rollout@masked-3", "report"}
 
 
-def run(args: list[str], cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+def run(args: list[str], cwd: Path, env: dict, check: bool = True) -> subprocess.CompletedProcess:
+    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    if check:
+        assert result.returncode == 0, f"{args}: {result.stdout[-3000:]}\n{result.stderr[-3000:]}"
+    return result
 
 
-@pytest.fixture
-def project(tmp_path) -> tuple[Path, dict]:
-    """A scratch git + DVC repo holding pantry's pipeline files, with no analytics."""
-    for name in ("dvc.yaml", "params.yaml"):
-        shutil.copy(ROOT / name, tmp_path / name)
-    for folder in ("conf", "pantry"):
-        shutil.copytree(ROOT / folder, tmp_path / folder, ignore=shutil.ignore_patterns("__pycache__"))
+def git(path: Path, env: dict, *args: str) -> str:
+    return run(["git", *args], path, env).stdout
+
+
+def ran(output: str) -> set[str]:
+    """The stages a `dvc repro` / `dvc exp run` log says it ran."""
+    return set(re.findall(r"Running stage '([^']+)'", output))
+
+
+def checkout_files() -> list[str]:
+    """The checkout's files as git sees them (tracked, plus new files not ignored)."""
+    listed = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split("\n")
+    return [name for name in listed if name and (ROOT / name).is_file()]
+
+
+def scratch_repo(path: Path, profile: dict | None = None) -> dict:
+    """A git + DVC repository at `path` holding this checkout, the profile narrowed to `profile`."""
+    for name in checkout_files():
+        (path / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / name, path / name)
+    shutil.rmtree(path / ".dvc", ignore_errors=True)
     env = os.environ | {
         "DVC_NO_ANALYTICS": "1",
+        # the scratch repo's conf/, not the checkout's that the installed `pantry` would find first
+        "PANTRY_CONFIG_DIR": str(path / "conf"),
         "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}",
         "GIT_AUTHOR_NAME": "t",
         "GIT_AUTHOR_EMAIL": "t@t",
         "GIT_COMMITTER_NAME": "t",
         "GIT_COMMITTER_EMAIL": "t@t",
     }
-    assert run(["git", "init", "-q"], tmp_path, env).returncode == 0
-    assert run([str(DVC), "init", "-q"], tmp_path, env).returncode == 0
-    site = tmp_path / ".dvc-site"
-    assert run([str(DVC), "config", "core.site_cache_dir", str(site)], tmp_path, env).returncode == 0
-    assert run([str(DVC), "config", "core.analytics", "false"], tmp_path, env).returncode == 0
-    return tmp_path, env
+    if profile:
+        values = yaml.safe_load((path / PROFILE).read_text()) | profile
+        (path / PROFILE).write_text(yaml.safe_dump(values, sort_keys=False))
+    git(path, env, "init", "-q")
+    run([DVC, "init", "-q"], path, env)
+    run([DVC, "config", "core.site_cache_dir", str(path.parent / "dvc-site")], path, env)
+    run([DVC, "config", "core.analytics", "false"], path, env)
+    git(path, env, "add", "-A")
+    git(path, env, "commit", "-qm", "pantry")
+    return env
 
 
-def test_pipeline_lists_every_stage(project) -> None:
-    path, env = project
-    result = run([str(DVC), "stage", "list"], path, env)
-    assert result.returncode == 0, result.stderr
-    names = {line.split()[0] for line in result.stdout.splitlines() if line.strip()}
-    assert {"generate", "generate_eval", "train@gnn-0", "evaluate@baseline-9", "report"} <= names
+def digests(folder: Path) -> dict[str, str]:
+    """sha256 of every file under `folder`, by relative path."""
+    return {
+        p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
-def test_repro_generates_the_training_data_with_its_params(project) -> None:
-    path, env = project
-    params = yaml.safe_load((path / "params.yaml").read_text())
-    params |= {"train_graphs": 20, "eval_objects": "1,2", "eval_graphs": 10}
-    (path / "params.yaml").write_text(yaml.safe_dump(params))
-    result = run([str(DVC), "repro", "generate", "generate_eval"], path, env)
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
-    assert read_info(path / "datasets/dvc/train")["counts"]["graphs"] == 20
-    assert read_info(path / "datasets/dvc/eval/n2")["config"]["n_objects"] == 2
-    assert (path / "dvc.lock").is_file()
-    again = run([str(DVC), "repro", "generate"], path, env)
-    assert again.returncode == 0 and "didn't change" in again.stdout
+def numbers_only(value: object) -> bool:
+    if isinstance(value, dict):
+        return all(numbers_only(v) for v in value.values())
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def test_one_protocol_dvc_and_reproduce_read_the_same_profile() -> None:
+    """Every value dvc.yaml interpolates comes from the profile that `pantry reproduce` composes."""
+    pipeline = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    assert pipeline["vars"] == [PROFILE]
+    profile = yaml.safe_load((ROOT / PROFILE).read_text())
+    used = set(re.findall(r"\$\{(\w+)", (ROOT / "dvc.yaml").read_text())) - {"item"}
+    assert used <= set(profile), f"dvc.yaml uses keys the profile lacks: {used - set(profile)}"
+    composed = to_schema(compose_config("reproduce", ["profile=paper"]))
+    for key in used:
+        assert getattr(composed, key) == profile[key], key
+    # every stage's params point at the same file, and at keys it holds
+    for stage in pipeline["stages"].values():
+        for entry in stage.get("params", []):
+            ((file, names),) = entry.items()
+            assert file == PROFILE and set(names) <= set(profile)
+
+
+def imported_files(start: list[Path]) -> set[str]:
+    """The pantry source files that `start` imports, transitively, read from the code (lazy imports too)."""
+    seen: set[str] = set()
+    todo = list(start)
+    while todo:
+        file = todo.pop()
+        relative = file.relative_to(ROOT).as_posix()
+        if relative in seen:
+            continue
+        seen.add(relative)
+        for node in ast.walk(ast.parse(file.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
+            for name in names:
+                if name.split(".")[0] != "pantry":
+                    continue
+                parts = name.split(".")
+                for depth in range(1, len(parts) + 1):  # a module imports its packages' __init__ too
+                    base = ROOT.joinpath(*parts[:depth])
+                    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+                        if candidate.is_file():
+                            todo.append(candidate)
+    return seen
+
+
+def test_every_stage_depends_on_the_code_it_imports() -> None:
+    """A stage's deps cover every pantry module its command imports (editing any of them reruns it)."""
+    pipeline = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    cli = ROOT / "pantry" / "cli"
+    for stage, module in [
+        ("generate", "generate"),
+        ("generate_eval", "generate"),
+        ("train", "train"),
+        ("evaluate", "evaluate"),
+        ("rollout", "rollout"),
+        ("report", "report"),
+    ]:
+        files = imported_files([cli / "main.py", cli / "app.py", cli / f"{module}.py"])
+        assert "pantry/cli/app.py" in files and f"pantry/cli/{module}.py" in files
+        deps = [d for d in pipeline[stage]["deps"] if d.startswith("pantry")]
+        for relative in sorted(files - {"pantry/__init__.py"}):  # the version string alone
+            assert any(relative == d or relative.startswith(d.rstrip("/") + "/") for d in deps), (
+                f"stage {stage} imports {relative} but does not depend on it"
+            )
+
+
+def test_pipeline_lists_every_stage_of_the_paper_profile(tmp_path) -> None:
+    env = scratch_repo(tmp_path)
+    names = {line.split()[0] for line in run([DVC, "stage", "list"], tmp_path, env).stdout.splitlines()}
+    profile = yaml.safe_load((ROOT / PROFILE).read_text())
+    expected = {"generate", "report"}
+    expected |= {f"generate_eval@{n}" for n in profile["eval_objects"]}
+    expected |= {
+        f"{s}@{m}-{k}" for s in ("train", "evaluate") for m in profile["models"] for k in profile["seeds"]
+    }
+    expected |= {f"rollout@{p}-{n}" for p in profile["rollout_policies"] for n in profile["rollout_objects"]}
+    assert names == expected
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory) -> tuple[Path, dict, str]:
+    """The tiny profile reproduced once and committed: (repo, env, first run's log)."""
+    path = tmp_path_factory.mktemp("dvc") / "repo"
+    path.mkdir()
+    env = scratch_repo(path, TINY)
+    first = run([DVC, "repro"], path, env).stdout
+    git(path, env, "add", "-A")
+    git(path, env, "commit", "-qm", "first dataset version")
+    return path, env, first
+
+
+def test_repro_runs_every_stage_then_none(pipeline) -> None:
+    path, env, first = pipeline
+    assert ran(first) == TINY_STAGES
+    again = run([DVC, "repro"], path, env).stdout
+    assert ran(again) == set()
+    assert run([DVC, "status"], path, env).stdout.strip() == "Data and pipelines are up to date."
+    # no Hydra sweep files, no absolute paths inside the outputs
+    for folder in ("datasets", "runs", "reports"):
+        assert not list((path / folder).rglob("multirun.yaml"))
+        for file in (path / folder).rglob("*"):
+            # (the report's manifest names its sweep resolved: pantry.outputs tells sweeps apart so)
+            if file.suffix in (".json", ".yaml", ".csv", ".md") and file.name != keys.MANIFEST_FILE:
+                assert str(path) not in file.read_text(), file
+
+
+def test_metrics_hold_numbers_and_show_in_history(pipeline) -> None:
+    path, env, _ = pipeline
+    metrics = sorted((path / "runs").rglob("metrics.json"))
+    assert len(metrics) == 3  # train, evaluate, rollout
+    for file in metrics:
+        assert numbers_only(json.loads(file.read_text())), file
+    shown = json.loads(run([DVC, "exp", "show", "--json"], path, env).stdout)
+    head = next(row for row in shown if row.get("rev") != "workspace")
+    train = head["data"]["metrics"]["runs/dvc/train/gnn_s0/metrics.json"]["data"]
+    assert 0 <= train["test_accuracy"] <= 1  # from the cache: the metrics are DVC outputs
+    plots = json.loads(run([DVC, "plots", "show", "--json"], path, env).stdout)["data"]
+    for name in (
+        "runs/dvc/train/gnn_s0/accuracy_per_epoch.csv",
+        "runs/dvc/eval/gnn_s0/accuracy_per_object_count.csv",
+        "zero-shot accuracy per object count",
+        "rollout success per object count",
+    ):
+        values = plots[name][0]["content"]["data"]["values"]
+        assert values, name
+    epochs = plots["runs/dvc/train/gnn_s0/accuracy_per_epoch.csv"][0]["content"]["data"]["values"]
+    assert [int(v["epoch"]) for v in epochs] == [0, 1, 2]
+
+
+def test_a_world_value_makes_a_new_dataset_version_and_the_old_one_comes_back(pipeline) -> None:
+    path, env, _ = pipeline
+    old = digests(path / "datasets")
+    world = yaml.safe_load((path / WORLD).read_text())
+    world["p_stack"] = 0.6  # one world value
+    (path / WORLD).write_text(yaml.safe_dump(world, sort_keys=False))
+    changed = run([DVC, "repro"], path, env).stdout
+    # generate and everything downstream of it: here that is every stage
+    assert ran(changed) == TINY_STAGES
+    assert digests(path / "datasets") != old
+    diff = json.loads(run([DVC, "metrics", "diff", "--json"], path, env).stdout)
+    train = diff["runs/dvc/train/gnn_s0/metrics.json"]["test_accuracy"]
+    assert isinstance(train["old"], float) and isinstance(train["new"], float)
+    # back to the first version: dvc.lock from git, the data from DVC's cache
+    git(path, env, "checkout", "HEAD", "--", "dvc.lock", WORLD)
+    run([DVC, "checkout"], path, env)
+    assert digests(path / "datasets") == old
+    assert run([DVC, "status"], path, env).stdout.strip() == "Data and pipelines are up to date."
+
+
+def test_push_wipe_pull_leaves_nothing_to_rerun(pipeline, tmp_path) -> None:
+    path, env, _ = pipeline
+    run([DVC, "checkout"], path, env)
+    before = digests(path / "runs")
+    run([DVC, "remote", "add", "-f", "-d", "shared", str(tmp_path / "remote")], path, env)
+    run([DVC, "push"], path, env)
+    for folder in ("datasets", "runs", "reports"):
+        shutil.rmtree(path / folder)
+    shutil.rmtree(path / ".dvc" / "cache")
+    run([DVC, "pull"], path, env)
+    assert digests(path / "runs") == before
+    assert run([DVC, "status"], path, env).stdout.strip() == "Data and pipelines are up to date."
+    assert ran(run([DVC, "repro"], path, env).stdout) == set()
+
+
+@pytest.mark.slow
+def test_an_experiment_on_the_evaluation_sets_reruns_no_training(pipeline) -> None:
+    """`dvc exp run -S` on an evaluation-only value: new eval sets and scores, the same runs."""
+    path, env, _ = pipeline
+    run([DVC, "checkout"], path, env)
+    result = run([DVC, "exp", "run", "-S", f"{PROFILE}:eval_graphs=10", "-n", "eval10"], path, env)
+    assert ran(result.stdout) == {"generate_eval@3", "evaluate@gnn-0", "report"}
+    shown = json.loads(run([DVC, "exp", "show", "--json"], path, env).stdout)
+    experiments = [
+        exp for row in shown for exp in row.get("experiments") or [] if exp.get("name") == "eval10"
+    ]
+    (experiment,) = experiments
+    (revision,) = experiment["revs"]
+    data = revision["data"]
+    assert data["params"][PROFILE]["data"]["eval_graphs"] == 10
+    evaluation = data["metrics"]["runs/dvc/eval/gnn_s0/metrics.json"]["data"]
+    assert 0 <= evaluation["mean_accuracy"] <= 1
+    made = json.loads((path / "runs/dvc/eval/gnn_s0/provenance.json").read_text())
+    assert made["experiment"] == "eval10"
+    run([DVC, "exp", "remove", "eval10"], path, env)
+    git(path, env, "checkout", "HEAD", "--", PROFILE)
+    run([DVC, "checkout"], path, env)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+import yaml
 
 from pantry import keys, outputs
 from pantry.cli.app import compose_config, to_schema
@@ -67,7 +68,8 @@ def _train(base: Path, out: Path, v: int) -> None:
 def _read_train(base: Path, out: Path) -> int:
     run = load_run(out)  # the rollout's reader: manifest, checkpoint
     where, _ = outputs.read_output(out, "train")
-    seed = json.loads((where / keys.METRICS_JSON).read_text())["seed"]
+    # metrics.json holds numbers only; the run's seed is in its config
+    seed = yaml.safe_load((where / keys.CONFIG_YAML).read_text())["seed"]
     assert run.path == where and (where / keys.CONFIG_YAML).read_text().count(f"seed: {seed}\n") == 1
     rows = pq.read_table(where / keys.METRICS_PARQUET).num_rows
     assert rows == 2 * 3  # epochs 0 and 1, three splits: the metrics of this very run
@@ -85,7 +87,7 @@ def _evaluate(base: Path, out: Path, v: int) -> None:
 
 def _read_evaluate(base: Path, out: Path) -> int:
     where, _ = outputs.read_output(out, "evaluate")
-    summary = json.loads((where / keys.METRICS_JSON).read_text())
+    summary = json.loads((where / keys.PROVENANCE_FILE).read_text())["inputs"]  # metrics.json: numbers
     rows = pq.read_table(where / keys.EVALUATION_FILE).to_pylist()
     assert [r["dataset"] for r in rows] == summary["datasets"]
     return summary["evaluation_seed"] - 1000
@@ -104,7 +106,7 @@ def _read_rollout(base: Path, out: Path) -> int:
     from pantry.rollout.log import read_rollout_log
 
     where, _ = outputs.read_output(out, "rollout")
-    summary = json.loads((where / keys.METRICS_JSON).read_text())
+    summary = json.loads((where / keys.PROVENANCE_FILE).read_text())["inputs"]  # metrics.json: numbers
     log = read_rollout_log(where / keys.ROLLOUT_MCAP)
     assert log.provenance["seed"] == str(summary["seed"]) and len(list(log.episodes)) == 2
     assert pq.read_table(where / keys.EPISODES_FILE).num_rows == 2
@@ -249,6 +251,8 @@ def test_a_new_run_takes_its_old_runs_derived_files_with_it(base: Path, tmp_path
             keys.METRICS_PARQUET,
             keys.CONFIG_YAML,
             keys.SPLIT_FILE,
+            keys.PROVENANCE_FILE,
+            keys.EPOCH_CURVE_CSV,
         ]  # fmt: skip
     )
 

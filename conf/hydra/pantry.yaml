@@ -3,7 +3,9 @@
 run:
   dir: .
 sweep:
-  dir: ${parent:${out}}  # multirun.yaml lands beside the runs of the sweep
+  # Each sweep's multirun.yaml in a folder of its own beside its runs: a later sweep into the
+  # same folder keeps the earlier record (sweeps/<date>-<time>-<pid>/multirun.yaml).
+  dir: ${parent:${out}}/sweeps/${sweep_id:}
   subdir: .
 output_subdir: null
 job:

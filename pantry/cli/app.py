@@ -22,6 +22,7 @@ from omegaconf.errors import OmegaConfBaseException
 from pantry.config import CONFIG_DIR_ENV, find_config_dir, register_configs  # noqa: F401 (re-exported)
 from pantry.errors import PantryError
 from pantry.progress import prefix_lines
+from pantry.provenance import record_invocation
 
 # Flags that need Hydra's own command line (sweeps, help, config printing).
 HYDRA_FLAGS = {
@@ -153,6 +154,7 @@ def print_stage_help(stage: str, argv: list[str], summary: str) -> None:
 def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None], summary: str = "") -> int:
     """Run `task` on the config of `stage` built from `argv` (Hydra overrides and flags)."""
     if not any(arg.split("=")[0] in HYDRA_FLAGS for arg in argv):
+        record_invocation(stage, argv)
         task(compose_config(stage, argv))
         return 0
     if any(arg in HELP_FLAGS for arg in argv):
@@ -183,6 +185,8 @@ def run_stage(stage: str, argv: list[str], task: Callable[[DictConfig], None], s
         hydra_cfg = HydraConfig.get()
         if hydra_cfg.mode == RunMode.MULTIRUN:  # jobs may run side by side: tag their lines
             prefix_lines(f"[job {hydra_cfg.job.num}] ")
+        # One job of a sweep records its own overrides (seed=3), not the sweep's (seed=0,1,2,3).
+        record_invocation(stage, list(hydra_cfg.overrides.task))
         try:
             task(cfg)
         except PantryError as err:

@@ -24,6 +24,7 @@ from pantry.expert.batch import solve_batch
 from pantry.outputs import check_out, commit_output, strict_json
 from pantry.parquet import parquet_bytes
 from pantry.progress import Progress
+from pantry.provenance import provenance_json
 from pantry.world.sampling import draws_per_scene, sample_scenes, table_from_config
 
 MIN_SCENES_FOR_DROP_CHECK = 20  # judge the drop rate early only once it means something
@@ -384,6 +385,8 @@ def _write_into(
         (tmp / name).write_bytes(blob)
     (tmp / keys.INFO_FILE).write_text(strict_json(info))
     (tmp / keys.CARD_FILE).write_text(dataset_card(info))
+    # Beside info.json, not in it: the dataset's bytes stay a function of config and seed.
+    (tmp / keys.META_DIR / keys.PROVENANCE_FILE).write_text(provenance_json())
     return info
 
 

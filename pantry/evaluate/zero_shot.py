@@ -20,6 +20,7 @@ from pantry.dataset.tensors import GraphDataset, load_dataset
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, locate, read_output, strict_json
 from pantry.parquet import parquet_bytes
+from pantry.provenance import provenance_json, read_provenance
 from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint, model_from_checkpoint
 from pantry.train.metrics import confusion, predict, summarise
 from pantry.train.split import read_split
@@ -148,11 +149,12 @@ def score_dataset(
 def _previous(out: Path, checkpoint_sha: str, dataset_shas: list[str]) -> list[dict] | None:
     """The rows of an earlier evaluation of the same checkpoint on the same data, if any."""
     out = locate(out)
+    inputs = read_provenance(out).get("inputs", {})
     try:
-        summary = json.loads((out / keys.METRICS_JSON).read_text())
         if (
-            summary.get("checkpoint_sha256") == checkpoint_sha
-            and summary.get("dataset_sha256") == dataset_shas
+            (out / keys.METRICS_JSON).is_file()
+            and inputs.get("checkpoint_sha256") == checkpoint_sha
+            and inputs.get("dataset_sha256") == dataset_shas
         ):
             return pq.read_table(out / keys.EVALUATION_FILE).to_pylist()
     except (OSError, ValueError, pa.ArrowException):
@@ -210,23 +212,27 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     rows.sort(key=lambda r: r["n_objects"])
     table = pa.Table.from_pylist(rows, schema=evaluation_schema())
     applicable = [r for r in rows if r["applicable"]]
-    summary = {
+    inputs = {
         "run": cfg.run,
         "model": model_cfg.name,
         "seed": payload["config"]["seed"],
         "evaluation_seed": None if cfg.split else cfg.seed,
         "split": cfg.split or None,
         "split_run": cfg.split_run if cfg.split else None,
-        "accuracy_by_n_objects": {str(r["n_objects"]): r["accuracy"] for r in applicable},
         "not_applicable": [r["n_objects"] for r in rows if not r["applicable"]],
-        "mean_accuracy": float(np.mean([r["accuracy"] for r in applicable])) if applicable else None,
         "datasets": [r["dataset"] for r in rows],
         "checkpoint_sha256": checkpoint_sha,
         "dataset_sha256": dataset_shas,
     }
+    # Numbers only (DVC compares them across commits); what was scored is in provenance.json.
+    metrics = {"accuracy_by_n_objects": {str(r["n_objects"]): r["accuracy"] for r in applicable}}
+    if applicable:
+        metrics["mean_accuracy"] = float(np.mean([r["accuracy"] for r in applicable]))
     with commit_output(out, "evaluate", overwrite=cfg.overwrite, config=content) as staging:
         (staging / keys.EVALUATION_FILE).write_bytes(parquet_bytes(table))
-        (staging / keys.METRICS_JSON).write_text(strict_json(summary))
+        (staging / keys.OBJECT_COUNT_CSV).write_text(object_count_csv(applicable))
+        (staging / keys.PROVENANCE_FILE).write_text(provenance_json(inputs))
+        (staging / keys.METRICS_JSON).write_text(strict_json(metrics))
     return rows
 
 
@@ -236,6 +242,12 @@ NOT_CONTENT = ("out", "overwrite", "progress", "threads")
 
 def content_config(cfg: EvaluateConfig) -> dict:
     return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT}
+
+
+def object_count_csv(rows: list[dict]) -> str:
+    """accuracy_per_object_count.csv: the applicable rows' accuracy per object count (`dvc plots`)."""
+    lines = ["n_objects,accuracy"] + [f"{r['n_objects']},{float(r['accuracy'])!r}" for r in rows]
+    return "\n".join(lines) + "\n"
 
 
 def evaluation_schema() -> pa.Schema:

@@ -4,7 +4,7 @@ A run is any folder under the sweep whose manifest (`.pantry-output.json`, see
 pantry.outputs) says `train`: only a finished run has one. Evaluation and
 rollout folders are found by their manifests too and belong to the run folder
 they sit in; one that sits elsewhere is matched by the checkpoint hash or run
-path in its `metrics.json`.
+path in its `provenance.json`.
 Anything unreadable stops the report with one line naming the folder, rather
 than a report that silently leaves a run out.
 """
@@ -25,6 +25,7 @@ from pantry.dataset import fingerprint, read_info
 from pantry.errors import PantryError
 from pantry.outputs import OLD_TAG, locate, read_manifest
 from pantry.paths import resolve_recorded
+from pantry.provenance import read_provenance
 from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint
 
 CURVE_COLUMNS = ("epoch", "split", "accuracy")
@@ -40,6 +41,12 @@ class Output:
     path: Path
     rows: list[dict]
     summary: dict
+    provenance: dict = field(default_factory=dict)  # provenance.json: who made it, from what
+
+    @property
+    def inputs(self) -> dict:
+        """What the output was computed from (run, checkpoint hash); older outputs kept it in metrics.json."""
+        return self.provenance.get("inputs") or self.summary
 
 
 @dataclass
@@ -49,8 +56,10 @@ class Run:
     path: Path
     name: str  # the folder relative to the sweep, '/'-separated
     config: dict  # the resolved TrainConfig the checkpoint holds
-    final: dict  # metrics.json
+    final: dict  # metrics.json: numbers only
     curves: list[dict]  # metrics.parquet: one row per epoch and split
+    provenance: dict  # provenance.json: command, overrides, experiment, git commit
+    split_sizes: dict  # graphs per split, from the checkpoint
     evaluations: list[Output] = field(default_factory=list)
     rollouts: list[Output] = field(default_factory=list)
     variant: str = ""  # the settings that tell apart runs of one model in this sweep, e.g. "aggr=mean"
@@ -80,6 +89,9 @@ class Sweep:
     rollouts: list[Output]  # rollout folders that belong to no run of the sweep (e.g. the expert's)
     unmatched: list[Path]  # evaluation folders whose run is not in the sweep
     datasets: dict[str, dict | None]  # dataset path as the runs name it -> info.json (None: unreadable)
+    given: str = (
+        ""  # the sweep folder as the user named it (REPORT.md prints no absolute path it was not given)
+    )
 
     def relative(self, path: Path) -> str:
         return path.relative_to(self.root).as_posix() or "."
@@ -120,7 +132,7 @@ def collect_sweep(sweep: str | Path) -> Sweep:
     _label_variants(list(runs.values()))
     rank = {name: i for i, name in enumerate(ordered_models(r.model for r in runs.values()))}
     ordered = sorted(runs.values(), key=lambda r: (rank[r.model], r.seed, _natural(r.path)))
-    return Sweep(root, ordered, orphans, unmatched, _datasets(ordered, root))
+    return Sweep(root, ordered, orphans, unmatched, _datasets(ordered, root), str(sweep))
 
 
 def _mark_changed_data(runs: dict[Path, Run], root: Path) -> None:
@@ -247,7 +259,8 @@ def _read_run(folder: Path, root: Path) -> Run:
     config = payload.get("config")
     if not isinstance(config, dict) or not isinstance(config.get("model"), dict) or "seed" not in config:
         raise PantryError(f"{what}: {keys.CHECKPOINT_FILE} holds no training config")
-    return Run(folder, name, config, final, curves)
+    sizes = payload.get("split_sizes") if isinstance(payload.get("split_sizes"), dict) else {}
+    return Run(folder, name, config, final, curves, read_provenance(folder), sizes)
 
 
 def _read_output(table: Path, root: Path, required: tuple[str, ...], kind: str) -> Output:
@@ -256,7 +269,7 @@ def _read_output(table: Path, root: Path, required: tuple[str, ...], kind: str) 
     rows = _read_table(table, required, what)
     summary_path = folder / keys.METRICS_JSON
     summary = _read_json(summary_path, what) if summary_path.is_file() else {}
-    return Output(folder, rows, summary)
+    return Output(folder, rows, summary, read_provenance(folder))
 
 
 class _Owner:
@@ -272,10 +285,10 @@ class _Owner:
                 return self.runs[folder]
             if folder == self.root:
                 break
-        sha = output.summary.get("checkpoint_sha256")
+        sha = output.inputs.get("checkpoint_sha256")
         if isinstance(sha, str) and sha in self.by_hash():
             return self.by_hash()[sha]
-        run = output.summary.get("run")
+        run = output.inputs.get("run")
         if isinstance(run, str):
             return self.runs.get(resolve_recorded(run, self.root).resolve())
         return None

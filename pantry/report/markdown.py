@@ -11,6 +11,7 @@ import math
 from collections.abc import Iterable
 
 from pantry import __version__, keys
+from pantry.provenance import provenance
 from pantry.report import paper
 from pantry.report.collect import Sweep, base_name, ordered_models
 from pantry.report.figures import BAND_CAPTION, confusion_matrices, row_normalised
@@ -137,7 +138,7 @@ def render(
     out = [
         f"# Report: `{sweep.root.name}`",
         "",
-        f"Sweep `{sweep.root}`: {len(runs)} runs ({counts}); {len(results)} rows in "
+        f"Sweep `{sweep.given}`: {len(runs)} runs ({counts}); {len(results)} rows in "
         f"[{keys.RESULTS_FILE}]({keys.RESULTS_FILE}). pantry {__version__}.",
         f"Every accuracy below is formatted from {keys.RESULTS_FILE}"
         + (" and rollouts.parquet." if rollouts else "."),
@@ -170,13 +171,44 @@ def render(
     if skipped:
         out += ["## Figures not drawn", ""]
         out += [f"- {CAPTIONS[key]}: {why}" for key, why in skipped.items()] + [""]
-    versions = sorted({str(r.final.get("pantry_version", "?")) for r in sweep.runs})
-    out += ["## Provenance", "", f"- report written by pantry {__version__}"]
-    out += [f"- runs trained with pantry {', '.join(versions)}"]
+    out += _provenance(sweep)
     out += [f"- evaluation folders with no run in this sweep (ignored): {len(sweep.unmatched)}"] * bool(
         sweep.unmatched
     )
     return "\n".join(out).rstrip() + "\n"
+
+
+def _made_by(facts: dict) -> str:
+    """`pantry 0.1.0, commit abc123 (dirty)`: the code behind a provenance.json."""
+    commit = facts.get("git_commit")
+    code = (
+        f"commit `{str(commit)[:12]}`{' (dirty)' if facts.get('git_dirty') else ''}" if commit else "no git"
+    )
+    return f"pantry {facts.get('pantry_version', '?')}, {code}"
+
+
+def _provenance(sweep: Sweep) -> list[str]:
+    """Who made the report and its runs: code version, git commit, command, overrides, experiment."""
+    mine = provenance()
+    out = ["## Provenance", "", f"- report written by {_made_by(mine)}"]
+    if mine["command"]:
+        out[-1] += f": `{mine['command']}`"
+    if mine["experiment"]:
+        out += [f"- experiment: `{mine['experiment']}`"]
+    groups: dict[tuple, list[str]] = {}
+    for run in sweep.runs:
+        facts = run.provenance
+        key = (_made_by(facts) if facts else "unknown (no provenance.json)", facts.get("experiment", ""))
+        groups.setdefault(key, []).append(run.name)
+    for (made_by, experiment), names in groups.items():
+        tag = f", experiment `{experiment}`" if experiment else ""
+        out += [f"- {plural(len(names), 'run')} trained with {made_by}{tag}"]
+    commands = sorted({run.provenance.get("command", "") for run in sweep.runs} - {""})
+    if commands:
+        out += ["- training commands:", *[f"  - `{c}`" for c in commands[:20]]]
+        if len(commands) > 20:
+            out += [f"  - ... and {len(commands) - 20} more (each run's provenance.json)"]
+    return out
 
 
 def _figure(figures: dict[str, str], skipped: dict[str, str], key: str) -> list[str]:

@@ -108,7 +108,7 @@ def results_rows(sweep: Sweep) -> list[dict]:
             "model": run.model,
             "seed": run.seed,
             "split": cfg.get("split"),
-            "epochs": final.get("epochs", cfg.get("epochs")),
+            "epochs": cfg.get("epochs"),
             "lr": cfg.get("lr"),
             "batch_size": cfg.get("batch_size"),
             "hidden": cfg["model"].get("hidden"),
@@ -152,7 +152,7 @@ def _test_row(run: Run, n_objects: int | None) -> dict:
     """The run's final test-split figures, standing in for an evaluation at its own object count."""
     last = max((r["epoch"] for r in run.curves), default=None)
     test = next((r for r in run.curves if r["epoch"] == last and r["split"] == "test"), {})
-    split_sizes = run.final.get("split_sizes") or {}
+    split_sizes = run.split_sizes
     return {
         "n_objects": n_objects,
         "source": "test",
@@ -203,7 +203,7 @@ def rollout_rows(sweep: Sweep) -> list[dict]:
                 {
                     "rollout": sweep.relative(output.path),
                     "run": run.name if run else None,
-                    "model": run.model if run else output.summary.get("model"),
+                    "model": run.model if run else output.inputs.get("model"),
                     "seed": run.seed if run else None,
                     "policy": policy,
                     "n_objects": n,

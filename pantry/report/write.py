@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import statistics
 from pathlib import Path
 
 from pantry import keys
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output
 from pantry.parquet import parquet_bytes
+from pantry.provenance import provenance_json
 from pantry.report import figures as draw
 from pantry.report.beyond import beyond_section
-from pantry.report.collect import collect_sweep
+from pantry.report.collect import collect_sweep, ordered_models
 from pantry.report.markdown import render
 from pantry.report.tables import (
     RESULTS_SCHEMA,
@@ -28,6 +30,34 @@ FIGURE_FILES = {
     "confusion": "confusion.png",
     "rollout": "rollout_success.png",
 }
+
+
+def _wide_csv(points: dict[tuple[str, int], list[float]]) -> str:
+    """A CSV with one line per object count and one column per model or policy (a line in `dvc plots`)."""
+    names = ordered_models({name for name, _ in points})
+    counts = sorted({n for _, n in points})
+    lines = [",".join([keys.N_OBJECTS, *names])]
+    for n in counts:
+        cells = [repr(statistics.fmean(points[(m, n)])) if (m, n) in points else "" for m in names]
+        lines.append(",".join([str(n), *cells]))
+    return "\n".join(lines) + "\n"
+
+
+def object_count_csv(results: list[dict]) -> str:
+    """Mean zero-shot accuracy over seeds per model and object count (evaluations only)."""
+    points: dict[tuple[str, int], list[float]] = {}
+    for row in results:
+        if row["source"] == "eval" and row["applicable"] and row["accuracy"] is not None:
+            points.setdefault((row["model"], int(row["n_objects"])), []).append(row["accuracy"])
+    return _wide_csv(points)
+
+
+def rollout_success_csv(rollouts: list[dict]) -> str:
+    """Success rate per policy and object count (mean over the rollout folders of a pair)."""
+    points: dict[tuple[str, int], list[float]] = {}
+    for row in rollouts:
+        points.setdefault((row["policy"], int(row["n_objects"])), []).append(row["success_rate"])
+    return _wide_csv(points)
 
 
 def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) -> dict:
@@ -81,6 +111,9 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
             path = f"{FIGURES_DIR}/{FIGURE_FILES[key]}"
             files[path] = png
             files[path.rsplit(".", 1)[0] + ".svg"] = svgs[key]
+    files[keys.OBJECT_COUNT_CSV] = object_count_csv(results).encode()
+    files[keys.ROLLOUT_SUCCESS_CSV] = rollout_success_csv(rollouts).encode()
+    files[keys.PROVENANCE_FILE] = provenance_json({"sweep": str(sweep)}).encode()
     files[keys.REPORT_FILE] = report.encode()
     # A fresh folder each time: files an older report had (a figure now skipped) go with it.
     with commit_output(out, "report", overwrite=overwrite, config=config) as staging:

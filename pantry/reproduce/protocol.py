@@ -32,6 +32,7 @@ from pantry.dataset import ensure_dataset
 from pantry.errors import PantryError
 from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generator_config, previous_evaluation
 from pantry.outputs import claim_folder
+from pantry.provenance import read_provenance
 
 Log = Callable[[str], None]
 STAGE_SECONDS = "stage_seconds.json"  # wall time per stage, read by the report's beyond section
@@ -85,7 +86,7 @@ def train_configs(cfg: ReproduceConfig, train_data: list[str]) -> list[TrainConf
         # width follows the training scenes
         extra = {"n_objects": cfg.train_objects[0]} if name == "mlp" else {}
         model = model_config(name, **extra)
-        for seed in range(cfg.seeds):
+        for seed in cfg.seeds:
             runs.append(
                 TrainConfig(
                     data=list(train_data),
@@ -105,7 +106,7 @@ def train_configs(cfg: ReproduceConfig, train_data: list[str]) -> list[TrainConf
 
 def rollout_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
     """Every policy at every object count, on the first seed's run of `rollout_model`."""
-    run = f"{cfg.out}/train/{cfg.rollout_model}_s0"
+    run = f"{cfg.out}/train/{cfg.rollout_model}_s{cfg.seeds[0]}"
     return [
         RolloutConfig(
             run=run,
@@ -127,20 +128,21 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
     """The metrics of an earlier rollout of `job` with this very checkpoint, else None."""
     out = Path(job.out)
     try:
-        done = json.loads((out / keys.METRICS_JSON).read_text())
+        done = read_provenance(out).get("inputs", {})
         from pantry.train.checkpoint import checkpoint_sha256  # torch: only when a rollout is checked
 
         checkpoint = checkpoint_sha256(job.run)
         same = (
-            done["policy"],
-            done["n_objects"],
-            done["episodes"],
-            done["seed"],
-            done["checkpoint_sha256"],
+            done.get("policy"),
+            done.get("n_objects"),
+            done.get("episodes"),
+            done.get("seed"),
+            done.get("checkpoint_sha256"),
         ) == (job.policy.name, job.n_objects, job.episodes, job.seed, checkpoint)
-        if same and (out / keys.EPISODES_FILE).is_file() and (out / keys.ROLLOUT_MCAP).is_file():
-            return done
-    except (OSError, ValueError, KeyError):
+        finished = [out / name for name in (keys.METRICS_JSON, keys.EPISODES_FILE, keys.ROLLOUT_MCAP)]
+        if same and all(path.is_file() for path in finished):
+            return json.loads((out / keys.METRICS_JSON).read_text())
+    except (OSError, ValueError):
         pass
     return None
 

@@ -15,11 +15,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pyarrow as pa
 
-from pantry import __version__, keys
+from pantry import keys
 from pantry.config import RolloutConfig
 from pantry.errors import PantryError
 from pantry.outputs import check_out, strict_json
 from pantry.parquet import parquet_bytes
+from pantry.provenance import provenance_json
 from pantry.rollout import sim_metrics
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
@@ -43,15 +44,16 @@ EPISODES_SCHEMA = pa.schema(
 
 @dataclass
 class RolloutSummary:
-    """Where a rollout wrote, and its metrics.json."""
+    """Where a rollout wrote, its metrics.json (numbers) and what it measured (provenance inputs)."""
 
     out: Path
     metrics: dict
+    inputs: dict
 
     def line(self) -> str:
         """The one line the command prints."""
-        m = self.metrics
-        ratio = "n/a" if m["mean_steps_ratio"] is None else f"{m['mean_steps_ratio']:.3f}"
+        m = self.metrics | self.inputs
+        ratio = "n/a" if m.get("mean_steps_ratio") is None else f"{m['mean_steps_ratio']:.3f}"
         return (
             f"wrote {self.out}: policy {m['policy']}, {m['episodes']} episodes of {m['n_objects']} objects: "
             f"success {m['success_rate']:.1%}, steps/expert {ratio}, illegal moves "
@@ -111,15 +113,15 @@ def headline_rates(
     }
 
 
-def metrics(results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run: TrainedRun | None) -> dict:
-    """metrics.json: the headline rates and what they were measured on."""
+def metrics(results: list[EpisodeResult], cfg: RolloutConfig, skipped: int) -> dict:
+    """metrics.json: the headline rates and counts, numbers only (DVC compares them across commits).
+
+    A rate that is undefined (no solved episode, no model) is left out rather than null.
+    """
     steps = sum(r.steps for r in results)
     scored = sum(r.nodes_scored for r in results)
     summary = {
-        "policy": cfg.policy.name,
-        "n_objects": cfg.n_objects,
         "episodes": len(results),
-        "seed": cfg.seed,
         **headline_rates(
             [r.success for r in results],
             [r.steps for r in results],
@@ -130,20 +132,26 @@ def metrics(results: list[EpisodeResult], cfg: RolloutConfig, skipped: int, run:
         "mean_expert_steps": float(np.mean([r.expert_steps for r in results])),
         "outcomes": {reason: sum(r.reason == reason for r in results) for reason in keys.OUTCOME_REASONS},
         # How often the model's argmax class matched the expert's label on the states it visited
-        # (off the expert's trajectory, unlike test accuracy); null without a model.
+        # (off the expert's trajectory, unlike test accuracy); absent without a model.
         "label_accuracy": sum(r.nodes_agreed for r in results) / scored if scored else None,
         "scenes_skipped": skipped,
+    }
+    return {k: v for k, v in summary.items() if v is not None}
+
+
+def inputs(cfg: RolloutConfig, run: TrainedRun | None) -> dict:
+    """What the rollout measured (provenance.json): a later run with the same inputs reuses it."""
+    facts = {
+        "policy": cfg.policy.name,
+        "n_objects": cfg.n_objects,
+        "episodes": cfg.episodes,
+        "seed": cfg.seed,
         "step_budget": cfg.step_budget,
         "log": keys.ROLLOUT_MCAP if cfg.log else None,
-        "pantry_version": __version__,
     }
     if run is not None:
-        summary |= {
-            "run": cfg.run,
-            "model": run.model_config.name,
-            "checkpoint_sha256": run.checkpoint_sha256,
-        }
-    return summary
+        facts |= {"run": cfg.run, "model": run.model_config.name, "checkpoint_sha256": run.checkpoint_sha256}
+    return facts
 
 
 def write_outputs(
@@ -154,16 +162,18 @@ def write_outputs(
     run: TrainedRun | None,
     unstable: int | None = None,
 ) -> RolloutSummary:
-    """Write episodes.parquet and metrics.json into `out` (the staging folder)."""
+    """Write episodes.parquet, provenance.json and metrics.json into `out` (the staging folder)."""
     table = episodes_table(results, cfg)
-    summary = metrics(results, cfg, skipped, run)
+    facts = inputs(cfg, run)
+    summary = metrics(results, cfg, skipped)
     if cfg.simulated:  # the simulator's columns and metrics, and its timings beside them
         for name, kind, values in sim_metrics.episode_columns(results):
             table = table.append_column(pa.field(name, kind), pa.array(values, type=kind))
         summary[keys.METRICS_SIM] = sim_metrics.sim_metrics(results, unstable)
-        summary[keys.METRICS_SIM]["perception"] = cfg.perception
-        summary[keys.METRICS_SIM]["executor"] = cfg.executor
+        # metrics.json holds numbers only: how the loop perceived and acted is provenance
+        facts |= {"perception": cfg.perception, "executor": cfg.executor}
         (out / sim_metrics.TIMING_FILE).write_text(strict_json(sim_metrics.timing(results)))
     (out / keys.EPISODES_FILE).write_bytes(parquet_bytes(table))
+    (out / keys.PROVENANCE_FILE).write_text(provenance_json(facts))
     (out / keys.METRICS_JSON).write_text(strict_json(summary))
-    return RolloutSummary(out, summary)
+    return RolloutSummary(out, summary, facts)

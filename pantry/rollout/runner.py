@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ from pantry.errors import PantryError
 from pantry.expert import NoIntermediatePose, Step, solve
 from pantry.outputs import commit_output
 from pantry.progress import Progress
+from pantry.provenance import provenance as process_provenance
 from pantry.rollout import records
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter, resolve_log_start
@@ -212,9 +214,15 @@ def resolve_config(cfg: RolloutConfig) -> tuple[RolloutConfig, TrainedRun | None
 
 def provenance(cfg: RolloutConfig, run: TrainedRun | None) -> dict[str, str]:
     """The log's metadata record: what made these episodes (no clock, no host: same run, same bytes)."""
+    made_by = process_provenance()
     facts = {
         "pantry_version": __version__,
         "torch_version": torch.__version__,
+        "command": made_by["command"],
+        "overrides": json.dumps(made_by["overrides"]),
+        "experiment": made_by["experiment"],
+        "git_commit": str(made_by["git_commit"] or ""),
+        "git_dirty": "" if made_by["git_dirty"] is None else str(made_by["git_dirty"]).lower(),
         "policy": cfg.policy.name,
         "seed": str(cfg.seed),
         "n_objects": str(cfg.n_objects),
@@ -284,7 +292,7 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
             world.close()
         unstable = getattr(episodes, "unstable", None)
         summary = write_outputs(staging, cfg, results, scenes.skipped, run, unstable)
-    return RolloutSummary(out, summary.metrics)
+    return RolloutSummary(out, summary.metrics, summary.inputs)
 
 
 class _standing:

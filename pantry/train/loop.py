@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 from omegaconf import OmegaConf
 
-from pantry import __version__, keys
+from pantry import keys
 from pantry.atomic import write_bytes
 from pantry.config import TrainConfig
 from pantry.dataset.reader import fingerprint, read_info
@@ -33,6 +33,7 @@ from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output, settle, staging_path, strict_json
 from pantry.parquet import parquet_bytes
 from pantry.progress import Progress
+from pantry.provenance import provenance_json, read_provenance
 from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
@@ -334,27 +335,48 @@ def write_checkpoint(cohort: Cohort, k: int, epoch: int) -> None:
     )
 
 
-def final_metrics(member: Member) -> dict:
-    """metrics.json's content: the last epoch's accuracy and loss per split, and provenance."""
-    cfg = member.cfg
-    last = [r for r in member.rows if r["epoch"] == cfg.epochs]
+def final_metrics(member: Member) -> dict[str, float]:
+    """metrics.json: the last epoch's accuracy and loss per split, numbers only (DVC compares them)."""
+    last = [r for r in member.rows if r["epoch"] == member.cfg.epochs]
     final = {f"{r['split']}_accuracy": r["accuracy"] for r in last}
-    final |= {f"{r['split']}_loss": r["loss"] for r in last}
-    return final | {
-        "epochs": cfg.epochs,
-        "model": cfg.model.name,
-        "seed": cfg.seed,
-        "split": cfg.split,
-        "split_sizes": member.run.split_sizes,
-        "data": cfg.data,
+    return final | {f"{r['split']}_loss": r["loss"] for r in last}
+
+
+def member_inputs(member: Member) -> dict:
+    """What the run was trained on (provenance.json's inputs)."""
+    return {
+        "data": list(member.cfg.data),
         "fingerprints": list(member.run.data.fingerprints),
-        "pantry_version": __version__,
+        "split_sizes": member.run.split_sizes,
     }
 
 
-def write_final(cfg: TrainConfig, final: dict, out: Path) -> None:
+def identity(cfg: TrainConfig) -> dict:
+    """What a run is, for callers; metrics.json holds numbers only (DVC compares them across commits)."""
+    return {"model": cfg.model.name, "seed": cfg.seed, "epochs": cfg.epochs, "split": cfg.split}
+
+
+def write_final(member: Member, final: dict, inputs: dict) -> None:
+    out, cfg = member.out, member.cfg
+    (out / keys.EPOCH_CURVE_CSV).write_text(epoch_curve_csv(member.rows))
     (out / keys.CONFIG_YAML).write_text(OmegaConf.to_yaml(OmegaConf.create(dataclasses.asdict(cfg))))
+    (out / keys.PROVENANCE_FILE).write_text(provenance_json(inputs))
     (out / keys.METRICS_JSON).write_text(strict_json(final))
+
+
+def epoch_curve_csv(rows: list[dict]) -> str:
+    """accuracy_per_epoch.csv: one line per epoch, accuracy and loss per split (what `dvc plots` reads)."""
+    splits = list(dict.fromkeys(r["split"] for r in rows))
+    by_epoch: dict[int, dict[str, dict]] = {}
+    for r in rows:
+        by_epoch.setdefault(int(r["epoch"]), {})[r["split"]] = r
+    header = ["epoch"] + [f"{s}_{m}" for m in ("accuracy", "loss") for s in splits]
+    lines = [",".join(header)]
+    for epoch in sorted(by_epoch):
+        got = by_epoch[epoch]
+        values = [repr(float(got[s][m])) if s in got else "" for m in ("accuracy", "loss") for s in splits]
+        lines.append(",".join([str(epoch), *values]))
+    return "\n".join(lines) + "\n"
 
 
 def open_streams(cohort: Cohort) -> None:
@@ -392,8 +414,9 @@ def train_cohort(cohort: Cohort) -> list[dict]:
     for member in cohort.members:
         if member.stream is not None:
             member.stream.close()
-        finals.append(final_metrics(member))
-        write_final(member.cfg, finals[-1], member.out)
+        final, inputs = final_metrics(member), member_inputs(member)
+        write_final(member, final, inputs)
+        finals.append(final | identity(member.cfg) | inputs)
     return finals
 
 
@@ -411,7 +434,9 @@ def train_many(cfgs: list[TrainConfig]) -> list[dict]:
     for i, cfg in enumerate(cfgs):
         status = run_state(cfg)
         if status == "done":
-            finals[i] = json.loads((Path(cfg.out) / keys.METRICS_JSON).read_text()) | {"up_to_date": True}
+            done = json.loads((Path(cfg.out) / keys.METRICS_JSON).read_text())
+            inputs = read_provenance(cfg.out).get("inputs", {})
+            finals[i] = done | identity(cfg) | inputs | {"up_to_date": True}
         else:
             if cfg.rerun == "connect":  # before any training: the SDK would only fail at the end
                 check_reachable(cfg.rerun_url)

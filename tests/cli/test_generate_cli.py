@@ -53,7 +53,9 @@ def test_multirun_sweep_writes_one_dataset_per_job(tmp_path) -> None:
     assert result.returncode == 0, result.stderr
     assert read_info(tmp_path / "n1")["config"]["n_objects"] == 1
     assert read_info(tmp_path / "n3")["config"]["n_objects"] == 3
-    assert (tmp_path / "multirun.yaml").exists()  # the sweep's record sits beside its runs
+    # the sweep's record sits beside its runs, in a folder of its own
+    (record,) = tmp_path.glob("sweeps/*/multirun.yaml")
+    assert "n_objects=1,3" in record.read_text()
 
 
 @pytest.mark.parametrize(

@@ -61,7 +61,14 @@ def test_mlp_is_not_applicable_at_other_counts(runs: Path) -> None:
     assert [(r["n_objects"], r["applicable"]) for r in rows] == [(3, False), (5, True)]
     assert rows[0]["accuracy"] is None and rows[1]["accuracy"] > 0
     summary = json.loads((runs / "mlp" / "eval" / keys.METRICS_JSON).read_text())
-    assert summary["not_applicable"] == [3] and list(summary["accuracy_by_n_objects"]) == ["5"]
+    assert list(summary["accuracy_by_n_objects"]) == ["5"]
+    assert summary["mean_accuracy"] == rows[1]["accuracy"]  # numbers only: identity is elsewhere
+    made = json.loads((runs / "mlp" / "eval" / keys.PROVENANCE_FILE).read_text())
+    assert made["inputs"]["not_applicable"] == [3] and made["inputs"]["model"] == "mlp"
+    # the plot table holds the applicable counts only, with the rows' accuracy
+    csv = (runs / "mlp" / "eval" / keys.OBJECT_COUNT_CSV).read_text().splitlines()
+    assert csv[0] == "n_objects,accuracy" and len(csv) == 2
+    assert csv[1].split(",")[0] == "5" and float(csv[1].split(",")[1]) == rows[1]["accuracy"]
 
 
 def test_same_checkpoint_and_data_reuse_the_evaluation(runs: Path) -> None:

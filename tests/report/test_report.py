@@ -107,7 +107,8 @@ def test_results_hold_one_row_per_run_and_object_count(sweep: Path, report) -> N
         (only,) = by_run[run].values()
         assert only["source"] == "test" and only["n_objects"] == only["train_n_objects"] == 5
         assert only["accuracy"] == final["test_accuracy"] == only["test_accuracy"]
-        assert only["n_graphs"] == final["split_sizes"]["test"]
+        made = json.loads((sweep / run / keys.PROVENANCE_FILE).read_text())
+        assert only["n_graphs"] == made["inputs"]["split_sizes"]["test"]
     assert {r["seed"] for r in rows} == set(SEEDS) and {r["epochs"] for r in rows} == {3}
 
 

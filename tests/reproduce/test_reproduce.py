@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -97,7 +98,13 @@ def test_two_job_sweep_through_a_launcher(launcher: str, smoke, tmp_path) -> Non
     for seed in (0, 1):
         run = tmp_path / "sweep" / f"gnn_s{seed}"
         assert (run / keys.CHECKPOINT_FILE).is_file() and (run / keys.METRICS_JSON).is_file()
-    assert (tmp_path / "sweep" / "multirun.yaml").is_file()
+    # the sweep's record sits in a folder of its own, not loose beside the runs
+    assert not (tmp_path / "sweep" / "multirun.yaml").exists()
+    (record,) = (tmp_path / "sweep" / "sweeps").glob("*/multirun.yaml")
+    assert "seed=0,1" in record.read_text()
+    for seed in (0, 1):
+        made = json.loads((tmp_path / "sweep" / f"gnn_s{seed}" / keys.PROVENANCE_FILE).read_text())
+        assert f"seed={seed}" in made["overrides"] and made["stage"] == "train"
 
 
 def test_basic_launcher_sweep_trains_the_seeds_in_one_stack(smoke, tmp_path) -> None:

@@ -56,7 +56,7 @@ def test_expert_solves_every_episode_in_its_own_steps(n: int, tmp_path: Path) ->
     assert len(rows) == 20 and all(r["success"] and r["reason"] == "solved" for r in rows)
     assert all(r["steps"] == r["expert_steps"] > 0 for r in rows)
     assert metrics["success_rate"] == 1.0 and metrics["mean_steps_ratio"] == 1.0
-    assert metrics["illegal_move_rate"] == 0.0 and metrics["label_accuracy"] is None
+    assert metrics["illegal_move_rate"] == 0.0 and "label_accuracy" not in metrics
     # expert_steps is the expert's own episode length on the scene drawn for it
     world = world_config()
     for r in rows[:3]:
@@ -224,7 +224,8 @@ def test_every_policy_meets_the_same_scenes(trained_run: Path, model_rollout: Pa
 def test_log_false_writes_the_same_episodes_without_a_log(trained_run: Path, masked_rollout: Path, tmp_path):
     overrides = (f"run={trained_run}", "policy=masked", "n_objects=8", "episodes=12", "log=false")
     rows, metrics = run(tmp_path, *overrides)
-    assert not (tmp_path / keys.ROLLOUT_MCAP).exists() and metrics["log"] is None
+    made = json.loads((tmp_path / keys.PROVENANCE_FILE).read_text())
+    assert not (tmp_path / keys.ROLLOUT_MCAP).exists() and made["inputs"]["log"] is None
     assert rows == pq.read_table(masked_rollout / keys.EPISODES_FILE).to_pylist()
 
 

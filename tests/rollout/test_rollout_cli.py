@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+import pantry
 from pantry import keys
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,7 +32,11 @@ def test_a_rollout_prints_where_it_wrote_and_its_numbers(tmp_path: Path) -> None
         keys.EPISODES_FILE,
         keys.METRICS_JSON,
         keys.MANIFEST_FILE,
+        keys.PROVENANCE_FILE,
     }
+    made = json.loads((tmp_path / keys.PROVENANCE_FILE).read_text())
+    assert made["stage"] == "rollout" and "policy=expert" in made["overrides"]
+    assert made["inputs"]["policy"] == "expert" and made["pantry_version"] == pantry.__version__
 
 
 def test_a_sweep_over_policies_and_object_counts(tmp_path: Path) -> None:
@@ -47,8 +52,15 @@ def test_a_sweep_over_policies_and_object_counts(tmp_path: Path) -> None:
     for policy in ("expert", "random"):
         for n in (2, 4):
             metrics = json.loads((tmp_path / f"{policy}_n{n}" / keys.METRICS_JSON).read_text())
-            assert (metrics["policy"], metrics["n_objects"], metrics["episodes"]) == (policy, n, 2)
-    assert (tmp_path / "multirun.yaml").exists()
+            made = json.loads((tmp_path / f"{policy}_n{n}" / keys.PROVENANCE_FILE).read_text())
+            assert (made["inputs"]["policy"], made["inputs"]["n_objects"], metrics["episodes"]) == (
+                policy,
+                n,
+                2,
+            )
+            assert f"policy={policy}" in made["overrides"] and f"n_objects={n}" in made["overrides"]
+    (record,) = tmp_path.glob("sweeps/*/multirun.yaml")
+    assert "policy=expert,random" in record.read_text()
 
 
 @pytest.mark.parametrize(
