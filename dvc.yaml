@@ -24,6 +24,8 @@ stages:
       - pantry/atomic.py
       - pantry/errors.py
       - pantry/provenance.py
+      - pantry/progress.py
+      - pantry/parquet.py
       - pantry/outputs.py
       - conf/generate.yaml
       - conf/world
@@ -73,6 +75,8 @@ stages:
       - pantry/atomic.py
       - pantry/errors.py
       - pantry/provenance.py
+      - pantry/progress.py
+      - pantry/parquet.py
       - pantry/outputs.py
       - conf/train.yaml
       - conf/model
@@ -120,6 +124,8 @@ stages:
       - pantry/atomic.py
       - pantry/errors.py
       - pantry/provenance.py
+      - pantry/progress.py
+      - pantry/parquet.py
       - pantry/outputs.py
       - conf/evaluate.yaml
     outs:
@@ -163,6 +169,9 @@ stages:
       - pantry/atomic.py
       - pantry/errors.py
       - pantry/provenance.py
+      - pantry/progress.py
+      - pantry/paths.py
+      - pantry/parquet.py
       - pantry/outputs.py
       - conf/rollout.yaml
       - conf/policy
@@ -197,6 +206,7 @@ stages:
       - pantry/atomic.py
       - pantry/errors.py
       - pantry/provenance.py
+      - pantry/progress.py
       - pantry/outputs.py
       - conf/report.yaml
     outs:
