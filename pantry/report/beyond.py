@@ -16,6 +16,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from pantry import keys
+from pantry.provenance import read_provenance
 from pantry.report.markdown import percent, ratio, table
 from pantry.report.tables import summary_stats
 
@@ -56,7 +57,8 @@ def accuracy_lines(results: list[dict]) -> list[str]:
 def rollout_lines(sweep: Path) -> list[str]:
     found = []
     for path in sorted(sweep.glob("train/*/rollout_*/" + keys.METRICS_JSON)):
-        metrics = json.loads(path.read_text())
+        # metrics.json holds the numbers; what was rolled out (policy, objects) is in provenance.json
+        metrics = json.loads(path.read_text()) | read_provenance(path.parent).get("inputs", {})
         found.append((variant(path.parent.parent.name), metrics))
     if not found:
         return []
