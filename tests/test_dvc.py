@@ -121,7 +121,10 @@ def test_one_protocol_dvc_and_reproduce_read_the_same_profile() -> None:
     assert used <= set(profile), f"dvc.yaml uses keys the profile lacks: {used - set(profile)}"
     composed = to_schema(compose_config("reproduce", ["profile=paper"]))
     for key in used:
-        assert getattr(composed, key) == profile[key], key
+        value = profile[key]
+        if isinstance(getattr(composed, key), list) and not isinstance(value, list):
+            value = [value]  # a count the config keeps as a one-element list (train_objects)
+        assert getattr(composed, key) == value, key
     # every stage's params point at the same file, and at keys it holds
     for stage in pipeline["stages"].values():
         for entry in stage.get("params", []):
