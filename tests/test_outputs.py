@@ -72,7 +72,10 @@ def _read_train(base: Path, out: Path) -> int:
     seed = yaml.safe_load((where / keys.CONFIG_YAML).read_text())["seed"]
     assert run.path == where and (where / keys.CONFIG_YAML).read_text().count(f"seed: {seed}\n") == 1
     rows = pq.read_table(where / keys.METRICS_PARQUET).num_rows
-    assert rows == 2 * 3  # epochs 0 and 1, three splits: the metrics of this very run
+    # epochs 0 and 1 for each split the run has (a tiny episode split may leave val empty):
+    # the metrics of this very run, not rows left from the run it replaced
+    splits = set(pq.read_table(where / keys.SPLIT_FILE).column(keys.SPLIT).to_pylist())
+    assert rows == 2 * len(splits)
     return seed
 
 
