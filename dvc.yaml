@@ -91,6 +91,7 @@ stages:
       - runs/dvc/train/${item.model}_s${item.seed}/metrics.parquet
       - runs/dvc/train/${item.model}_s${item.seed}/config.yaml
       - runs/dvc/train/${item.model}_s${item.seed}/provenance.json
+      - runs/dvc/train/${item.model}_s${item.seed}/split.parquet
       - runs/dvc/train/${item.model}_s${item.seed}/.pantry-output.json
     metrics:
       - runs/dvc/train/${item.model}_s${item.seed}/metrics.json

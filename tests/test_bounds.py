@@ -37,7 +37,7 @@ from pantry.rollout.log import read_rollout_log
         ("reproduce", "rollout_objects=[0]", "rollout_objects must be in 1..1000"),
         ("reproduce", "lr=-1", "lr must be > 0"),
         ("reproduce", "split=banana", "split must be 'graph' or 'episode'"),
-        ("reproduce", "seeds=100000", "seeds must be in 1..1000"),
+        ("reproduce", "seeds=100000", "seeds must list at most 1000"),
         ("reproduce", "out=", "out must name a folder"),
         ("reproduce", "data_root=", "data_root must name a folder"),
     ],

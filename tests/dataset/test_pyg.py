@@ -94,7 +94,9 @@ def test_split_file_covers_every_state_once_and_evaluate_scores_it(run, tmp_path
     split = pq.read_table(out / keys.SPLIT_FILE).to_pylist()
     assert sorted(r[keys.GRAPH_ID] for r in split) == list(range(60))
     assert {r[keys.SPLIT_DATASET] for r in split} == {str(data)}
-    sizes = json.loads((out / keys.METRICS_JSON).read_text())["split_sizes"]
+    sizes = json.loads((out / keys.PROVENANCE_FILE).read_text())["inputs"][
+        "split_sizes"
+    ]  # identity, not metrics
     for name in keys.SPLIT_NAMES:
         assert sum(r[keys.SPLIT] == name for r in split) == sizes[name]
     # split=episode: no episode on two sides (checked through the dataset, not the split code)
@@ -119,5 +121,5 @@ def test_split_file_covers_every_state_once_and_evaluate_scores_it(run, tmp_path
     with torch.no_grad():
         correct = int((reference(batch.x, batch.edge_index).argmax(1) == batch.y).sum()) / len(batch.y)
     assert row["n_graphs"] == len(test_ids) and row["accuracy"] == pytest.approx(correct, abs=1e-9)
-    summary = json.loads((tmp_path / "eval" / keys.METRICS_JSON).read_text())
+    summary = json.loads((tmp_path / "eval" / keys.PROVENANCE_FILE).read_text())["inputs"]  # what was scored
     assert summary["split"] == "test" and summary["split_run"] == str(out)

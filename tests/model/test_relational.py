@@ -271,7 +271,14 @@ def data(tmp_path_factory) -> Path:
 @pytest.mark.parametrize("name", ["relational", "relational_plus"])
 def test_relational_learns_more_than_the_gnn(name: str, data: Path, tmp_path) -> None:
     def run(name: str) -> dict:
-        overrides = [f"data={data}", f"out={tmp_path / name}", f"model={name}", "epochs=30", "progress=false"]
+        overrides = [
+            f"data={data}",
+            f"out={tmp_path / name}",
+            f"model={name}",
+            "epochs=30",
+            "split=graph",
+            "progress=false",
+        ]  # the paper's split, as written
         return train(to_schema(compose_config("train", overrides)))
 
     gnn, relational = run("gnn"), run(name)

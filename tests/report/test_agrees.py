@@ -12,7 +12,17 @@ from pantry.report.paper import Claim
 
 def run_rows(model: str, accuracies: list[float]) -> list[dict]:
     return [
-        {"run": f"{model}_s{seed}", "model": model, "seed": seed, "epochs": 10, "test_accuracy": acc}
+        {
+            "run": f"{model}_s{seed}",
+            "model": model,
+            "seed": seed,
+            "epochs": 10,
+            "test_accuracy": acc,
+            "source": "train",
+            "train_n_objects": 5,
+            "n_objects": 5,
+            "accuracy": acc,
+        }
         for seed, acc in enumerate(accuracies)
     ]
 
@@ -32,10 +42,10 @@ def test_final_accuracy_agrees_column() -> None:
     rows = {row[0]: row for row in markdown.final_accuracy_rows(results)}
     agrees = {label: row[-1] for label, row in rows.items()}
     assert sorted(agrees.values()) == ["no", "yes", "yes"]
-    by_mean = {row[5]: row[-1] for row in rows.values()}
+    by_mean = {row[6]: row[-1] for row in rows.values()}  # label, runs, seeds, epochs, split, min, mean
     assert by_mean == {"98.0 %": "yes", "55.0 %": "no", "63.0 %": "yes"}
     # min / mean / max over seeds, by hand
-    assert sorted(tuple(row[4:7]) for row in rows.values()) == [
+    assert sorted(tuple(row[5:8]) for row in rows.values()) == [
         ("50.0 %", "55.0 %", "60.0 %"),
         ("61.0 %", "63.0 %", "65.0 %"),
         ("97.0 %", "98.0 %", "99.0 %"),

@@ -90,7 +90,7 @@ def test_label_agreement_counts_matching_labels(shift: int, expected: float) -> 
         assert result.success and result.steps == len(solution)
         assert result.nodes_scored == 4 * len(solution)
         results.append(result)
-    assert metrics(results, cfg, 0, None)["label_accuracy"] == expected
+    assert metrics(results, cfg, 0)["label_accuracy"] == expected
 
 
 def test_label_agreement_of_a_half_right_model() -> None:
@@ -108,4 +108,4 @@ def test_label_agreement_of_a_half_right_model() -> None:
     steps = ref.solve(ref.RefState.of(scene.sizes, scene.pos, scene.goal))
     leaves = sum(step.labels.count(LEAVE) for step in steps)
     assert (result.nodes_agreed, result.nodes_scored) == (leaves, 4 * len(steps))
-    assert metrics([result], cfg, 0, None)["label_accuracy"] == pytest.approx(leaves / (4 * len(steps)))
+    assert metrics([result], cfg, 0)["label_accuracy"] == pytest.approx(leaves / (4 * len(steps)))
