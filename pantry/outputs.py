@@ -267,15 +267,21 @@ def check_out(out: str | Path, stage: str, what: str = "out") -> Manifest | None
     return manifest
 
 
-def read_output(path: str | Path, stage: str, what: str | None = None) -> tuple[Path, Manifest]:
-    """(folder holding the whole output, its manifest) for a finished `stage` output at `path`."""
-    what = what or stage
-    path = out_path(path, what)
+def existing_folder(path: Path, what: str) -> Path:
+    """The folder holding the whole output `path` names (see `locate`), which must be a folder."""
     where = locate(path)
     if not where.exists():
         raise PantryError(f"{what} {str(path)!r} does not exist")
     if not where.is_dir():
         raise PantryError(f"{what} {str(path)!r} is not a folder")
+    return where
+
+
+def read_output(path: str | Path, stage: str, what: str | None = None) -> tuple[Path, Manifest]:
+    """(folder holding the whole output, its manifest) for a finished `stage` output at `path`."""
+    what = what or stage
+    path = out_path(path, what)
+    where = existing_folder(path, what)
     manifest = read_manifest(where)
     if manifest is None:
         if staging_path(path).is_dir():

@@ -54,14 +54,18 @@ def _one_line(err: BaseException) -> str:
     return ": ".join(parts)
 
 
-def compose_config(stage: str, overrides: list[str]) -> DictConfig:
-    """The resolved config of `stage` with `overrides`, as the command line would build it."""
+def compose_config(stage: str, overrides: list[str], resolve: bool = True) -> DictConfig:
+    """The config of `stage` with `overrides`, as the command line would build it.
+
+    Resolved unless `resolve=False` (the help shows interpolations as written).
+    """
     register_configs()
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(str(find_config_dir()), version_base="1.3"):
             cfg = compose(stage, overrides=overrides)
-        OmegaConf.resolve(cfg)
+        if resolve:
+            OmegaConf.resolve(cfg)
     except (OmegaConfBaseException, hydra.errors.HydraException, ValueError) as err:
         raise PantryError(_one_line(err)) from None
     finally:
@@ -134,20 +138,10 @@ def plain_overrides(argv: list[str]) -> list[str]:
 
 
 def print_stage_help(stage: str, argv: list[str], summary: str) -> None:
-    from hydra import compose as hydra_compose
-
     from pantry.cli.stage_help import stage_help
 
-    register_configs()
-    GlobalHydra.instance().clear()
+    cfg = compose_config(stage, plain_overrides(argv), resolve=False)
     config_dir = find_config_dir()
-    try:
-        with initialize_config_dir(str(config_dir), version_base="1.3"):
-            cfg = hydra_compose(stage, overrides=plain_overrides(argv))
-    except (OmegaConfBaseException, hydra.errors.HydraException, ValueError) as err:
-        raise PantryError(_one_line(err)) from None
-    finally:
-        GlobalHydra.instance().clear()
     print(stage_help(config_dir, stage, summary, OmegaConf.to_yaml(cfg)))
 
 

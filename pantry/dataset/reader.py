@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 from pantry import keys
 from pantry.dataset.schema import GRAPHS_SCHEMA, NODES_SCHEMA
 from pantry.errors import PantryError
-from pantry.outputs import locate, read_manifest
+from pantry.outputs import existing_folder, read_manifest
 
 _WARNED_LEGACY: set[str] = set()
 
@@ -22,11 +22,7 @@ _WARNED_LEGACY: set[str] = set()
 def dataset_folder(path: str | Path) -> Path:
     """The folder holding the whole dataset `path` names (pantry.outputs.locate), checked."""
     path = Path(path)
-    where = locate(path)
-    if not where.exists():
-        raise PantryError(f"dataset {str(path)!r} does not exist")
-    if not where.is_dir():
-        raise PantryError(f"dataset {str(path)!r} is not a folder")
+    where = existing_folder(path, "dataset")
     manifest = read_manifest(where)
     if manifest is not None and manifest.stage != "generate":
         raise PantryError(f"{str(path)!r} is a pantry {manifest.stage} output, not a dataset")
