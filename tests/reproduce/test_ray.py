@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,8 +13,13 @@ import pytest
 
 from pantry import keys
 
-pytest.importorskip("ray")
-pytest.importorskip("hydra_plugins.hydra_ray_launcher")
+if os.environ.get("CI"):
+    # `make setup` installs the ray extra: on CI a missing Ray is a broken set-up, not a skip
+    import hydra_plugins.hydra_ray_launcher  # noqa: F401
+    import ray  # noqa: F401
+else:  # a venv made by hand with `pip install -e '.[dev]'` only
+    pytest.importorskip("ray")
+    pytest.importorskip("hydra_plugins.hydra_ray_launcher")
 
 ROOT = Path(__file__).resolve().parents[2]
 PANTRY = str(Path(sys.executable).parent / "pantry")
@@ -31,7 +37,6 @@ def pantry(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     return result
 
 
-@pytest.mark.slow
 def test_a_training_sweep_on_a_local_ray_cluster_matches_plain_runs(tmp_path: Path) -> None:
     data = tmp_path / "n5"
     pantry("generate", "n_graphs=40", "seed=0", f"out={data}", "progress=false")
@@ -49,7 +54,6 @@ def test_a_training_sweep_on_a_local_ray_cluster_matches_plain_runs(tmp_path: Pa
     assert "seed=0,1" in record.read_text()
 
 
-@pytest.mark.slow
 def test_sharded_generation_on_ray_merges_to_the_unsharded_bytes(tmp_path: Path) -> None:
     size = ["n_objects=5", "n_graphs=300", "seed=3", "block_size=50", "progress=false"]
     pantry("generate", "-m", "shard=0,1,2", "num_shards=3", *size, *RAY, f"out={tmp_path}/shards/${{shard}}")
