@@ -340,11 +340,6 @@ class TrainConfig:
         )
         _require(self.patience >= 0, f"patience must be >= 0 (0: off), got {self.patience!r}")
         _require(self.select in ("last", "best_val"), f"select must be last or best_val, got {self.select!r}")
-        # pantry/train/schedule.py has them; the stacked-seed loop does not call them yet
-        _require(
-            not self.class_weighted and self.patience == 0 and self.select == "last",
-            "class_weighted, patience and select=best_val are not wired into the training loop yet",
-        )
         _require(self.score_every >= 1, f"score_every must be >= 1, got {self.score_every!r}")
         _require(self.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {self.checkpoint_every!r}")
 

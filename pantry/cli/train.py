@@ -27,15 +27,17 @@ def run(cfg: DictConfig) -> None:
         # jobs and training them at the end lets the seeds of one config share one stack.
         _PENDING.append(config)
         return
-    _report(config, train_many([config])[0])
+    timing: dict[str, float] = {}
+    _report(config, train_many([config], timing)[0], timing.get(config.out))
 
 
 def finish() -> None:
     """Train the jobs a sweep collected (called once Hydra's launcher has returned)."""
     configs = list(_PENDING)
     _PENDING.clear()
-    for config, final in zip(configs, train_many(configs), strict=True):
-        _report(config, final)
+    timing: dict[str, float] = {}
+    for config, final in zip(configs, train_many(configs, timing), strict=True):
+        _report(config, final, timing.get(config.out))
 
 
 run.finish = finish  # type: ignore[attr-defined]  # run_stage looks for it after a sweep
@@ -51,7 +53,7 @@ def _in_process_sweep() -> bool:
     return hydra_cfg.mode == RunMode.MULTIRUN and hydra_cfg.launcher.get("_target_") == BASIC_LAUNCHER
 
 
-def _report(config: TrainConfig, final: dict) -> None:
+def _report(config: TrainConfig, final: dict, seconds_per_epoch: float | None = None) -> None:
     status = "up to date (same config and data)" if final.get("up_to_date") else "wrote"
     accuracies = ", ".join(
         f"{split} {final[f'{split}_accuracy']:.3f}"
@@ -59,9 +61,14 @@ def _report(config: TrainConfig, final: dict) -> None:
         if f"{split}_accuracy" in final
     )
     recording = f" (+ {keys.TRAIN_RRD})" if (Path(config.out) / keys.TRAIN_RRD).is_file() else ""
+    epochs = f"{final['epochs']} epochs"
+    if "last_epoch" in final:  # stopped early or kept its best epoch
+        epochs = (
+            f"{final['last_epoch']} of {final['epochs']} epochs (weights of epoch {final['selected_epoch']})"
+        )
+    timing = f", {seconds_per_epoch:.1f} s per epoch" if seconds_per_epoch is not None else ""
     print(
-        f"{status} {config.out}{recording}: {config.model.name} after {final['epochs']} epochs, "
-        f"accuracy {accuracies}"
+        f"{status} {config.out}{recording}: {config.model.name} after {epochs}{timing}, accuracy {accuracies}"
     )
     zero_shot = config.evaluate
     if zero_shot.n_objects:

@@ -160,7 +160,11 @@ def _rollout(job: RolloutConfig) -> dict:
 def _train_many(runs: list[TrainConfig]) -> list[dict]:
     from pantry.train.loop import train_many  # imported in the worker: keeps spawn start-up lean
 
-    return train_many(runs)
+    timing: dict[str, float] = {}
+    finals = train_many(runs, timing)
+    return [
+        final | {"seconds_per_epoch": timing.get(run.out)} for run, final in zip(runs, finals, strict=True)
+    ]
 
 
 def _trained(runs: list[TrainConfig]) -> list[dict] | None:
@@ -303,7 +307,13 @@ def _run_stages(
 
     runs = train_configs(cfg, train_data)
     groups = runs_by_model(runs)
-    _timed(f"train {len(runs)} runs", log, lambda: workers.map(_train_many, groups, _trained))
+    trained = _timed(f"train {len(runs)} runs", log, lambda: workers.map(_train_many, groups, _trained))
+    for group, finals in zip(groups, trained, strict=True):  # s per epoch of the runs trained now
+        seconds = [f["seconds_per_epoch"] for f in finals if f.get("seconds_per_epoch") is not None]
+        if seconds:
+            log(
+                f"[train {Path(group[0].out).name.rsplit('_s', 1)[0]}, per epoch] {sum(seconds) / len(seconds):.1f} s"
+            )
 
     eval_jobs = [
         dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))

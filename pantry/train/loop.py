@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import json
 import shutil
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,7 +39,7 @@ from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise
 from pantry.train.rerun_metrics import MetricsStream, check_reachable
-from pantry.train.schedule import lr_at, set_lr
+from pantry.train.schedule import Selection, class_weights, lr_at, set_lr
 from pantry.train.split import split_indices, split_table
 from pantry.train.stack import StackedAdam, StackedModel
 
@@ -166,6 +167,10 @@ class Member:
     rows: list[dict] = field(default_factory=list)  # one per (epoch, scored split)
     first_epoch: int = 1
     stream: MetricsStream | None = None
+    selection: Selection = field(default_factory=Selection)  # best val epoch so far, patience
+    class_weights: torch.Tensor | None = None  # (C,) from its training labels, class_weighted=true
+    final: dict | None = None  # set when it is finished (its last epoch, or stopped early)
+    epoch_seconds: list[float] = field(default_factory=list)  # wall time of each training pass
 
 
 @dataclass
@@ -182,6 +187,11 @@ class Cohort:
     def cfg(self) -> TrainConfig:  # what the members share: all but seed and outputs
         return self.members[0].cfg
 
+    @property
+    def active(self) -> list[tuple[int, Member]]:
+        """(stack index, member) of the seeds still training (not stopped early)."""
+        return [(k, m) for k, m in enumerate(self.members) if m.final is None]
+
 
 def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:
     """Check the data against the model and split it by `cfg.seed`."""
@@ -196,7 +206,18 @@ def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:
             f"train_fraction={cfg.train_fraction} of {data.n_graphs} graphs (split={cfg.split}) leaves "
             "the training split empty; use a larger train_fraction or more data"
         )
+    if selects(cfg) and len(splits.get("val", [])) == 0:
+        raise PantryError(
+            f"patience={cfg.patience} select={cfg.select} needs a validation split, but "
+            f"train_fraction={cfg.train_fraction} + test_fraction={cfg.test_fraction} of {data.n_graphs} "
+            f"graphs (split={cfg.split}) leaves it empty; lower them or use more data"
+        )
     return RunData(data, splits, {name: data.subset(idx) for name, idx in splits.items() if len(idx)})
+
+
+def selects(cfg: TrainConfig) -> bool:
+    """True when the run watches its validation accuracy: early stopping or best-val selection."""
+    return cfg.patience > 0 or cfg.select == "best_val"
 
 
 def open_member(cfg: TrainConfig, status: str, run: RunData, out: Path) -> Member:
@@ -204,6 +225,9 @@ def open_member(cfg: TrainConfig, status: str, run: RunData, out: Path) -> Membe
     torch.manual_seed(cfg.seed)
     member = Member(cfg, out, run, model_from_config(cfg.model), torch.Generator())
     member.batch_order.manual_seed(cfg.seed)
+    member.selection.patience = cfg.patience
+    if cfg.class_weighted:
+        member.class_weights = class_weights(run.parts["train"].y)
     if status in ("resume", "extend"):
         resume(member)
     write_split(cfg, run, out)
@@ -222,8 +246,11 @@ def resume(member: Member) -> None:
     payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
     if payload["fingerprints"] != list(member.run.data.fingerprints):
         raise PantryError(f"resume=true but the data in {cfg.data} changed since the checkpoint")
-    member.model.load_state_dict(payload["model"])
+    # a finished run that selected its best epoch keeps the weights it trained on beside them
+    member.model.load_state_dict(payload.get("trained_model", payload["model"]))
     member.optimiser_state = payload["optimiser"]
+    if "selection" in payload:
+        member.selection.load(payload["selection"])
     member.batch_order.set_state(payload["batch_order"])
     epoch = int(payload["epoch"])
     # metrics.parquet is written just before each checkpoint, so it may run ahead of it
@@ -270,6 +297,18 @@ def build_cohort(members: list[Member]) -> Cohort:
     return Cohort(members, model, optimiser, batches, scored)
 
 
+def seed_losses(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+    """(S,) each seed's mean cross-entropy of logits (S, N, C) against labels (S, N); with
+    class weights (S, C) the weighted mean, as `F.cross_entropy(weight=...)` takes it: the sum
+    of weighted losses over the sum of the labels' weights."""
+    n_seeds = logits.shape[0]
+    per_node = F.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="none").view(n_seeds, -1)
+    if weights is None:
+        return per_node.mean(dim=1)
+    w = weights.gather(1, y)  # (S, N): each node's label weight
+    return (per_node * w).sum(dim=1) / w.sum(dim=1)
+
+
 def train_epoch(cohort: Cohort) -> None:
     """One pass over each seed's training split in mini-batches, in the orders the seeds draw.
 
@@ -277,22 +316,25 @@ def train_epoch(cohort: Cohort) -> None:
     """
     model, optimiser, batches = cohort.model, cohort.optimiser, cohort.batches
     orders = torch.stack([torch.randperm(batches.n_graphs, generator=m.batch_order) for m in cohort.members])
-    n_seeds, size = len(cohort.members), cohort.cfg.batch_size
+    size = cohort.cfg.batch_size
+    weights = None
+    if cohort.cfg.class_weighted:
+        weights = torch.stack([m.class_weights for m in cohort.members])  # (S, C)
     for start in range(0, orders.shape[1], size):
         x, batch, n_graphs, y = batches.take(orders[:, start : start + size])  # (S, N, F), .., (S, N)
         logits = model(x, batch, n_graphs)  # (S, N, C)
-        per_node = F.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="none")  # (S N,)
-        loss = per_node.view(n_seeds, -1).mean(dim=1).sum()
+        loss = seed_losses(logits, y, weights).sum()
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
 
 
 def scored_splits(cfg: TrainConfig, epoch: int, splits: dict) -> list[str]:
-    """The splits scored after `epoch`: test always (the paper's figure 6 is per epoch),
-    train and val every `score_every` epochs and at the start and the end."""
+    """The splits scored after `epoch`: test always (the paper's figure 6 is per epoch), val
+    too when the run stops early or keeps its best epoch by it, train and val every
+    `score_every` epochs and at the start and the end."""
     every = epoch % cfg.score_every == 0 or epoch == cfg.epochs
-    return [s for s in splits if s == "test" or every]
+    return [s for s in splits if s == "test" or every or (s == "val" and selects(cfg))]
 
 
 @torch.no_grad()
@@ -301,7 +343,7 @@ def score_epoch(cohort: Cohort, epoch: int) -> None:
     for split in scored_splits(cohort.cfg, epoch, cohort.scored):
         part = cohort.scored[split]
         logits = cohort.model(part.x, part.batch, part.n_graphs)  # (S, N, C)
-        for k, member in enumerate(cohort.members):
+        for k, member in cohort.active:
             row = summarise(logits[k], part.y[k])
             member.rows.append({"epoch": epoch, "split": split, **row})
             if member.stream is not None:
@@ -312,34 +354,67 @@ def checkpoint_due(cfg: TrainConfig, epoch: int) -> bool:
     return epoch % cfg.checkpoint_every == 0 or epoch == cfg.epochs
 
 
-def write_checkpoint(cohort: Cohort, k: int, epoch: int) -> None:
+def select_epoch(cohort: Cohort, epoch: int) -> None:
+    """Feed each selecting seed's validation accuracy of `epoch` to its Selection."""
+    if not selects(cohort.cfg):
+        return
+    for k, member in cohort.active:
+        [val] = [r for r in member.rows if r["epoch"] == epoch and r["split"] == "val"]
+        member.selection.update(epoch, val["accuracy"], cohort.model.seed_state_dict(k))
+
+
+def write_checkpoint(cohort: Cohort, k: int, epoch: int, last: bool = False) -> None:
     """metrics.parquet (every row so far), then the checkpoint of the cohort's k-th seed.
 
     The rows live only in metrics.parquet, so a checkpoint stays the same size
-    however long the run; resume trims the rows to the checkpoint's epoch.
+    however long the run; resume trims the rows to the checkpoint's epoch. The
+    `last` checkpoint of a select=best_val run holds the best epoch's weights as
+    its model (what evaluate and rollout load) and the trained ones beside them
+    (what extending the run continues from).
     """
     member = cohort.members[k]
     out = member.out
     write_bytes(out / keys.METRICS_PARQUET, parquet_bytes(_metrics_table(member.rows)))
-    save_checkpoint(
-        out / keys.CHECKPOINT_FILE,
-        {
-            "model": cohort.model.seed_state_dict(k),
-            "optimiser": cohort.optimiser.seed_state_dict(k),
-            "batch_order": member.batch_order.get_state(),
-            "epoch": epoch,
-            "config": dataclasses.asdict(member.cfg),
-            "fingerprints": list(member.run.data.fingerprints),
-            "split_sizes": member.run.split_sizes,
-        },
-    )
+    payload = {
+        "model": cohort.model.seed_state_dict(k),
+        "optimiser": cohort.optimiser.seed_state_dict(k),
+        "batch_order": member.batch_order.get_state(),
+        "epoch": epoch,
+        "config": dataclasses.asdict(member.cfg),
+        "fingerprints": list(member.run.data.fingerprints),
+        "split_sizes": member.run.split_sizes,
+    }
+    if selects(member.cfg):
+        payload["selection"] = member.selection.state()
+        if last and member.cfg.select == "best_val":
+            payload["trained_model"] = payload["model"]
+            payload["model"] = member.selection.best_model
+    save_checkpoint(out / keys.CHECKPOINT_FILE, payload)
 
 
-def final_metrics(member: Member) -> dict[str, float]:
-    """metrics.json: the last epoch's accuracy and loss per split, numbers only (DVC compares them)."""
-    last = [r for r in member.rows if r["epoch"] == member.cfg.epochs]
-    final = {f"{r['split']}_accuracy": r["accuracy"] for r in last}
-    return final | {f"{r['split']}_loss": r["loss"] for r in last}
+def final_metrics(member: Member, epoch: int, weights: dict[str, torch.Tensor]) -> dict[str, float]:
+    """metrics.json: accuracy and loss per split of the weights the checkpoint holds, numbers
+    only (DVC compares them).
+
+    Those are the last epoch's rows, unless the run stopped early or kept its best
+    epoch: then every split is scored again with the kept weights (train is only
+    scored every `score_every` epochs), and the epoch it stopped at and the epoch
+    whose weights it kept are recorded beside them.
+    """
+    cfg = member.cfg
+    if not selects(cfg):
+        last = [r for r in member.rows if r["epoch"] == cfg.epochs]
+        final = {f"{r['split']}_accuracy": r["accuracy"] for r in last}
+        return final | {f"{r['split']}_loss": r["loss"] for r in last}
+    model = model_from_config(cfg.model)
+    model.load_state_dict(weights)
+    final: dict[str, float] = {}
+    with torch.no_grad():
+        for split, part in member.run.parts.items():
+            row = summarise(model(part.features(cfg.model.include_sizes), part.batch, part.n_graphs), part.y)
+            final |= {f"{split}_accuracy": row["accuracy"], f"{split}_loss": row["loss"]}
+    selected = member.selection.best_epoch if cfg.select == "best_val" else epoch
+    return final | {"last_epoch": epoch, "selected_epoch": selected}
 
 
 def member_inputs(member: Member) -> dict:
@@ -401,30 +476,53 @@ def train_cohort(cohort: Cohort) -> list[dict]:
     seeds = [m.cfg.seed for m in cohort.members]
     desc = f"train {cfg.model.name} s{seeds[0]}" + (f"+{len(seeds) - 1}" if len(seeds) > 1 else "")
     bar = Progress(cfg.epochs - first + 1, desc, "epochs", cfg.progress)
+    for k, member in cohort.active:
+        if member.selection.should_stop:  # resumed after it had stopped: its checkpoint is final
+            finish(cohort, k, first - 1)
     for epoch in range(first, cfg.epochs + 1):
+        if not cohort.active:
+            break  # every seed stopped early
         set_lr(cohort.optimiser, lr_at(cfg.lr_schedule, cfg.lr, epoch, cfg.epochs))  # lr_schedule
+        started = time.perf_counter()
         train_epoch(cohort)
+        seconds = time.perf_counter() - started
+        for _, member in cohort.active:
+            member.epoch_seconds.append(seconds)
         score_epoch(cohort, epoch)
-        bar.update(**_progress(cohort.members[0].rows, epoch))
-        for k, member in enumerate(cohort.members):
-            if checkpoint_due(member.cfg, epoch):
+        select_epoch(cohort, epoch)
+        lead = cohort.active[0][1]
+        bar.update(**_progress(lead.rows, epoch), s_per_epoch=f"{seconds:.1f}")
+        for k, member in cohort.active:
+            if member.selection.should_stop or epoch == cfg.epochs:
+                finish(cohort, k, epoch)
+            elif checkpoint_due(member.cfg, epoch):
                 write_checkpoint(cohort, k, epoch)
     bar.close()
-    finals = []
-    for member in cohort.members:
-        if member.stream is not None:
-            member.stream.close()
-        final, inputs = final_metrics(member), member_inputs(member)
-        write_final(member, final, inputs)
-        finals.append(final | identity(member.cfg) | inputs)
-    return finals
+    return [member.final or {} for member in cohort.members]
 
 
-def train_many(cfgs: list[TrainConfig]) -> list[dict]:
+def finish(cohort: Cohort, k: int, epoch: int) -> None:
+    """The k-th seed's last checkpoint and final files, at its last epoch or where it stopped;
+    the stack trains on without it (its slice runs on, unread)."""
+    member = cohort.members[k]
+    write_checkpoint(cohort, k, epoch, last=True)
+    if member.stream is not None:
+        member.stream.close()
+    weights = cohort.model.seed_state_dict(k)
+    if member.cfg.select == "best_val" and member.selection.best_model is not None:
+        weights = member.selection.best_model
+    final, inputs = final_metrics(member, epoch, weights), member_inputs(member)
+    write_final(member, final, inputs)
+    member.final = final | identity(member.cfg) | inputs
+
+
+def train_many(cfgs: list[TrainConfig], seconds_per_epoch: dict[str, float] | None = None) -> list[dict]:
     """Train every config (each into its own `out`) and return their final metrics, in order.
 
     Seeds of one config train as one stacked model; a seed's outputs are the same
-    bytes whichever seeds it trains beside (pantry/train/stack.py).
+    bytes whichever seeds it trains beside (pantry/train/stack.py). `seconds_per_epoch`,
+    when given, receives each trained run's mean wall time of a training pass, by `out`
+    (kept out of the outputs: a clock is no function of config and seed).
     """
     outs = [str(Path(c.out).resolve()) for c in cfgs]
     if len(set(outs)) != len(outs):
@@ -457,6 +555,11 @@ def train_many(cfgs: list[TrainConfig]) -> list[dict]:
         with contextlib.ExitStack() as commits:
             members = [open_member(c, st, r, _stage(commits, c, st, r)) for _, c, st, r in group]
             results = train_cohort(build_cohort(members))
+        if seconds_per_epoch is not None:
+            for member in members:
+                seconds_per_epoch[member.cfg.out] = sum(member.epoch_seconds) / max(
+                    1, len(member.epoch_seconds)
+                )
         finals.update({i: final for (i, *_), final in zip(group, results, strict=True)})
     return [finals[i] for i in range(len(cfgs))]
 

@@ -66,10 +66,12 @@ class Selection:
     best_model: dict | None = None
     stale: int = 0
 
-    def update(self, epoch: int, val_accuracy: float, model: torch.nn.Module) -> None:
+    def update(self, epoch: int, val_accuracy: float, weights: dict[str, torch.Tensor]) -> None:
+        """Record epoch `epoch`'s validation accuracy; `weights` (a state dict) are copied
+        when it is the best so far."""
         if val_accuracy > self.best_accuracy:
             self.best_accuracy, self.best_epoch, self.stale = val_accuracy, epoch, 0
-            self.best_model = copy.deepcopy(model.state_dict())
+            self.best_model = copy.deepcopy(weights)
         else:
             self.stale += 1
 

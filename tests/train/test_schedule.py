@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 import torch
 
-from pantry.cli.app import compose_config, to_schema
 from pantry.train.schedule import class_weights, lr_at
 
 
@@ -31,11 +30,3 @@ def test_class_weights_by_hand() -> None:
     assert class_weights(y).tolist() == pytest.approx(expected)
     absent = class_weights(torch.tensor([1, 1, 0]))
     assert absent[2] == 0 and absent[:2].mean() == pytest.approx(1.0)
-
-
-def test_options_the_loop_does_not_run_yet_are_refused() -> None:
-    from pantry.errors import PantryError
-
-    for option in ("class_weighted=true", "patience=3", "select=best_val"):
-        with pytest.raises(PantryError, match="not wired into the training loop yet"):
-            to_schema(compose_config("train", [option]))
