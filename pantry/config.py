@@ -449,13 +449,24 @@ class SimConfig:
     place_tol: float = 0.01  # a placed object settled further than this from its target: slipped
     disturb_tol: float = 0.005  # another object moved more than this: disturbed
     tilt_tol: float = 0.1  # radians; a box tilted more than this is no longer upright: unstable
+    # A deviation from the world's rule, for simulated rollouts only: sampled stacks keep their
+    # top box's centre this far inside the carrier (physics tips a box balanced on an edge).
+    stack_inset: float = 0.005
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self) -> None:
         for name in ("gravity", "time_step", "density", "mount_height", "speed", "waypoint_spacing"):
             value = getattr(self, name)
             _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
-        for name in ("friction", "spinning_friction", "restitution", "grasp_depth", "clearance", "approach"):
+        for name in (
+            "friction",
+            "spinning_friction",
+            "restitution",
+            "grasp_depth",
+            "clearance",
+            "approach",
+            "stack_inset",
+        ):
             value = getattr(self, name)
             _require(value >= 0, f"sim.{name} must be >= 0, got {value!r}")
         for name in ("solver_iterations", "control_steps"):

@@ -20,6 +20,7 @@ waypoint_spacing: 0.01
 place_tol: 0.01
 disturb_tol: 0.005
 tilt_tol: 0.1
+stack_inset: 0.005  # simulated rollouts only: sampled stacks keep the top box this far inside its carrier
 camera:
   width: 320
   height: 240

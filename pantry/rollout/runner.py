@@ -74,10 +74,11 @@ class SceneStream:
 
     def __iter__(self) -> Iterator[tuple[int, Scene, list[Step]]]:
         cfg = self.cfg
+        inset = cfg.sim.stack_inset if cfg.simulated else 0.0
         while True:
             k = self.drawn
             self.drawn += 1
-            scene = sample_scene(np.random.default_rng([cfg.seed, k]), cfg.n_objects, cfg.world)
+            scene = sample_scene(np.random.default_rng([cfg.seed, k]), cfg.n_objects, cfg.world, inset)
             try:
                 solution = solve(scene, cfg.expert.intermediate, cfg.expert.grid_step)
             except NoIntermediatePose:

@@ -1,4 +1,4 @@
-"""Pick-and-place with the simulated Panda: plan a path, check it, execute it with physics.
+"""Pick-and-place with the simulated Panda: plan a collision-checked path, follow it, settle.
 
     arm = Arm(sim)                          # the rail-mounted Panda in the scene's client
     result = arm.move(i, believed, dest)    # MoveResult: ok, reason, path length, timings
@@ -7,13 +7,22 @@ One move: from home (rail beside the table, hand high) rise to a safe height,
 travel above the object, descend, close the fingers, lift, transport, descend,
 release, rise, and go home. The safe height clears everything standing, the
 carried box included, by `clearance`. Joint targets come from PyBullet's IK at
-waypoints `waypoint_spacing` apart; the motors track them by position control
-while the physics steps.
+waypoints `waypoint_spacing` apart, every one checked for penetration.
 
-The grasp: the fingers close across the object's narrower side; once both
-fingers touch it a fixed constraint joins it to the hand (friction alone lets a
-0.8 kg box slide out of PyBullet's point contacts at speed). Release removes the
-constraint and opens the fingers, 2 mm above the destination.
+The arm follows that path kinematically (joints set waypoint by waypoint): what
+was checked is what runs, and nothing is stepped while it moves. Driving the
+motors with physics let the joints lag and swing off the checked path into the
+scene (most `disturbed` and `slipped` failures before), and cost 3 s a move.
+Physics governs what matters to the outcome: the released box, and everything
+it may knock, settle for `settle_steps`.
+
+The grasp: each finger closes until it touches the box (PyBullet's closest
+points), and the box is then held rigidly (a fixed grasp once both fingers touch);
+a finger that finds nothing is `slipped`. The fingers close across the narrower
+side first; each closing axis is tried at both wrist turns (the Franka's wrist is
+lopsided), then with a shallow grasp (`SHALLOW_GRASP` below the top) that lifts
+the wrist over a tall neighbour. Release opens the fingers 0.5 mm above the
+destination (a 2 mm drop tips a box 3 mm inside its carrier's edge).
 
 The arm works from what the robot believes (`believed`: perceived poses), so a
 perception error becomes an off-centre grasp and a misplaced box; the outcome is
@@ -41,16 +50,15 @@ from pantry.sim.panda import PARK_X, Panda
 from pantry.sim.scene import SimScene
 
 HOME_Z = 0.9  # hand height at home and the highest safe height the arm reaches everywhere
-RELEASE_DROP = 0.002  # release the box this far above its destination
+RELEASE_DROP = 0.0005  # metres above its destination where the box is let go
 FINGER_MARGIN = 0.008  # open each finger this much wider than the box's half-width
-TOUCH_STEPS = 120  # physics steps the fingers get to close on a box
+SHALLOW_GRASP = 0.008  # metres below the top: the fallback grasp (the finger pads are about 18 mm tall)
+TOUCH_TOL = 1e-3  # metres: a finger this close to the box touches it
 CONTACT_TOL = 5e-4  # metres of penetration a path may show before it counts as a collision
 FINGERTIP_BELOW_HAND = 0.012  # the fingertips reach this far below the hand's grasp point
-IK_MISS = 0.003
-LAG_TOL = 0.03  # metres the hand may trail its waypoint before the motion waits for it
-LAG_STEPS = 480
+IK_MISS = 0.003  # metres: a waypoint missed by more is unreachable
 BRANCH_JUMP = 0.5  # radians in one waypoint: the IK switched to another branch
-BRIDGE_STEP = 0.1  # radians per step of the joint-space move across a branch switch  # metres: a waypoint missed by more is unreachable
+BRIDGE_STEP = 0.1  # radians per step of the joint-space move across a branch switch
 
 
 @dataclass
@@ -65,6 +73,7 @@ class MoveResult:
     wall_time: float = 0.0  # seconds this process spent on it (planning + physics)
     place_error: float = float("nan")  # metres between the settled and the intended pose
     hand_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (m, 3) hand positions
+    hand_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (m, 4) xyzw
 
 
 @dataclass
@@ -87,7 +96,6 @@ class Arm:
         below = self.home_hand - np.array([0.0, 0.0, sim.cfg.waypoint_spacing])
         near, _ = self.panda.reach(below, self.home, sim.cfg.finger_stroke)
         self.home, _ = self.panda.solve(self.home_hand, near, sim.cfg.finger_stroke)
-        self.branch_switches = 0  # jumps between IK branches, crossed by teleporting the empty arm
         self.go_home()
 
     def go_home(self) -> None:
@@ -95,19 +103,19 @@ class Arm:
         self.panda.set_joints(self.home)
 
     # --- planning ---------------------------------------------------------------
-    def _grasp_height(self, i: int, pose: np.ndarray) -> float:
-        depth = min(self.cfg.grasp_depth, self.sim.sizes[i, 2] / 2)
+    def _grasp_height(self, i: int, pose: np.ndarray, depth: float) -> float:
+        depth = min(depth, self.sim.sizes[i, 2] / 2)
         return float(pose[2] + self.sim.sizes[i, 2] - depth)
 
     def _waypoints(
-        self, i: int, start: np.ndarray, dest: np.ndarray, across_x: bool, safe: float
+        self, i: int, start: np.ndarray, dest: np.ndarray, quarter: int, safe: float, depth: float
     ) -> list[Waypoint]:
         size = self.sim.sizes[i]
-        width = size[0] if across_x else size[1]
+        width = size[int(quarter % 2 == 0)]  # even quarters close along y: across the y extent
         open_ = min(self.cfg.finger_stroke, width / 2 + FINGER_MARGIN)
         hold = width / 2
-        pick = np.array([start[0], start[1], self._grasp_height(i, start)])
-        place = np.array([dest[0], dest[1], self._grasp_height(i, dest) + RELEASE_DROP])
+        pick = np.array([start[0], start[1], self._grasp_height(i, start, depth)])
+        place = np.array([dest[0], dest[1], self._grasp_height(i, dest, depth) + RELEASE_DROP])
         home = self.home_hand
         legs = [  # (from, to, fingers, carrying)
             (home, [home[0], home[1], safe], open_, False),
@@ -146,65 +154,76 @@ class Arm:
         tops = believed[:, 2] + sim.sizes[:, 2]
         others = [k for k in range(len(believed)) if k != i]
         highest = max([0.0, *tops[others]])
-        carried_below = sim.sizes[i, 2] - min(cfg.grasp_depth, sim.sizes[i, 2] / 2)
+        depths = (cfg.grasp_depth, min(cfg.grasp_depth, SHALLOW_GRASP))
+        carried_below = sim.sizes[i, 2] - min(min(depths), sim.sizes[i, 2] / 2)  # the lowest it hangs
         safe = max(highest + carried_below, highest + FINGERTIP_BELOW_HAND) + cfg.clearance
         if safe > HOME_Z:
             return [], [], "unreachable"
         start = believed[i]
-        offset = sim._centre(i, start) - np.array([start[0], start[1], self._grasp_height(i, start)])
         state = p.saveState(physicsClientId=sim.client)
         try:
             size = sim.sizes[i]
-            axes = [size[0] < size[1], size[0] >= size[1]]  # the narrower side first
-            reason = "unreachable"
-            for across_x in axes:
-                width = size[0] if across_x else size[1]
-                if width / 2 + 1e-3 > cfg.finger_stroke:
-                    continue
-                plan, reason = self._check(i, start, dest, across_x, safe, offset, others)
-                if not reason:
-                    return plan[0], plan[1], ""
+            # Across the narrower side first; each closing axis at both wrist turns (the hand
+            # and wrist are lopsided: the mirrored wrist often clears a tall neighbour).
+            quarters = (1, 3, 0, 2) if size[0] < size[1] else (0, 2, 1, 3)
+            # Then the same with a shallow grasp: the wrist rides higher over a tall neighbour.
+            reasons = []
+            for depth in dict.fromkeys(depths):
+                for quarter in quarters:
+                    if size[int(quarter % 2 == 0)] / 2 + 1e-3 > cfg.finger_stroke:
+                        continue
+                    plan, reason = self._check(i, start, dest, quarter, safe, others, depth)
+                    if not reason:
+                        return plan[0], plan[1], ""
+                    reasons.append(reason)
+            reason = keys.SIM_COLLISION if keys.SIM_COLLISION in reasons else keys.SIM_UNREACHABLE
             return [], [], reason
         finally:
             p.restoreState(state, physicsClientId=sim.client)
             p.removeState(state, physicsClientId=sim.client)
 
     def _config_collides(
-        self, q, w: Waypoint, i: int, offset: np.ndarray, obstacles: list[int], low: float
+        self, q, w: Waypoint, i: int, grip: tuple, obstacles: list[int], low: float, always: bool = False
     ) -> bool:
-        """Whether the arm at joints `q` (and the box it carries at w) cuts into an obstacle."""
+        """Whether the arm at joints `q` (and the box it carries at w, held by `grip`) cuts into an obstacle.
+
+        Skipped above `low` (everything's top): gripper down, the hanging arm is never below
+        its fingertips nor the held box below its bottom. A bridge between IK branches
+        (`always`) swings the hand off vertical, so every one of its steps is checked.
+        """
         sim = self.sim
         self.panda.place(q)
         hand = self.panda.hand_pose()[0]
-        if w.carrying:  # the carried box's bottom face
-            bottom = hand[2] + offset[2] - sim.sizes[i, 2] / 2
-        else:
-            bottom = hand[2] - FINGERTIP_BELOW_HAND
-        lowest_arm = hand[2]  # the hanging arm is never below its hand
-        if bottom > low and lowest_arm > low:  # above everything: nothing to hit
-            return False
         bodies = [self.panda.body]
-        if w.carrying:
-            sim.set_pose(i, hand + offset - np.array([0, 0, sim.sizes[i, 2] / 2]))
+        bottom = hand[2] - FINGERTIP_BELOW_HAND
+        if w.carrying:  # the held box as the hand holds it, tilted with the hand on a bridge
+            self._carry(sim.body_ids[i], grip)
+            bottom = min(bottom, p.getAABB(sim.body_ids[i], physicsClientId=sim.client)[0][2])
             bodies.append(sim.body_ids[i])
+        if not always and bottom > low:  # above everything: nothing to hit
+            return False
         return self._collides(bodies, obstacles) is not None
 
     def _bridge(
-        self, q0, q1, w: Waypoint, i, offset, obstacles, low
+        self, q0, q1, w: Waypoint, i, grip, obstacles, low
     ) -> list[tuple[np.ndarray, Waypoint]] | None:
         """Joint-space steps from q0 to q1 (an IK branch switch), or None if one collides."""
         count = int(np.ceil(np.abs(q1[:8] - q0[:8]).max() / BRIDGE_STEP))
         out = []
         for t in np.arange(1, count) / count:
             q = q0 + t * (q1 - q0)
-            if self._config_collides(q, w, i, offset, obstacles, low):
+            if self._config_collides(q, w, i, grip, obstacles, low, always=True):
                 return None
             out.append((q, Waypoint(self.panda.hand_pose()[0], w.fingers, w.carrying)))
         return out
 
-    def _check(self, i, start, dest, across_x, safe, offset, others):
+    def _check(self, i, start, dest, quarter, safe, others, depth):
         sim = self.sim
-        points = self._waypoints(i, start, dest, across_x, safe)
+        # The box upright in the hand, gripped at the grasp height (the planned grasp).
+        pick = [start[0], start[1], self._grasp_height(i, start, depth)]
+        inv_pos, inv_orn = p.invertTransform(pick, self.panda.down[quarter])
+        grip = p.multiplyTransforms(inv_pos, inv_orn, sim._centre(i, start).tolist(), [0, 0, 0, 1])
+        points = self._waypoints(i, start, dest, quarter, safe, depth)
         obstacles = [sim.body_ids[k] for k in others] + sim.table_ids
         low_tops = sim.poses()[:, 2] + sim.sizes[:, 2]
         low = max([0.0, *low_tops[others]]) + 0.01
@@ -214,23 +233,23 @@ class Arm:
         for w in points:
             # The rail follows the hand: it keeps the seed's offset between rail and hand.
             rail = q[0] + w.hand[0] - previous[0]
-            seeded, miss = self.panda.reach(w.hand, q, w.fingers, across_x, rail)
+            seeded, miss = self.panda.reach(w.hand, q, w.fingers, quarter, rail)
             previous = w.hand
-            candidates = [seeded] if miss <= IK_MISS else self.panda.branches(w.hand, w.fingers, across_x)
+            candidates = [seeded] if miss <= IK_MISS else self.panda.branches(w.hand, w.fingers, quarter)
             chosen = None
             for k, candidate in enumerate(candidates):
-                if self._config_collides(candidate, w, i, offset, obstacles, low):
+                if self._config_collides(candidate, w, i, grip, obstacles, low):
                     reason = keys.SIM_COLLISION
                     if k == len(candidates) - 1 and k == 0:  # plan around: the other IK branches
-                        candidates += self.panda.branches(w.hand, w.fingers, across_x)
+                        candidates += self.panda.branches(w.hand, w.fingers, quarter)
                     continue
                 bridge = []
                 if np.abs(candidate[:8] - q[:8]).max() > BRANCH_JUMP:
-                    bridge = self._bridge(q, candidate, w, i, offset, obstacles, low)
+                    bridge = self._bridge(q, candidate, w, i, grip, obstacles, low)
                     if bridge is None:
                         reason = keys.SIM_COLLISION
                         if k == len(candidates) - 1 and k == 0:
-                            candidates += self.panda.branches(w.hand, w.fingers, across_x)
+                            candidates += self.panda.branches(w.hand, w.fingers, quarter)
                         continue
                 chosen = candidate
                 for bq, bw in bridge:
@@ -245,22 +264,47 @@ class Arm:
         return (qs, planned), ""
 
     # --- execution --------------------------------------------------------------
-    def _both_fingers_touch(self, body: int) -> bool:
-        c = self.sim.client
-        return all(
-            p.getContactPoints(self.panda.body, body, linkIndexA=link, physicsClientId=c)
-            for link in self.panda.finger_links
-        )
+    def _close_on(self, body: int, q: np.ndarray) -> np.ndarray | None:
+        """Finger openings that touch `body` from the open pose `q`, or None if either finger misses.
 
-    def _reach(self, hand: np.ndarray, tol: float = 0.002, max_steps: int = 240) -> None:
-        """Step until the hand is within `tol` of `hand` (the motors lag the waypoints)."""
-        for _ in range(max_steps // 4):
-            if np.linalg.norm(self.panda.hand_pose()[0] - hand) < tol:
-                return
-            self.sim.step(4)
+        Each finger closes by its gap to the box (PyBullet's closest points along the
+        closing axis), so an off-centre grasp leaves the box where it stands; a finger
+        whose gap is wider than its opening, or that ends up not touching, finds nothing.
+        """
+        c = self.sim.client
+        fingers = q[8:10].copy()
+        for k, link in enumerate(self.panda.finger_links):
+            points = p.getClosestPoints(self.panda.body, body, 0.1, linkIndexA=link, physicsClientId=c)
+            if not points:
+                return None
+            gap = min(point[8] for point in points)
+            fingers[k] -= max(gap, 0.0)
+            if fingers[k] < 0.0:
+                return None
+        self.panda.place(np.concatenate([q[:8], fingers]))
+        for link in self.panda.finger_links:
+            points = p.getClosestPoints(self.panda.body, body, TOUCH_TOL, linkIndexA=link, physicsClientId=c)
+            if not points:
+                return None
+        return fingers
+
+    def _carry(self, body: int, grip: tuple) -> None:
+        """Put the held box where the hand holds it (kinematic: the grasp is rigid)."""
+        hand_pos, hand_orn = self.panda.hand_pose()
+        pos, orn = p.multiplyTransforms(hand_pos.tolist(), hand_orn.tolist(), *grip)
+        p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.sim.client)
+        p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.sim.client)
 
     def move(self, i: int, believed: np.ndarray, dest: np.ndarray) -> MoveResult:
-        """Pick object i (where the robot believes it is) and place it at `dest`; settle; judge."""
+        """Pick object i (where the robot believes it is) and place it at `dest`; settle; judge.
+
+        The arm follows its checked path kinematically (joints set waypoint by waypoint,
+        the held box carried rigidly with the hand): what was checked is what runs, and
+        the scene is not stepped while the arm moves. Physics takes over at the release:
+        the box drops the last `RELEASE_DROP` and everything settles for `settle_steps`.
+        With perception error the real box sits off the planned grasp; the held box is
+        checked against the scene at every low waypoint, and a penetration is a collision.
+        """
         sim, cfg = self.sim, self.cfg
         clock = time.perf_counter()
         steps0 = sim.steps
@@ -271,62 +315,36 @@ class Arm:
         hands = np.array([w.hand for w in points])
         length = float(np.linalg.norm(np.diff(np.vstack([self.home_hand, hands]), axis=0), axis=1).sum())
         body = sim.body_ids[i]
-        constraint = None
-        path = []
+        others = [sim.body_ids[k] for k in range(len(sim.body_ids)) if k != i] + sim.table_ids
+        low = max([0.0, *(before[:, 2] + sim.sizes[:, 2])[[k for k in range(len(before)) if k != i]]]) + 0.01
+        grip = None  # the box's pose in the hand's frame while held
+        held = None  # finger openings that touch the box
+        path, orientations = [], []
         failure = ""
         for k, (q, w) in enumerate(zip(qs, points)):
-            if w.carrying and constraint is None:  # at the grasp: close until both fingers touch
-                self._reach(points[k - 1].hand)
-                self.panda.drive(np.concatenate([qs[k - 1][:8], [0.0, 0.0]]))
-                for _ in range(TOUCH_STEPS // 4):
-                    sim.step(4)
-                    if self._both_fingers_touch(body):
-                        break
-                if not self._both_fingers_touch(body):
-                    failure = "slipped"
+            if w.carrying and grip is None:  # at the grasp pose: close until both fingers touch
+                held = self._close_on(body, qs[k - 1])
+                if held is None:
+                    failure = keys.SIM_SLIPPED
                     break
                 hand_pos, hand_orn = self.panda.hand_pose()
                 obj_pos, obj_orn = p.getBasePositionAndOrientation(body, physicsClientId=sim.client)
                 inv_pos, inv_orn = p.invertTransform(hand_pos.tolist(), hand_orn.tolist())
-                rel_pos, rel_orn = p.multiplyTransforms(inv_pos, inv_orn, obj_pos, obj_orn)
-                constraint = p.createConstraint(
-                    self.panda.body,
-                    self.panda.hand,
-                    body,
-                    -1,
-                    p.JOINT_FIXED,
-                    [0, 0, 0],
-                    rel_pos,
-                    [0, 0, 0],
-                    rel_orn,
-                    physicsClientId=sim.client,
-                )
-                p.changeConstraint(constraint, maxForce=1000, physicsClientId=sim.client)
-            if not w.carrying and constraint is not None:  # at the release
-                self._reach(points[k - 1].hand)
-                p.removeConstraint(constraint, physicsClientId=sim.client)
-                constraint = None
-                self.panda.drive(np.concatenate([qs[k - 1][:8], [w.fingers, w.fingers]]))
-                sim.step(24)
+                grip = p.multiplyTransforms(inv_pos, inv_orn, obj_pos, obj_orn)
+            if not w.carrying and grip is not None:  # at the release: open, let go
+                grip = held = None
             q = q.copy()
-            if w.carrying:
-                q[8:10] = 0.0  # keep squeezing
-            previous = qs[k - 1] if k else self.home
-            if np.abs(q[:8] - previous[:8]).max() > BRANCH_JUMP:
-                # The IK switched branch: the joints would swing through the scene. With empty
-                # fingers the arm is teleported across (counted); holding a box it cannot be.
-                if w.carrying:
-                    failure = keys.SIM_UNREACHABLE
+            if held is not None:
+                q[8:10] = held
+            self.panda.place(q)
+            hand_pos, hand_orn = self.panda.hand_pose()
+            if grip is not None:
+                self._carry(body, grip)
+                if hand_pos[2] - sim.sizes[i, 2] < low and self._collides([body], others) is not None:
+                    failure = keys.SIM_COLLISION  # the real box is not where the plan put it
                     break
-                self.panda.set_joints(q)
-                self.branch_switches += 1
-            self.panda.drive(q)
-            sim.step(cfg.control_steps)
-            # A waypoint where the IK switched branch makes the joints swing: wait for them.
-            self._reach(w.hand, tol=LAG_TOL, max_steps=LAG_STEPS)
-            path.append(self.panda.hand_pose()[0])
-        if constraint is not None:
-            p.removeConstraint(constraint, physicsClientId=sim.client)
+            path.append(hand_pos)
+            orientations.append(hand_orn)
         self.go_home()
         sim.settle()
         result = MoveResult(
@@ -336,6 +354,7 @@ class Arm:
             length / cfg.speed,
             sim.steps - steps0,
             hand_path=np.array(path).reshape(-1, 3),
+            hand_orientation=np.array(orientations).reshape(-1, 4),
         )
         after = sim.poses()
         result.place_error = float(np.linalg.norm(after[i] - dest))

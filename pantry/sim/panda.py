@@ -89,10 +89,13 @@ class Panda:
         self.finger_links = list(self.fingers)  # a joint's child link has the joint's index
         self.hand = names.index("panda_grasptarget_hand")  # the point between the fingertips
         self.movable = [self.rail, *self.arm, *self.fingers]  # the order IK returns them in
-        self.down = p.getQuaternionFromEuler([np.pi, 0.0, GRIPPER_DOWN_YAW])
         # The rail stands under the target; a stiff damping keeps the solver from sliding it.
         self._damping = [1e3] + [0.01] * (len(self.movable) - 1)
-        self.down_x = p.getQuaternionFromEuler([np.pi, 0.0, GRIPPER_DOWN_YAW + np.pi / 2])
+        # Gripper down at quarter turn k about the vertical: the fingers close along world y
+        # for even k, along x for odd k; k and k + 2 mirror the wrist (link 7 is lopsided).
+        self.down = [
+            p.getQuaternionFromEuler([np.pi, 0.0, GRIPPER_DOWN_YAW + k * np.pi / 2]) for k in range(4)
+        ]
         limits = [p.getJointInfo(self.body, j, physicsClientId=client)[8:10] for j in self.arm]
         self._lower, self._upper = np.array(limits).T
 
@@ -160,7 +163,7 @@ class Panda:
         target: np.ndarray,
         seed: np.ndarray | None,
         fingers: float,
-        across_x: bool = False,
+        quarter: int = 0,
         rail: float | None = None,
     ) -> tuple[np.ndarray, float]:
         """Joints for the hand at `target` (gripper down): from `seed` first, else from HANGING_SEEDS.
@@ -172,13 +175,13 @@ class Panda:
         best_q, best, best_score = np.zeros(len(self.movable)), np.inf, -np.inf
         tries = [] if seed is None else [(seed, seed[0] if rail is None else rail)]
         for offset, joints in HANGING_SEEDS:
-            tries.append((np.array([0.0, *joints, fingers, fingers]), target[0] - offset))
+            tries.append((self._seed(joints, fingers, quarter), target[0] - offset))
         for k, (q0, rail_x) in enumerate(tries):
             if not RAIL_LIMITS[0] <= rail_x <= RAIL_LIMITS[1]:
                 continue
             q0 = np.array(q0, dtype=np.float64)
             q0[0] = rail_x
-            q, miss = self.solve(target, q0, fingers, across_x, iterations=6)
+            q, miss = self.solve(target, q0, fingers, quarter, iterations=6)
             if miss > 1e-3:
                 continue
             margin = self.limit_margin(q)
@@ -189,19 +192,28 @@ class Panda:
                 best_q, best, best_score = q, miss, score
         if best == np.inf:  # nothing within a millimetre: say by how much the seeded try missed
             return (
-                self.solve(target, tries[0][0], fingers, across_x, iterations=6) if tries else (best_q, best)
+                self.solve(target, tries[0][0], fingers, quarter, iterations=6) if tries else (best_q, best)
             )
         self.set_joints(best_q)
         return best_q, best
 
-    def branches(self, target: np.ndarray, fingers: float, across_x: bool = False) -> list[np.ndarray]:
+    def _seed(self, joints, fingers: float, quarter: int) -> np.ndarray:
+        """A HANGING_SEEDS entry for quarter turn `quarter`: a half turn more or less of joint 7."""
+        q = np.array([0.0, *joints, fingers, fingers])
+        if quarter >= 2:
+            q[7] += np.pi if q[7] + np.pi <= self._upper[6] else -np.pi
+        return q
+
+    def branches(self, target: np.ndarray, fingers: float, quarter: int = 0) -> list[np.ndarray]:
         """Every distinct solution for `target` that HANGING_SEEDS lead to (for planning around)."""
         out: list[np.ndarray] = []
         for offset, joints in HANGING_SEEDS:
             rail_x = target[0] - offset
             if not RAIL_LIMITS[0] <= rail_x <= RAIL_LIMITS[1]:
                 continue
-            q, miss = self.solve(target, np.array([rail_x, *joints, fingers, fingers]), fingers, across_x, 6)
+            seed = self._seed(joints, fingers, quarter)
+            seed[0] = rail_x
+            q, miss = self.solve(target, seed, fingers, quarter, 6)
             if miss <= 1e-3 and all(np.abs(q - other).max() > 0.05 for other in out):
                 out.append(q)
         return out
@@ -216,12 +228,12 @@ class Panda:
         target: np.ndarray,
         seed: np.ndarray,
         fingers: float,
-        across_x: bool = False,
+        quarter: int = 0,
         iterations: int = 8,
     ) -> tuple[np.ndarray, float]:
         """Joints that put the hand at `target` pointing down, starting from `seed`; and the miss in metres.
 
-        The fingers close along world y, or along x with `across_x`. A solution outside
+        The fingers close along world y for an even `quarter`, along x for an odd one. A solution outside
         the joint limits counts as a miss of infinity.
 
         Leaves the robot at the solution (planning only: call `set_joints` to put it back).
@@ -238,7 +250,7 @@ class Panda:
                 self.body,
                 self.hand,
                 target.tolist(),
-                self.down_x if across_x else self.down,
+                self.down[quarter],
                 maxNumIterations=100,
                 residualThreshold=1e-5,
                 jointDamping=self._damping,

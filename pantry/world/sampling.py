@@ -35,7 +35,9 @@ def draws_per_scene(n_objects: int) -> int:
     return n_objects + 2 * n_objects * TRIES_DRAWN * PER_TRY
 
 
-def place_batch(tries: np.ndarray, sizes: np.ndarray, cfg: WorldConfig, more: MoreUniforms) -> np.ndarray:
+def place_batch(
+    tries: np.ndarray, sizes: np.ndarray, cfg: WorldConfig, more: MoreUniforms, stack_inset: float = 0.0
+) -> np.ndarray:
     """Poses (C, n, 3) for C configurations of boxes `sizes` (C, n, 3), placed one by one.
 
     `tries` (C, n, TRIES_DRAWN, PER_TRY) holds each configuration's numbers for
@@ -60,7 +62,7 @@ def place_batch(tries: np.ndarray, sizes: np.ndarray, cfg: WorldConfig, more: Mo
                 u = tries[pending, i, attempt]  # (P, 4)
             else:
                 u = np.stack([more(int(c), PER_TRY) for c in pending])
-            accepted = _try_place(i, pending, u, sizes, pos, lo, hi, level, covered, cfg)
+            accepted = _try_place(i, pending, u, sizes, pos, lo, hi, level, covered, cfg, stack_inset)
             pending = pending[~accepted]
             if not len(pending):
                 break
@@ -83,8 +85,14 @@ def _try_place(
     level: np.ndarray,
     covered: np.ndarray,
     cfg: WorldConfig,
+    stack_inset: float = 0.0,
 ) -> np.ndarray:
-    """One try at object i in configurations `rows`; stores the accepted ones, returns which."""
+    """One try at object i in configurations `rows`; stores the accepted ones, returns which.
+
+    `stack_inset` > 0 keeps a stacked box's footprint centre that far inside its
+    carrier's top (at most to the carrier's middle): the simulated rollout's margin
+    for physics, which tips a box balanced on the edge that the world's rule admits.
+    """
     size = sizes[rows, i]  # (P, 3)
     placed_lo, placed_hi, placed_pos = lo[rows, :i], hi[rows, :i], pos[rows, :i]  # (P, i, 3)
     carrier = np.full(len(rows), -1)
@@ -103,6 +111,10 @@ def _try_place(
     c_hi = (
         np.take_along_axis(placed_hi, c[:, None, None], axis=1)[:, 0] if i > 0 else np.zeros((len(rows), 3))
     )
+    if stack_inset > 0:  # the plain world's arithmetic stays untouched (same scenes, same bits)
+        middle = (c_lo + c_hi) / 2
+        c_lo = np.minimum(c_lo + stack_inset, middle)
+        c_hi = np.maximum(c_hi - stack_inset, middle)
     # numpy's uniform(low, high) is low + (high - low) * u; the same arithmetic here.
     half_x, half_y = size[:, 0] / 2, size[:, 1] / 2
     x_low = np.where(on, c_lo[:, 0], half_x)
@@ -145,7 +157,7 @@ def _try_place(
 
 
 def sample_scenes(
-    uniforms: np.ndarray, n_objects: int, cfg: WorldConfig, more: MoreUniforms
+    uniforms: np.ndarray, n_objects: int, cfg: WorldConfig, more: MoreUniforms, stack_inset: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(type codes (S, n), sizes (S, n, 3), start (S, n, 3), goal (S, n, 3)) of S scenes.
 
@@ -161,7 +173,7 @@ def sample_scenes(
     codes = np.minimum(np.floor(uniforms[:, :n] * len(names)).astype(np.int64), len(names) - 1)
     sizes = catalog[codes]  # (S, n, 3)
     tries = uniforms[:, n:].reshape(n_scenes * 2, n, TRIES_DRAWN, PER_TRY)  # start, goal of each scene
-    poses = place_batch(tries, np.repeat(sizes, 2, axis=0), cfg, lambda c, k: more(c // 2, k))
+    poses = place_batch(tries, np.repeat(sizes, 2, axis=0), cfg, lambda c, k: more(c // 2, k), stack_inset)
     return codes, sizes, poses[0::2], poses[1::2]
 
 
@@ -172,11 +184,18 @@ def sample_configuration(rng: np.random.Generator, sizes: np.ndarray, cfg: World
     return place_batch(tries, sizes[None], cfg, lambda _, k: rng.random(k))[0]
 
 
-def sample_scene(rng: np.random.Generator, n_objects: int, cfg: WorldConfig) -> Scene:
-    """A scene of `n_objects` catalog objects with independent start and goal configurations."""
+def sample_scene(
+    rng: np.random.Generator, n_objects: int, cfg: WorldConfig, stack_inset: float = 0.0
+) -> Scene:
+    """A scene of `n_objects` catalog objects with independent start and goal configurations.
+
+    `stack_inset`: see `_try_place` (0, the world's own rule, everywhere but the simulator).
+    """
     cfg = cfg.sized_for(n_objects)  # world=table_large: the work area grows with the count
     uniforms = rng.random((1, draws_per_scene(n_objects)))
-    codes, sizes, start, goal = sample_scenes(uniforms, n_objects, cfg, lambda _, k: rng.random(k))
+    codes, sizes, start, goal = sample_scenes(
+        uniforms, n_objects, cfg, lambda _, k: rng.random(k), stack_inset
+    )
     names = list(cfg.objects)
     types = [names[k] for k in codes[0]]
     return Scene(types, sizes[0], start[0], goal[0], table_from_config(cfg))
