@@ -320,8 +320,8 @@ def train_epoch(cohort: Cohort) -> None:
     weights = None
     if cohort.cfg.class_weighted:
         weights = torch.stack([m.class_weights for m in cohort.members])  # (S, C)
-    for start in range(0, orders.shape[1], size):
-        x, batch, n_graphs, y = batches.take(orders[:, start : start + size])  # (S, N, F), .., (S, N)
+    for graphs in batches.batches(orders, size):
+        x, batch, n_graphs, y = batches.take(graphs)  # (S, N, F), (N,), G, (S, N)
         logits = model(x, batch, n_graphs)  # (S, N, C)
         loss = seed_losses(logits, y, weights).sum()
         optimiser.zero_grad()
@@ -342,7 +342,7 @@ def score_epoch(cohort: Cohort, epoch: int) -> None:
     """Score the splits due after `epoch` for every seed; append the rows and log them."""
     for split in scored_splits(cohort.cfg, epoch, cohort.scored):
         part = cohort.scored[split]
-        logits = cohort.model(part.x, part.batch, part.n_graphs)  # (S, N, C)
+        logits = part.logits(cohort.model)  # (S, N, C)
         for k, member in cohort.active:
             row = summarise(logits[k], part.y[k])
             member.rows.append({"epoch": epoch, "split": split, **row})
@@ -411,7 +411,9 @@ def final_metrics(member: Member, epoch: int, weights: dict[str, torch.Tensor]) 
     final: dict[str, float] = {}
     with torch.no_grad():
         for split, part in member.run.parts.items():
-            row = summarise(model(part.features(cfg.model.include_sizes), part.batch, part.n_graphs), part.y)
+            scored = Scored.of([part], cfg.model.include_sizes)
+            logits = scored.logits(lambda x, batch, n_graphs: model(x[0], batch, n_graphs)[None])[0]
+            row = summarise(logits, part.y)
             final |= {f"{split}_accuracy": row["accuracy"], f"{split}_loss": row["loss"]}
     selected = member.selection.best_epoch if cfg.select == "best_val" else epoch
     return final | {"last_epoch": epoch, "selected_epoch": selected}
