@@ -13,7 +13,7 @@ a temporary folder. Prints
 - the wall time of the same masked rollout with log=true and log=false, in
   interleaved repetitions, and their ratio (the logging overhead).
 
-Goals: <= 0.3 ms per model step, <= 10 % logging overhead.
+Goals (issue 13): <= 200 us per masked step, MCAP writing <= 5 % of a logged rollout.
 """
 
 from __future__ import annotations
@@ -45,6 +45,11 @@ from pantry.dataset import write_dataset  # noqa: E402
 from pantry.expert import NoIntermediatePose, analyse, intermediate_pose, solve  # noqa: E402
 from pantry.rollout.expert_cache import ExpertCache  # noqa: E402
 from pantry.rollout.log import RolloutLogWriter, read_rollout_log  # noqa: E402
+
+try:  # an older pantry (the "before" column) has one writer, mcap's pure-Python one
+    from pantry.rollout.log import MCAP_WRITERS
+except ImportError:  # pragma: no cover
+    MCAP_WRITERS = {"python": None}
 from pantry.rollout.runner import build_policy, resolve_config, rollout  # noqa: E402
 from pantry.rollout.trained_run import TrainedRun  # noqa: E402
 from pantry.train.loop import train  # noqa: E402
@@ -110,41 +115,93 @@ def world_costs(cfg: RolloutConfig, episodes: list) -> dict[str, float]:
     return {"labels": float(np.median(labels)) / 1e3, "pose": float(np.median(poses)) / 1e3}
 
 
-def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict[bool, list[float]]:
+class WriterClock:
+    """CPU seconds spent inside RolloutLogWriter's calls (the writer's share of a logged rollout)."""
+
+    METHODS = ("__enter__", "__exit__", "write_header", "write_step", "write_outcome")
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._saved = {name: getattr(RolloutLogWriter, name) for name in self.METHODS}
+
+    def __enter__(self) -> WriterClock:
+        for name, method in self._saved.items():
+            setattr(RolloutLogWriter, name, self._timed(method))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for name, method in self._saved.items():
+            setattr(RolloutLogWriter, name, method)
+
+    def _timed(self, method):
+        def timed(*args, **kwargs):
+            start = time.process_time()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                self.seconds += time.process_time() - start
+
+        return timed
+
+
+def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict[str, list[float]]:
     """CPU seconds of the same masked rollout with and without its MCAP log, interleaved.
 
     CPU time of this process, not wall time, so that other work on the machine does
-    not land on one side of the ratio.
+    not land on one side of the ratio. "writer" is the part of each logged rollout
+    spent inside the log writer's calls.
     """
-    times: dict[bool, list[float]] = {True: [], False: []}
+    times: dict[str, list[float]] = {"log": [], "no log": [], "writer": []}
     for rep in range(repeats):
         for log in (True, False) if rep % 2 == 0 else (False, True):
             overrides = [f"run={run}", "policy=masked", f"n_objects={N_OBJECTS}", f"episodes={episodes}"]
-            overrides += [f"log={str(log).lower()}", f"out={root}/log_{log}", "progress=false"]
+            overrides += [
+                f"log={str(log).lower()}",
+                f"out={root}/log_{log}",
+                "progress=false",
+                "overwrite=true",
+            ]
             cfg = to_schema(compose_config("rollout", overrides))
-            start = time.process_time()
-            rollout(cfg)
-            times[log].append(time.process_time() - start)
+            with WriterClock() as clock:
+                start = time.process_time()
+                rollout(cfg)
+                elapsed = time.process_time() - start
+            times["log" if log else "no log"].append(elapsed)
+            if log:
+                times["writer"].append(clock.seconds)
     return times
 
 
-def writer_cost(path: Path, root: Path) -> tuple[float, int]:
-    """(CPU µs per step, steps) of writing the episodes of log `path` again (the writer alone)."""
+def writer_cost(path: Path, root: Path, repeats: int = 5) -> tuple[dict[str, float], int]:
+    """({writer: CPU µs per step}, steps) of writing the episodes of log `path` again, per MCAP writer.
+
+    The same records through RolloutLogWriter with foxglove-sdk's Rust writer and
+    with the pure-Python `mcap` writer, interleaved, best of `repeats`; both files
+    must read back as the same episodes.
+    """
     log = read_rollout_log(path)
     steps = sum(len(e.steps) for e in log.episodes)
-    best = float("inf")
-    for _ in range(3):
-        start = time.process_time()
-        with RolloutLogWriter(
-            root / "again.mcap", config_yaml=log.config_yaml or "", provenance=log.provenance
-        ) as w:
-            for e in log.episodes:
-                w.write_header(e.header)
-                for step in e.steps:
-                    w.write_step(step)
-                w.write_outcome(e.outcome)
-        best = min(best, time.process_time() - start)
-    return best / steps * 1e6, steps
+    best = dict.fromkeys(MCAP_WRITERS, float("inf"))
+    for _ in range(repeats):
+        for kind in MCAP_WRITERS:
+            start = time.process_time()
+            choice = {"mcap_writer": kind} if len(MCAP_WRITERS) > 1 else {}
+            with RolloutLogWriter(
+                root / f"again_{kind}.mcap",
+                config_yaml=log.config_yaml or "",
+                provenance=log.provenance,
+                **choice,
+            ) as w:
+                for e in log.episodes:
+                    w.write_header(e.header)
+                    for step in e.steps:
+                        w.write_step(step)
+                    w.write_outcome(e.outcome)
+            best[kind] = min(best[kind], time.process_time() - start)
+    for kind in MCAP_WRITERS:
+        again = read_rollout_log(root / f"again_{kind}.mcap")
+        assert again.episodes == log.episodes, f"the {kind} writer's log reads back differently"
+    return {kind: seconds / steps * 1e6 for kind, seconds in best.items()}, steps
 
 
 def main() -> None:
@@ -173,23 +230,31 @@ def main() -> None:
             f"{run.model_config.name} from {run_dir}; n = {N_OBJECTS}; {n_states} states x {args.passes} passes"
         )
         for name, us in steps.items():
-            print(f"  {name:<7} decision (features in, move out)  median {us:7.1f} us   goal <= 300 us")
+            goal = "   goal <= 200 us" if name == "masked" else ""
+            print(f"  {name:<7} decision (features in, move out)  median {us:7.1f} us{goal}")
         print(f"  expert labels (analyse), per state     median {world['labels']:7.1f} us")
         print(
             f"  intermediate-pose scan ({cfg.expert.intermediate}), per call median {world['pose']:7.1f} us"
         )
         times = logging_overhead(run_dir, root, args.episodes, args.repeats)
-        logged, unlogged = float(np.median(times[True])), float(np.median(times[False]))
+        logged, unlogged = float(np.median(times["log"])), float(np.median(times["no log"]))
+        writer = float(np.median(times["writer"]))
         print(
             f"masked rollout, {args.episodes} episodes at n = {N_OBJECTS}, {args.repeats} interleaved repeats "
             f"(CPU s): log=true {logged:.3f}, log=false {unlogged:.3f}"
         )
-        print(f"  logging overhead {100 * (logged / unlogged - 1):+.1f} %   goal <= 10 %")
+        print(f"  logging overhead {100 * (logged / unlogged - 1):+.1f} % (log=true / log=false - 1)")
+        print(f"  MCAP writing share of a logged rollout {100 * writer / logged:.1f} %   goal <= 5 %")
         per_step, n_steps = writer_cost(root / "log_True" / keys.ROLLOUT_MCAP, root)
         print(
-            f"  the writer alone: {per_step:.1f} us per step, against {unlogged / n_steps * 1e6:.1f} us "
-            f"per unlogged rollout step ({n_steps} steps)"
+            f"  the writer alone, CPU us per step ({n_steps} steps; unlogged rollout step "
+            f"{unlogged / n_steps * 1e6:.1f} us):"
         )
+        for kind, us in per_step.items():
+            print(f"    {kind:<6} {us:6.1f} us")
+        if "rust" in per_step:
+            ratio = per_step["rust"] / per_step["python"]
+            print(f"  rust / python writer: {ratio:.2f} (the same episodes read back from both)")
 
 
 if __name__ == "__main__":

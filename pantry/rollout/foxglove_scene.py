@@ -7,8 +7,11 @@ primitive list empty. Colours per label code are shared with the Rerun replay.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+import re
+from collections.abc import Sequence
 from collections.abc import Set as AbstractSet
 from pathlib import Path
 from typing import Any
@@ -80,23 +83,24 @@ def _cube(center: np.ndarray, size: np.ndarray, color: tuple) -> dict[str, Any]:
     }
 
 
-def _x_to(direction: np.ndarray) -> dict[str, float]:
+def _x_to(direction: tuple[float, float, float]) -> dict[str, float]:
     """The quaternion turning +x (Foxglove's arrow axis) onto the unit vector `direction`."""
     x, y, z = direction
     if x < -1.0 + 1e-12:  # opposite: any half turn about an axis orthogonal to x
         return {"x": 0.0, "y": 0.0, "z": 1.0, "w": 0.0}
-    q = np.array([0.0, -z, y, 1.0 + x])
-    q /= np.linalg.norm(q)
-    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
+    w = 1.0 + x
+    norm = math.sqrt(z * z + y * y + w * w)  # plain floats: a 3-vector is no work for numpy
+    return {"x": 0.0 / norm, "y": -z / norm, "z": y / norm, "w": w / norm}
 
 
-def _arrow(tail: np.ndarray, head: np.ndarray, color: tuple) -> dict[str, Any]:
-    delta = head - tail
-    length = float(np.linalg.norm(delta))
+def _arrow(tail: Sequence[float], head: Sequence[float], color: tuple) -> dict[str, Any]:
+    tx, ty, tz = (float(v) for v in tail)
+    dx, dy, dz = float(head[0]) - tx, float(head[1]) - ty, float(head[2]) - tz
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
     head_length = min(0.03, 0.5 * length)
-    direction = delta / length if length > 0 else np.array([1.0, 0.0, 0.0])
+    direction = (dx / length, dy / length, dz / length) if length > 0 else (1.0, 0.0, 0.0)
     return {
-        "pose": {"position": _vec(tail), "orientation": _x_to(direction)},
+        "pose": {"position": {"x": tx, "y": ty, "z": tz}, "orientation": _x_to(direction)},
         "shaft_length": length - head_length,
         "shaft_diameter": 0.006,
         "head_length": head_length,
@@ -141,22 +145,44 @@ def _object_entity(
     """Object i as a cube in its class colour with a floating text label."""
     size = header.sizes[i]
     center = box_center(step.poses[i], size)
-    cube = _cube(center, size, class_color(code))
     top = center + np.array([0.0, 0.0, size[2] / 2.0 + TEXT_LIFT])
-    text = {
-        "pose": {"position": _vec(top), "orientation": dict(_IDENTITY)},
+    label = None if step.labels is None else int(step.labels[i])
+    meta = _object_metadata(header.object_types[i], code, label)
+    return _object_layout(
+        f"object/{i}",
+        stamp,
+        _vec(center),
+        _vec(size),
+        _rgba(class_color(code)),
+        _vec(top),
+        object_text(step, i, code),
+        meta,
+    )
+
+
+def _object_metadata(object_type: str, code: int | None, label: int | None) -> list[dict[str, str]]:
+    meta = [{"key": "type", "value": object_type}]
+    if code is not None:
+        meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
+    if label is not None:
+        meta.append({"key": "expert", "value": keys.LABEL_NAMES[label]})
+    return meta
+
+
+def _object_layout(
+    entity_id: str, stamp: Any, center: Any, size: Any, color: Any, top: Any, text: Any, meta: Any
+) -> dict[str, Any]:
+    """An object's entity from its parts (also filled with placeholders: `SceneEncoder` templates)."""
+    cube = {"pose": {"position": center, "orientation": dict(_IDENTITY)}, "size": size, "color": color}
+    label = {
+        "pose": {"position": top, "orientation": dict(_IDENTITY)},
         "billboard": True,
         "font_size": 14.0,
         "scale_invariant": True,
         "color": _rgba(TEXT_COLOR),
-        "text": object_text(step, i, code),
+        "text": text,
     }
-    meta = [{"key": "type", "value": header.object_types[i]}]
-    if code is not None:
-        meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
-    if step.labels is not None:
-        meta.append({"key": "expert", "value": keys.LABEL_NAMES[int(step.labels[i])]})
-    return _entity(f"object/{i}", stamp, cubes=[cube], texts=[text], metadata=meta)
+    return _entity(entity_id, stamp, cubes=[cube], texts=[label], metadata=meta)
 
 
 def scene_update(
@@ -213,64 +239,186 @@ def _has_non_finite(obj: Any) -> bool:
     return False
 
 
-class SceneEncoder:
-    """`scene_update` already serialised, reusing the text of every entity that did not change.
+_SLOTS = ("center", "color", "top", "text", "meta")  # what varies in an object's entity text
+_PLAIN_TEXT = re.compile(r"[ -~]*")  # printable ASCII
+_JSON_SPECIAL = re.compile(r'["\\]')
 
-    The log stores JSON as compact `json_text(msg)`, which is
-    compositional: a list's text is its items' texts joined by commas. Within an
-    episode the table, the staging strip and the goals never change, and an object
-    only when it moves or changes class, so each entity's text is kept and only
-    its timestamp (the first key) is written afresh. The bytes equal those of
-    serialising `scene_update`'s message (tests compare them); a step costs a
-    fraction of building and encoding the whole scene (benchmarks/rollout.py).
+
+def _template(entity: dict[str, Any], marks: dict[str, str]) -> tuple[list[str], list[str]]:
+    """An entity's text after its timestamp, as literal pieces around the slots marked in it.
+
+    `entity` holds the marker string `marks[slot]` where each slot's value goes.
+    Returns (pieces, slots): the text is pieces[0] + value of slots[0] + pieces[1]
+    + ... + pieces[-1].
+    """
+    text = json_text(entity)
+    text = text[len('{"timestamp":') + len(json_text(entity["timestamp"])) :]
+    quoted = {slot: json_text(mark) for slot, mark in marks.items()}
+    pieces, slots = [text], []
+    while True:
+        found = [(pieces[-1].find(q), slot) for slot, q in quoted.items()]
+        found = [(at, slot) for at, slot in found if at >= 0]
+        if not found:
+            return pieces, slots
+        at, slot = min(found)
+        rest = pieces.pop()
+        pieces += [rest[:at], rest[at + len(quoted[slot]) :]]
+        slots.append(slot)
+
+
+def _fill(pieces: list[str], slots: list[str], values: dict[str, str]) -> tuple[list[str], list[str]]:
+    """The template with the slots in `values` written into its pieces."""
+    out, left = [pieces[0]], []
+    for slot, piece in zip(slots, pieces[1:], strict=True):
+        if slot in values:
+            out[-1] += values[slot] + piece
+        else:
+            out.append(piece)
+            left.append(slot)
+    return out, left
+
+
+# An object entity's template, built once from `_object_layout` (its one definition) with
+# a marker string in each slot; each episode writes in the ids and sizes.
+_OBJECT_SLOTS = ("id", "size", "center", "color", "top", "text", "meta")
+_OBJECT_MARKS = {slot: f"@{slot}@" for slot in _OBJECT_SLOTS}
+_OBJECT_TEMPLATE = _template(
+    _object_layout(**{k if k != "id" else "entity_id": v for k, v in _OBJECT_MARKS.items()}, stamp={}),
+    _OBJECT_MARKS,
+)
+
+
+_MOVE_TEMPLATE = _template(_entity("move", {}, arrows=["@arrow@"]), {"arrow": "@arrow@"})
+
+
+@functools.cache
+def _hundredths() -> tuple[np.ndarray, np.ndarray]:
+    """(thresholds, texts): f"{p:.2f}" is texts[searchsorted(thresholds, p, "right")] for p in [0, 1].
+
+    Threshold k is the smallest double that formats as k / 100 or more, found by
+    bisection on the bit patterns of non-negative doubles (whose order is their
+    values' order) against Python's own formatting, so the lookup agrees with it
+    exactly; it turns a step's 3 n `format` calls into one vectorised search.
+    """
+
+    def hundredths(bits: int) -> int:
+        return round(float(f"{np.int64(bits).view(np.float64):.2f}") * 100)
+
+    thresholds = []
+    low = 0
+    for k in range(1, 101):
+        high = int(np.float64(1.0).view(np.int64))
+        while low < high:  # the smallest bit pattern whose value formats as >= k / 100
+            mid = (low + high) // 2
+            if hundredths(mid) >= k:
+                high = mid
+            else:
+                low = mid + 1
+        thresholds.append(low)
+    texts = np.array([f"{k / 100:.2f}" for k in range(101)], dtype=object)
+    return np.array(thresholds, dtype=np.int64).view(np.float64), texts
+
+
+class SceneEncoder:
+    """`scene_update` already serialised, from a per-episode template and plain floats.
+
+    The log stores JSON as compact `json_text(msg)`, which is compositional: a
+    list's text is its items' texts joined by commas. Within an episode the text of
+    a step's entity list is a fixed sequence of literal pieces (the table, the
+    staging strip, the goals, every object entity's constant parts: see
+    `_object_template`) around slots: each entity's timestamp, and per object its
+    position (text kept per pose, so only a moved object is formatted again), its
+    class colour, metadata (kept per class) and label text. A step fills the slots
+    from plain lists and joins once. The bytes equal those of serialising
+    `scene_update`'s message (tests compare them); a step costs a fraction of
+    building and encoding the whole scene (benchmarks/rollout.py).
     """
 
     def __init__(self) -> None:
         self._header: EpisodeHeader | None = None
-        self._static: list[str] = []  # the text after the timestamp: table and staging strip
-        self._goals: list[str] = []
+        self._pieces: list[str] = []  # the literal text between slots, len(slots) + 1 of them
+        self._n_slots = 0
+        self._object_slots: list[str] = []  # the slot order inside one object's entity
         self._ids: frozenset[str] = frozenset()  # what an update shows, without and with the arrow
         self._ids_with_move: frozenset[str] = frozenset()
-        self._objects: dict[tuple, str] = {}
-
-    _dumps = staticmethod(lambda obj: json_text(obj))
+        self._half: list[float] = []  # half of each object's height
+        self._lift: list[float] = []  # from the centre to the label: half the height + TEXT_LIFT
+        self._where: list[dict[bytes, tuple[str, str]]] = []  # per object: pose -> (centre, top) text
+        self._meta: dict[tuple[int, int | None, int | None], str] = {}
+        self._colors = {code: json_text(_rgba(class_color(code))) for code in (None, 0, 1, 2)}
+        self._probs_format = " ".join(f"{name[0]} {{:.2f}}" for name in keys.LABEL_NAMES)
+        self._initials = tuple(f"{name[0]} " for name in keys.LABEL_NAMES)
+        # Label texts are ASCII without quotes or backslashes, so quoting them is their JSON.
+        assert all(_PLAIN_TEXT.fullmatch(n) and not _JSON_SPECIAL.search(n) for n in keys.LABEL_NAMES)
 
     def _tail(self, entity: dict[str, Any]) -> str:
         """An entity's text after `{"timestamp":<stamp>` (its first key)."""
-        text = self._dumps(entity)
-        return text[len('{"timestamp":') + len(self._dumps(entity["timestamp"])) :]
+        text = json_text(entity)
+        return text[len('{"timestamp":') + len(json_text(entity["timestamp"])) :]
 
     def _start(self, header: EpisodeHeader) -> None:
-        self._header, self._objects = header, {}
+        self._header, self._meta = header, {}
         n = header.n_objects
+        self._where = [{} for _ in range(n)]
         self._ids = frozenset(
             ["table", "staging", *(f"object/{i}" for i in range(n)), *(f"goal/{i}" for i in range(n))]
         )
         self._ids_with_move = self._ids | {"move"}
         stamp = {"sec": 0, "nsec": 0}
-        self._static = [
-            self._tail(_entity(name, stamp, cubes=[_cube(center, size, color)]))
-            for name, center, size, color in table_boxes(header.table)
-        ]
-        self._goals = [
-            self._tail(
-                _entity(
-                    f"goal/{i}",
-                    stamp,
-                    cubes=[_cube(box_center(header.goals[i], header.sizes[i]), header.sizes[i], GOAL_COLOR)],
-                )
-            )
-            for i in range(header.n_objects)
-        ]
+        # Slots, in order: stamp, stamp, then per object: stamp, its own slots, stamp (its goal).
+        pieces = [""]
+        for name, center, size, color in table_boxes(header.table):
+            pieces += [self._tail(_entity(name, stamp, cubes=[_cube(center, size, color)])) + ","]
+        for i in range(n):
+            fixed = {"id": json_text(f"object/{i}"), "size": json_text(_vec(header.sizes[i]))}
+            own, slots = _fill(*_OBJECT_TEMPLATE, fixed)
+            self._object_slots = slots
+            pieces += own[:-1] + [own[-1] + ","]
+            goal = _cube(box_center(header.goals[i], header.sizes[i]), header.sizes[i], GOAL_COLOR)
+            pieces += [self._tail(_entity(f"goal/{i}", stamp, cubes=[goal])) + ","]
+        pieces[-1] = pieces[-1][:-1]  # no comma after the last entity
+        self._pieces, self._n_slots = pieces, len(pieces) - 1
+        heights = header.sizes[:, 2].tolist()
+        self._half = [h / 2.0 for h in heights]
+        self._lift = [h / 2.0 + TEXT_LIFT for h in heights]
 
-    def _object(self, header: EpisodeHeader, step: StepRecord, i: int, pose: bytes, code: int | None) -> str:
-        # The label text shows probabilities and the expert's label: both are in the key.
-        probs = None if step.probs is None else step.probs[i].tobytes()
-        label = None if step.labels is None else int(step.labels[i])
-        key = (i, pose, code, probs, label)
-        if key not in self._objects:
-            self._objects[key] = self._tail(_object_entity(header, step, i, code, {"sec": 0, "nsec": 0}))
-        return self._objects[key]
+    def _position(self, i: int, pose: list[float], raw: bytes) -> tuple[str, str]:
+        """The centre and label-position texts of object i at `pose` (as box_center, top)."""
+        found = self._where[i].get(raw)
+        if not found:
+            x, y, z = pose
+            cz = z + self._half[i]
+            # the label sits at centre + (0, 0, lift): x + 0.0 is what numpy's sum gives
+            found = (json_text(_xyz(x, y, cz)), json_text(_xyz(x + 0.0, y + 0.0, cz + self._lift[i])))
+            self._where[i][raw] = found
+        return found
+
+    def _metadata(self, i: int, code: int | None, label: int | None) -> str:
+        key = (i, code, label)
+        found = self._meta.get(key)
+        if not found:
+            found = self._meta[key] = json_text(_object_metadata(self._header.object_types[i], code, label))
+        return found
+
+    def _texts(self, step: StepRecord, codes: list, labels: list) -> list[str]:
+        """The JSON strings of `object_text` of every object, from plain lists."""
+        names = keys.LABEL_NAMES
+        heads = [f'"{i} {"?" if code is None else names[code]}' for i, code in enumerate(codes)]
+        if step.probs is None:
+            return [h + '"' for h in heads]
+        probs = self._probability_texts(step.probs)
+        if step.labels is None:
+            return [f'{h} | {p}"' for h, p in zip(heads, probs, strict=True)]
+        return [f'{h} | expert {names[lab]} | {p}"' for h, lab, p in zip(heads, labels, probs, strict=True)]
+
+    def _probability_texts(self, probs: np.ndarray) -> list[str]:
+        """Per object "t 0.12 l 0.80 i 0.08", as `object_text` writes them."""
+        if np.signbit(probs).any() or not probs.max() <= 1.0:  # outside the table, -0.0 or NaN: format
+            return [self._probs_format.format(*row) for row in probs.tolist()]
+        thresholds, texts = _hundredths()
+        rows = texts[np.searchsorted(thresholds, probs, side="right")].tolist()
+        a, b, c = self._initials  # the paper's three classes; an f-string is 3x a str.format here
+        return [f"{a}{x} {b}{y} {c}{z}" for x, y, z in rows]
 
     def encode(
         self, header: EpisodeHeader, step: StepRecord, time_ns: int, shown: AbstractSet[str]
@@ -279,26 +427,46 @@ class SceneEncoder:
         if header is not self._header:
             self._start(header)
         stamp = {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
-        head = f'{{"timestamp":{{"sec":{stamp["sec"]},"nsec":{stamp["nsec"]}}}'  # = _dumps(stamp)
+        head = f'{{"timestamp":{{"sec":{stamp["sec"]},"nsec":{stamp["nsec"]}}}'  # = json_text(stamp)
         classes = step.classes
         n = header.n_objects
         codes = [None] * n if classes is None else classes.tolist()
+        labels = [None] * n if step.labels is None else step.labels.tolist()
         raw, width = step.poses.tobytes(), step.poses.itemsize * 3  # one row's bytes: the cache key
-        tails = list(self._static)
-        for i, code in enumerate(codes):
-            tails.append(self._object(header, step, i, raw[i * width : (i + 1) * width], code))
-            tails.append(self._goals[i])
-        texts = [head + ("," + head).join(tails)]  # every entity starts with its timestamp
+        poses = step.poses.tolist()
+        known = self._where
+        rows = [raw[i * width : (i + 1) * width] for i in range(n)]
+        where = [known[i].get(r) or self._position(i, poses[i], r) for i, r in enumerate(rows)]
+        meta = self._meta
+        values = {
+            "center": [w[0] for w in where],
+            "top": [w[1] for w in where],
+            "color": [self._colors[c] for c in codes],
+            "text": self._texts(step, codes, labels),
+            "meta": [meta.get(k) or self._metadata(*k) for k in zip(range(n), codes, labels, strict=True)],
+        }
+        slots = [head] * self._n_slots
+        stride = len(self._object_slots) + 2  # an object's stamp, its slots, its goal's stamp
+        for k, slot in enumerate(self._object_slots):
+            slots[3 + k :: stride] = values[slot]
+        out = [""] * (2 * self._n_slots + 1)
+        out[0::2], out[1::2] = self._pieces, slots
         ids = self._ids
         if step.move is not None:
-            m, sizes = step.move, header.sizes
-            tail = box_center(step.poses[m.node], sizes[m.node])
-            tip = box_center(m.dest, sizes[m.node])
+            m = step.move
+            half = self._half[m.node]
+            x, y, z = poses[m.node]
+            tail = (x, y, z + half)  # box_center, in plain floats
+            x, y, z = m.dest.tolist()
             color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
-            texts.append(self._dumps(_entity("move", stamp, arrows=[_arrow(tail, tip, color)])))
+            (before, after), _ = _MOVE_TEMPLATE
+            out += (",", head, before, json_text(_arrow(tail, (x, y, z + half), color)), after)
             ids = self._ids_with_move
         gone = shown - ids
         deletions = [{"timestamp": stamp, "type": 0, "id": name} for name in sorted(gone)]
-        text = '{"deletions":' + (self._dumps(deletions) if gone else "[]")
-        text += ',"entities":[' + ",".join(texts) + "]}"
-        return text.encode(), ids
+        text = '{"deletions":' + (json_text(deletions) if gone else "[]") + ',"entities":['
+        return (text + "".join(out) + "]}").encode(), ids
+
+
+def _xyz(x: float, y: float, z: float) -> dict[str, float]:
+    return {"x": x, "y": y, "z": z}

@@ -75,6 +75,91 @@ def _json_bytes(obj: Any) -> bytes:
     return json_text(obj).encode()
 
 
+class _PythonMcap:
+    """The pure-Python writer of the `mcap` package (the reference the Rust writer was measured against)."""
+
+    def __init__(self, path: Path) -> None:
+        self._file = open(path, "wb")  # noqa: SIM115 (closed by finish)
+        # Chunks are closed by us, at step boundaries, so the library limit is out of the way.
+        self._writer = Writer(self._file, chunk_size=1 << 40, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"pantry {__version__}; {LIBRARY_IDENTIFIER}")
+
+    def attach(self, name: str, media_type: str, data: bytes) -> None:
+        self._writer.add_attachment(create_time=0, log_time=0, name=name, media_type=media_type, data=data)
+
+    def metadata(self, name: str, values: dict[str, str]) -> None:
+        self._writer.add_metadata(name, values)
+
+    def channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[int, bytes], None]:
+        writer = self._writer
+        schema_id = writer.register_schema(name=schema_name, encoding=SchemaEncoding.JSONSchema, data=schema)
+        channel_id = writer.register_channel(
+            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
+        )
+
+        def log(time_ns: int, data: bytes) -> None:
+            writer.add_message(channel_id, log_time=time_ns, data=data, publish_time=time_ns)
+
+        return log
+
+    def flush(self) -> None:
+        self._writer.flush()
+
+    def finish(self) -> None:
+        self._writer.finish()  # closes the chunk in progress and writes the summary
+        self._file.close()
+
+
+class _RustMcap:
+    """foxglove-sdk's MCAP writer (Rust): a message costs about a quarter of the Python writer's.
+
+    Its own context, so that channels of two logs written in one process never mix;
+    chunks close only when we flush, and zstd runs on this thread (no worker threads:
+    the bytes and the CPU accounting stay those of one writer).
+    """
+
+    def __init__(self, path: Path) -> None:
+        import foxglove  # 50 MB of native code, loaded only when a log is written
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        options = MCAPWriteOptions(
+            compression=MCAPCompression.Zstd, profile="", chunk_size=None, compression_threads=0
+        )
+        self._writer = foxglove.open_mcap(
+            path, allow_overwrite=True, context=self._context, writer_options=options
+        )
+
+    def attach(self, name: str, media_type: str, data: bytes) -> None:
+        self._writer.attach(log_time=0, create_time=0, name=name, media_type=media_type, data=data)
+
+    def metadata(self, name: str, values: dict[str, str]) -> None:
+        self._writer.write_metadata(name, values)
+
+    def channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[int, bytes], None]:
+        fox = self._foxglove
+        described = fox.Schema(name=schema_name, encoding=SchemaEncoding.JSONSchema, data=schema)
+        channel = fox.Channel(
+            topic, message_encoding=MessageEncoding.JSON, schema=described, context=self._context
+        )
+        send = channel.base.log  # the native call; Channel.log only adds type checks for bytes
+
+        def log(time_ns: int, data: bytes) -> None:
+            send(data, time_ns)
+
+        return log
+
+    def flush(self) -> None:
+        self._writer.flush()
+
+    def finish(self) -> None:
+        self._writer.close()
+
+
+MCAP_WRITERS = {"rust": _RustMcap, "python": _PythonMcap}
+
+
 class RolloutLogWriter:
     """Writes episodes to one MCAP file; use as a context manager.
 
@@ -99,8 +184,10 @@ class RolloutLogWriter:
         provenance: dict[str, str],
         start_ns: int = 0,
         step_ns: int = STEP_NS,
+        mcap_writer: str = "rust",
     ) -> None:
         self.path = Path(path)
+        self._backend = MCAP_WRITERS[mcap_writer]
         self._start_ns, self._step_ns = int(start_ns), int(step_ns)
         bad = {k: v for k, v in provenance.items() if not isinstance(v, str)}
         if bad:
@@ -108,9 +195,8 @@ class RolloutLogWriter:
         self._config_yaml = config_yaml
         self._provenance = dict(provenance)
         self._tmp = self.path.with_name(f".{self.path.name}{PARTIAL_TAG}{os.getpid()}")
-        self._file: Any = None
-        self._writer: Writer | None = None
-        self._channels: dict[str, int] = {}
+        self._writer: _RustMcap | _PythonMcap | None = None
+        self._channels: dict[str, Callable[[int, bytes], None]] = {}
         self._header: EpisodeHeader | None = None
         self._episodes: set[int] = set()
         self._start_tick = 0  # log-time tick of the current episode's step 0
@@ -123,30 +209,15 @@ class RolloutLogWriter:
     def __enter__(self) -> RolloutLogWriter:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self._tmp, "wb")
+            writer = self._backend(self._tmp)
         except OSError as err:
             raise PantryError(f"cannot write {str(self.path)!r}: {err.strerror or err}") from None
-        # Chunks are closed by us, at step boundaries, so the library limit is out of the way.
-        writer = Writer(self._file, chunk_size=1 << 40, compression=CompressionType.ZSTD)
-        writer.start(profile="", library=f"pantry {__version__}; {LIBRARY_IDENTIFIER}")
         # Config and provenance first: a file cut anywhere after its first bytes keeps them.
-        writer.add_attachment(
-            create_time=0,
-            log_time=0,
-            name=keys.LOG_CONFIG_ATTACHMENT,
-            media_type="application/yaml",
-            data=self._config_yaml.encode(),
-        )
-        writer.add_metadata(keys.LOG_METADATA, self._provenance)
-        version = {"format_version": str(keys.LOG_FORMAT_VERSION)}
-        writer.add_metadata(keys.LOG_FORMAT_METADATA, version)
+        writer.attach(keys.LOG_CONFIG_ATTACHMENT, "application/yaml", self._config_yaml.encode())
+        writer.metadata(keys.LOG_METADATA, self._provenance)
+        writer.metadata(keys.LOG_FORMAT_METADATA, {"format_version": str(keys.LOG_FORMAT_VERSION)})
         for topic, (name, schema) in SCHEMAS.items():
-            schema_id = writer.register_schema(
-                name=name, encoding=SchemaEncoding.JSONSchema, data=_json_bytes(schema)
-            )
-            self._channels[topic] = writer.register_channel(
-                topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
-            )
+            self._channels[topic] = writer.channel(topic, name, _json_bytes(schema))
         self._writer = writer
         return self
 
@@ -159,7 +230,6 @@ class RolloutLogWriter:
         if self._writer is None:
             return
         self._writer.finish()  # closes the chunk in progress and writes the summary
-        self._file.close()
         self._writer = None
         if exc_type is None:
             os.replace(self._tmp, self.path)
@@ -172,8 +242,7 @@ class RolloutLogWriter:
     def _add_bytes(self, topic: str, tick: int, data: bytes) -> None:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
-        time_ns = self._time_ns(tick)
-        self._writer.add_message(self._channels[topic], log_time=time_ns, data=data, publish_time=time_ns)
+        self._channels[topic](self._time_ns(tick), data)
         self._chunk_bytes += len(data)
 
     def _time_ns(self, tick: int) -> int:
