@@ -2,7 +2,7 @@
 # Run the commands of docs/versioning.md for real and write what they print to a Markdown
 # transcript (docs/transcripts/versioning.md by default):
 #
-#     nice -n 5 bash scripts/versioning_transcript.sh [OUT.md]      (~10 min on 2 shared cores)
+#     nice -n 5 bash scripts/versioning_transcript.sh [OUT.md]      (5 min on 2 quiet cores, 16 at load 4)
 #
 # In a scratch git repository made from this checkout (its tracked and new files), on the smoke
 # profile, with a local directory as the DVC remote and a second clone that pulls from it. Every
