@@ -132,6 +132,27 @@ ENTITY_ERRORS = "errors"  # errors/<episode>: objects whose predicted class != t
 ENTITY_TRAINING = "training"  # `pantry replay SWEEP`: training/<run>/<split>/<metric> on the epoch timeline
 
 # --- the simulated pipeline (perception=camera executor=arm; pantry.sim) -------
+# MCAP topics of a simulated rollout (registered only when the loop runs in the simulator,
+# so a plain log keeps its bytes); Foxglove's own schemas where one fits.
+TOPIC_SIM_PERCEPTION = "/pantry/sim/perception"  # per step: true and perceived poses, camera pose
+TOPIC_CAMERA_CALIBRATION = "/pantry/sim/camera/calibration"  # foxglove.CameraCalibration, per step
+TOPIC_CAMERA_DEPTH = "/pantry/sim/camera/depth"  # foxglove.RawImage 16UC1, millimetres; 0 = no reading
+TOPIC_CAMERA_SEGMENTATION = "/pantry/sim/camera/segmentation"  # foxglove.RawImage mono8, SEG_* codes
+TOPIC_GRIPPER = "/pantry/sim/gripper"  # foxglove.PoseInFrame, the hand along each move, in time
+SCHEMA_SIM_PERCEPTION = "pantry.Perception"
+SCHEMA_CAMERA_CALIBRATION = "foxglove.CameraCalibration"
+SCHEMA_RAW_IMAGE = "foxglove.RawImage"
+SCHEMA_POSE_IN_FRAME = "foxglove.PoseInFrame"
+CAMERA_FRAME_ID = "camera"  # OpenCV axes: x right, y down, z forward
+SEG_NONE, SEG_TABLE, SEG_ARM = 0, 255, 254  # segmentation codes; object i is i + 1
+# Rerun entities of a simulated replay.
+ENTITY_CAMERA = "world/camera"  # rr.Transform3D + rr.Pinhole
+ENTITY_CAMERA_DEPTH = "world/camera/depth"  # rr.DepthImage
+ENTITY_CAMERA_SEGMENTATION = "world/camera/segmentation"  # rr.SegmentationImage
+ENTITY_GRIPPER_PATH = "world/gripper/path"  # rr.LineStrips3D: the hand's path of the step's move
+ENTITY_GRIPPER = "world/gripper/hand"  # rr.Points3D: where the hand ends the move
+ENTITY_PERCEIVED = "world/perceived"  # world/perceived/<i>: wireframe boxes where perception put them
+ENTITY_TRUE = "world/true"  # world/true/<i>: wireframe boxes where the simulator has them
 SIM_COLLISION = "collision"  # the planned path cuts into another object: refused, nothing moved
 SIM_UNREACHABLE = "unreachable"  # IK cannot reach a waypoint gripper-down
 SIM_SLIPPED = "slipped"  # no grasp, or the box settled beyond place_tol of its destination

@@ -9,7 +9,7 @@ defaults:
 width: 0.8
 depth: 0.6
 staging_depth: 0.3
-min_gap: 0.05
+min_gap: 0.04
 gripper_clearance: 0.05
 p_stack: 0.35
 max_levels: 2

@@ -101,10 +101,12 @@ def main(argv: list[str]) -> int:
     if args.spawn or args.connect:
         rec = rr.RecordingStream(keys.RERUN_APP_ID)
         if args.spawn:
-            rec.spawn(default_blueprint=replay_blueprint())
+            rec.spawn(default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes)))
             where = "a new Rerun viewer"
         else:
-            rec.connect_grpc(args.connect, default_blueprint=replay_blueprint())
+            rec.connect_grpc(
+                args.connect, default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes))
+            )
             where = args.connect
         log_episodes(rec, episodes)
         try:

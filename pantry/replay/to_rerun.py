@@ -220,6 +220,10 @@ def log_episode(rec: rr.RecordingStream, episode: Episode, tick: int) -> int:
             fill_mode="majorwireframe",  # faint outline: the goal must not hide the object
         )
         rec.log(f"{keys.ENTITY_GOALS}/{i}", goal)
+    if episode.sim:  # a simulated rollout: camera, perception, gripper (pantry.replay.sim_view)
+        from pantry.replay.sim_view import log_sim_episode_start
+
+        log_sim_episode_start(rec, header)
     rec.log(
         keys.ENTITY_MOVE_LOG,
         rr.TextLog(
@@ -234,6 +238,10 @@ def log_episode(rec: rr.RecordingStream, episode: Episode, tick: int) -> int:
         last = step.step
         _set_time(rec, tick + step.step, header.episode, step.step)
         _log_step(rec, episode, step)
+        if step.step in episode.sim:
+            from pantry.replay.sim_view import log_sim_step
+
+            log_sim_step(rec, header, episode.sim[step.step])
     end = tick + last + 1
     if episode.outcome is not None:
         _set_time(rec, end, header.episode, last + 1)
@@ -261,9 +269,10 @@ def log_episodes(rec: rr.RecordingStream, episodes: Iterable[Episode]) -> Replay
 
 def save_rrd(episodes: Iterable[Episode], path: str | Path) -> ReplaySummary:
     """Write the episodes and the replay blueprint to an `.rrd` file, atomically."""
+    episodes = list(episodes)
     rec = rr.RecordingStream(keys.RERUN_APP_ID)
     with temporary_path(path) as tmp:
-        rec.save(tmp, default_blueprint=replay_blueprint())
+        rec.save(tmp, default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes)))
         summary = log_episodes(rec, episodes)
         rec.flush()
         rec.disconnect()  # closes the file sink: footer written before the rename

@@ -27,6 +27,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import numpy as np
 from mcap.decoder import DecoderFactory
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -37,6 +38,7 @@ from pantry import __version__, keys
 from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
+from pantry.rollout import sim_log
 from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_text
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
 
@@ -171,6 +173,8 @@ class RolloutLogWriter:
             metadata record `pantry`.
         start_ns: log time of the first step, ns since 1970 (see `resolve_log_start`).
         step_ns: log time from one step to the next.
+        sim: register the simulator's topics (pantry.rollout.sim_log); a plain
+            rollout's log leaves them out and keeps its bytes.
 
     Call `write_header`, then `write_step` per state in step order, then
     `write_outcome`, for each episode.
@@ -185,9 +189,11 @@ class RolloutLogWriter:
         start_ns: int = 0,
         step_ns: int = STEP_NS,
         mcap_writer: str = "rust",
+        sim: bool = False,
     ) -> None:
         self.path = Path(path)
         self._backend = MCAP_WRITERS[mcap_writer]
+        self._sim = sim  # a simulated rollout: the camera, perception and gripper topics too
         self._start_ns, self._step_ns = int(start_ns), int(step_ns)
         bad = {k: v for k, v in provenance.items() if not isinstance(v, str)}
         if bad:
@@ -216,7 +222,8 @@ class RolloutLogWriter:
         writer.attach(keys.LOG_CONFIG_ATTACHMENT, "application/yaml", self._config_yaml.encode())
         writer.metadata(keys.LOG_METADATA, self._provenance)
         writer.metadata(keys.LOG_FORMAT_METADATA, {"format_version": str(keys.LOG_FORMAT_VERSION)})
-        for topic, (name, schema) in SCHEMAS.items():
+        topics = SCHEMAS | (sim_log.SIM_SCHEMAS if self._sim else {})
+        for topic, (name, schema) in topics.items():
             self._channels[topic] = writer.channel(topic, name, _json_bytes(schema))
         self._writer = writer
         return self
@@ -239,10 +246,10 @@ class RolloutLogWriter:
     def _add(self, topic: str, tick: int, obj: Any) -> None:
         self._add_bytes(topic, tick, _json_bytes(obj))
 
-    def _add_bytes(self, topic: str, tick: int, data: bytes) -> None:
+    def _add_bytes(self, topic: str, tick: int, data: bytes, time_ns: int | None = None) -> None:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
-        self._channels[topic](self._time_ns(tick), data)
+        self._channels[topic](self._time_ns(tick) if time_ns is None else time_ns, data)
         self._chunk_bytes += len(data)
 
     def _time_ns(self, tick: int) -> int:
@@ -277,6 +284,8 @@ class RolloutLogWriter:
                 f"step {step.step} has {step.poses.shape[0]} poses, "
                 f"episode {step.episode} has {header.n_objects} objects"
             )
+        if self._sim and self._chunk_bytes > CHUNK_BYTES:
+            self._close_chunk()  # a simulated step's images follow its state: close before, not after
         self._last_step = step.step
         tick = self._start_tick + step.step
         self._next_tick = tick + 1
@@ -288,8 +297,41 @@ class RolloutLogWriter:
         # The scene is most of a step's bytes: the encoder reuses what did not change.
         scene, self._shown = self._scenes.encode(header, step, self._time_ns(tick), self._shown)
         self._add_bytes(keys.TOPIC_SCENE, tick, scene)
-        if self._chunk_bytes > CHUNK_BYTES:
+        if not self._sim and self._chunk_bytes > CHUNK_BYTES:
             self._close_chunk()
+
+    def write_observation(self, obs: sim_log.SimObservation) -> None:
+        """Log what the simulated robot saw at the step just written (`write_step` first)."""
+        self._current(obs.episode)
+        if obs.step != self._last_step:
+            raise ValueError(
+                f"observation of step {obs.step}, but the last step written is {self._last_step}"
+            )
+        tick = self._start_tick + obs.step
+        time_ns = self._time_ns(tick)
+        self._add(keys.TOPIC_SIM_PERCEPTION, tick, sim_log.to_perception(obs))
+        if obs.K is not None:
+            self._add(keys.TOPIC_CAMERA_CALIBRATION, tick, sim_log.to_calibration(obs, time_ns))
+        if obs.depth is not None:
+            depth = sim_log.depth_millimetres(obs.depth)
+            self._add(keys.TOPIC_CAMERA_DEPTH, tick, sim_log.to_raw_image(depth, "16UC1", time_ns))
+        if obs.segmentation is not None:
+            seg = np.asarray(obs.segmentation, np.uint8)
+            self._add(keys.TOPIC_CAMERA_SEGMENTATION, tick, sim_log.to_raw_image(seg, "mono8", time_ns))
+
+    def write_gripper(self, episode: int, step: int, positions: np.ndarray, orientations: np.ndarray) -> None:
+        """Log the hand's poses along the move of `step`, spread over the time up to the next step."""
+        self._current(episode)
+        if step != self._last_step:
+            raise ValueError(f"gripper path of step {step}, but the last step written is {self._last_step}")
+        tick = self._start_tick + step
+        rows = np.arange(0, len(positions), sim_log.GRIPPER_EVERY)
+        if len(positions) and rows[-1] != len(positions) - 1:
+            rows = np.append(rows, len(positions) - 1)  # the end of the move, always
+        for k, row in enumerate(rows):
+            time_ns = self._time_ns(tick) + (k * self._step_ns) // max(len(rows), 1)
+            message = sim_log.to_pose(positions[row], orientations[row], time_ns)
+            self._add_bytes(keys.TOPIC_GRIPPER, tick, _json_bytes(message), time_ns)
 
     def write_outcome(self, outcome: Outcome) -> None:
         """End the episode: log its outcome and close its chunk."""
@@ -346,6 +388,11 @@ class _Scan:
         pending: dict[str, dict[str, Any]] = {}  # the messages of the step being assembled
         seen: set[int] = set()
         for topic, msg in self._messages():
+            if topic in sim_log.SIM_SCHEMAS:
+                if current is None:
+                    raise PantryError(f"{self.path}: a {topic} message does not follow its episode's header")
+                self._parse(topic, sim_log.absorb, current.sim, current.header.episode, topic, msg)
+                continue
             if topic == keys.TOPIC_EPISODE:
                 if current is not None:
                     self._finish_step(current, pending)
@@ -417,7 +464,8 @@ class _Scan:
                 channel = channels.get(record.channel_id)
                 if not pantry_log or channel is None:
                     raise self._not_pantry()
-                if channel.topic not in SCHEMAS or channel.topic == keys.TOPIC_SCENE:
+                known = channel.topic in SCHEMAS or channel.topic in sim_log.SIM_SCHEMAS
+                if not known or channel.topic == keys.TOPIC_SCENE:
                     self.messages += 1  # counted, but the scene is derived data: not decoded
                     continue
                 schema = schemas.get(channel.schema_id)

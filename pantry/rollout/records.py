@@ -170,5 +170,6 @@ class Episode:
     header: EpisodeHeader
     steps: list[StepRecord] = field(default_factory=list)
     outcome: Outcome | None = None
+    sim: dict = field(default_factory=dict)  # step -> pantry.rollout.sim_log.SimObservation (simulated only)
 
     __eq__ = _equal

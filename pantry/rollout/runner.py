@@ -142,14 +142,19 @@ def run_episode(
                 episode, result.steps, state.pos, labels, decision.probs, move, decision.legal
             )
             log.write_step(record)
+            _log_observation(log, world, episode, result.steps)
         result.steps += 1
         if not decision.legal:
             result.illegal_moves += 1
             result.reason = "illegal_move"
             break
-        if world is not None and world.execute(decision.node, decision.dest, planning):
-            result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
-            break
+        if world is not None:
+            failed = world.execute(decision.node, decision.dest, planning)
+            if log is not None:
+                log.write_gripper(episode, result.steps - 1, *world.path)
+            if failed:
+                result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
+                break
         state = apply_move(state, decision.node, decision.dest)  # a refusal here is a bug: it raises
         key = state.pos.round(6).tobytes()
         looped = looped or key in seen
@@ -159,6 +164,7 @@ def run_episode(
     if log is not None:
         if result.reason != "illegal_move":  # the final state; a refused move left the last one as is
             log.write_step(records.StepRecord(episode, result.steps, state.pos, expert.labels(state)))
+            _log_observation(log, world, episode, result.steps)
         log.write_outcome(
             records.Outcome(
                 episode,
@@ -170,6 +176,13 @@ def run_episode(
             )
         )
     return result
+
+
+def _log_observation(log: RolloutLogWriter, world: SimWorld | None, episode: int, step: int) -> None:
+    """What the simulated robot saw in the state just logged, when it looked at that state."""
+    obs = None if world is None else world.observation(episode, step)
+    if obs is not None:
+        log.write_observation(obs)
 
 
 def _header(episode: int, scene: Scene, policy: str, seed: int) -> records.EpisodeHeader:
@@ -282,6 +295,7 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
                 provenance=facts,
                 start_ns=int(cfg.log_start),
                 step_ns=round(cfg.log_step_seconds * 1e9),
+                sim=cfg.simulated,
             )
         with log or contextlib.nullcontext():
             for episode, (k, scene, solution) in zip(range(cfg.episodes), episodes):

@@ -24,6 +24,7 @@ import numpy as np
 
 from pantry import keys
 from pantry.config import RolloutConfig
+from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.arm import Arm, judge
 from pantry.sim.camera import Camera
 from pantry.sim.perception import perceive
@@ -84,6 +85,9 @@ class SimWorld:
         self.belief: np.ndarray | None = None
         self.stats = SimStats()
         self.frames: list = []
+        self.observations = 0  # observe() calls this episode: observation k is of step k
+        self.last: SimObservation | None = None  # the latest, for the log
+        self.path = (np.zeros((0, 3)), np.zeros((0, 4)))  # the hand's path in the latest move
 
     def close(self) -> None:
         self.sim.close()
@@ -97,6 +101,8 @@ class SimWorld:
         self.rng = np.random.default_rng(seed)
         self.belief = scene.pos.copy()
         self.stats = SimStats()
+        self.observations = 0
+        self.last = None
 
     def observe(self, state: Scene) -> Scene:
         """The robot's belief now (see the module docstring); records pose error and drift."""
@@ -118,6 +124,7 @@ class SimWorld:
         else:
             measured, seen = truth, np.ones(state.n, dtype=bool)
             hidden = np.zeros((state.n, 2))
+        self._record(state.n, truth, measured, seen)
         tol = np.concatenate([hidden, np.zeros((state.n, 1))], axis=1) + SNAP_TOL  # (n, 3)
         belief = self.belief.copy()
         for i in np.flatnonzero(seen):
@@ -131,6 +138,29 @@ class SimWorld:
         out.pos = belief.copy()
         return out
 
+    def _record(self, n: int, truth: np.ndarray, measured: np.ndarray, seen: np.ndarray) -> None:
+        """Keep this step's observation for the log (first camera only)."""
+        perceived = np.where(seen[:, None], measured, np.nan)
+        obs = SimObservation(-1, self.observations, truth.copy(), perceived)
+        if self.cfg.perception == "camera":
+            camera, frame = self.cameras[0], self.frames[0]
+            obs.K, obs.width, obs.height = camera.K, camera.width, camera.height
+            obs.camera_position, obs.camera_orientation = camera.eye.copy(), quaternion(camera.rotation)
+            obs.depth = frame.depth
+            arm = {self.arm.panda.body} if self.arm else set()
+            obs.segmentation = segmentation_codes(
+                frame.segmentation, self.sim.object_of, set(self.sim.table_ids), arm
+            )
+        self.observations += 1
+        self.last = obs
+
+    def observation(self, episode: int, step: int) -> SimObservation | None:
+        """The observation of `step` (None when the state logged there was never observed)."""
+        if self.last is None or self.last.step != step:
+            return None
+        self.last.episode = episode
+        return self.last
+
     def execute(self, i: int, dest: np.ndarray, planning: float) -> str:
         """Move object i to `dest` with the arm (or teleport it), settle; "" or the failure reason."""
         cost = self.stats.cost[-1]
@@ -138,10 +168,12 @@ class SimWorld:
         clock = time.perf_counter()
         if self.arm is not None:
             result = self.arm.move(i, self.belief, dest)
+            self.path = (result.hand_path, result.hand_orientation)
             self.stats.path_length += result.path_length
             self.stats.duration += result.duration
             reason = result.reason
         else:
+            self.path = (np.zeros((0, 3)), np.zeros((0, 4)))
             before = self.sim.poses()
             self.sim.set_pose(i, dest)
             self.sim.settle()

@@ -1,0 +1,151 @@
+"""A simulated rollout's log carries the camera, depth, segmentation, perceived poses and the
+gripper's path, read back in their own terms; `pantry replay` shows them in Rerun."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+from pantry import keys
+from pantry.cli.app import compose_config, to_schema
+from pantry.replay.to_rerun import save_rrd
+from pantry.rollout.log import read_rollout_log
+from pantry.rollout.runner import rollout
+from pantry.sim.arm import HOME_Z
+
+
+@pytest.fixture(autouse=True)
+def _no_analytics(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CI", "1")
+
+
+@pytest.fixture(scope="module")
+def arm_log(tmp_path_factory):
+    """One simulated episode of 3 objects, camera and arm, with its log."""
+    out = tmp_path_factory.mktemp("simlog") / "run"
+    overrides = ["perception=camera", "executor=arm", "world=sim", "n_objects=3", "episodes=1"]
+    overrides += [
+        f"out={out}",
+        "progress=false",
+        "log_start=0",
+        "sim.camera.width=160",
+        "sim.camera.height=120",
+    ]
+    cfg = to_schema(compose_config("rollout", overrides))
+    rollout(cfg)
+    return cfg, out / keys.ROLLOUT_MCAP
+
+
+def quat_matrix(q) -> np.ndarray:
+    """Rotation matrix of an xyzw quaternion (textbook formula)."""
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_calibration_matches_the_configured_pinhole(arm_log):
+    cfg, path = arm_log
+    episode = read_rollout_log(path).episodes[0]
+    assert sorted(episode.sim) == [s.step for s in episode.steps]  # every logged state was observed
+    obs = episode.sim[0]
+    cam = cfg.sim.camera
+    f = (cam.height / 2) / np.tan(np.radians(cam.fov_y) / 2)  # hand-derived from the field of view
+    np.testing.assert_allclose(obs.K, [[f, 0, cam.width / 2], [0, f, cam.height / 2], [0, 0, 1]])
+    assert (obs.width, obs.height) == (cam.width, cam.height)
+    np.testing.assert_allclose(obs.camera_position, cam.eye)
+    forward = quat_matrix(obs.camera_orientation)[:, 2]  # OpenCV: z looks along the optical axis
+    expected = np.subtract(cam.target, cam.eye) / np.linalg.norm(np.subtract(cam.target, cam.eye))
+    np.testing.assert_allclose(forward, expected, atol=1e-9)
+
+
+def test_logged_depth_puts_table_pixels_on_the_table_plane(arm_log):
+    # Back-project through the logged K and camera pose alone: table pixels land at z = 0
+    # within the depth image's millimetre steps (the renderer's ray sample: v + 1).
+    _, path = arm_log
+    obs = read_rollout_log(path).episodes[0].sim[0]
+    rotation = quat_matrix(obs.camera_orientation)
+    table = obs.segmentation == keys.SEG_TABLE
+    inner = table.copy()  # away from edges: the slab's front face is table too, but not at z = 0
+    for dv in (-3, 3):
+        inner[max(dv, 0) : table.shape[0] + min(dv, 0)] &= table[max(-dv, 0) : table.shape[0] + min(-dv, 0)]
+    v, u = np.nonzero(inner)
+    pick = np.linspace(0, len(u) - 1, 25).astype(int)
+    z = obs.depth[v[pick], u[pick]].astype(float)
+    K = obs.K
+    cam = np.stack([(u[pick] - K[0, 2]) / K[0, 0] * z, (v[pick] + 1 - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    world = cam @ rotation.T + obs.camera_position
+    assert np.abs(world[:, 2]).max() < 2e-3
+
+
+def test_segmentation_and_perception_agree_with_the_truth(arm_log):
+    _, path = arm_log
+    episode = read_rollout_log(path).episodes[0]
+    n = episode.header.n_objects
+    for obs in episode.sim.values():
+        codes = set(np.unique(obs.segmentation).tolist())
+        assert codes <= {keys.SEG_NONE, keys.SEG_TABLE, keys.SEG_ARM, *range(1, n + 1)}
+        seen = ~np.isnan(obs.perceived).any(axis=1)
+        for i in np.flatnonzero(seen):
+            assert i + 1 in codes  # perceived objects are in the image
+        errors = np.linalg.norm(obs.perceived[seen] - obs.truth[seen], axis=1)
+        assert errors.max() < 0.01  # noise-free depth
+        np.testing.assert_allclose(obs.truth, episode.steps[obs.step].poses, atol=0.012)  # belief ~ truth
+
+
+def test_the_gripper_path_runs_from_home_and_back_in_log_time(arm_log):
+    _, path = arm_log
+    episode = read_rollout_log(path).episodes[0]
+    moved = [s.step for s in episode.steps if s.move is not None]
+    assert moved
+    for step in moved:
+        grip = episode.sim[step].gripper
+        assert len(grip) > 5
+        assert grip[-1, 2] == pytest.approx(HOME_Z, abs=0.01)  # the move ends at home height
+        assert grip[:, 2].min() < 0.25  # it went down to the table
+    times = []
+    with open(path, "rb") as handle:
+        for _, channel, message in make_reader(handle).iter_messages(topics=[keys.TOPIC_GRIPPER]):
+            times.append(message.log_time)
+    assert times == sorted(times) and len(set(times)) == len(times)
+    step_ns = 1_000_000_000
+    assert times[0] // step_ns == moved[0]  # the first move's poses lie in its step's second
+
+
+def test_a_plain_rollout_registers_no_simulator_topic(tmp_path):
+    out = tmp_path / "plain"
+    cfg = to_schema(compose_config("rollout", ["n_objects=3", "episodes=1", f"out={out}", "progress=false"]))
+    rollout(cfg)
+    with open(out / keys.ROLLOUT_MCAP, "rb") as handle:
+        topics = {c.topic for c in make_reader(handle).get_summary().channels.values()}
+    assert not any(t.startswith("/pantry/sim") for t in topics)
+    assert read_rollout_log(out / keys.ROLLOUT_MCAP).episodes[0].sim == {}
+
+
+def test_replay_shows_camera_depth_segmentation_gripper_and_both_boxes(arm_log, tmp_path):
+    _, path = arm_log
+    episodes = read_rollout_log(path).episodes
+    rrd = tmp_path / "sim.rrd"
+    save_rrd(episodes, rrd)
+    components: dict[str, set[str]] = {}
+    for chunk in RrdReader(rrd).stream():
+        names = set(chunk.to_record_batch().schema.names)
+        components.setdefault(chunk.entity_path.lstrip("/"), set()).update(names)
+
+    def has(entity: str, archetype: str) -> bool:
+        return any(archetype in name for name in components.get(entity, ()))
+
+    assert has(keys.ENTITY_CAMERA, "Pinhole") and has(keys.ENTITY_CAMERA, "Transform3D")
+    assert has(keys.ENTITY_CAMERA_DEPTH, "DepthImage")
+    assert has(keys.ENTITY_CAMERA_SEGMENTATION, "SegmentationImage")
+    assert has(keys.ENTITY_GRIPPER_PATH, "LineStrips3D")
+    n = episodes[0].header.n_objects
+    for i in range(n):
+        assert has(f"{keys.ENTITY_TRUE}/{i}", "Boxes3D")
+    assert any(has(f"{keys.ENTITY_PERCEIVED}/{i}", "Boxes3D") for i in range(n))
