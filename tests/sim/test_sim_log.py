@@ -111,7 +111,7 @@ def test_the_gripper_path_runs_from_home_and_back_in_log_time(arm_log):
         assert grip[:, 2].min() < 0.25  # it went down to the table
     times = []
     with open(path, "rb") as handle:
-        for _, channel, message in make_reader(handle).iter_messages(topics=[keys.TOPIC_GRIPPER]):
+        for _, _channel, message in make_reader(handle).iter_messages(topics=[keys.TOPIC_GRIPPER]):
             times.append(message.log_time)
     assert times == sorted(times) and len(set(times)) == len(times)
     step_ns = 1_000_000_000
