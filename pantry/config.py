@@ -609,8 +609,16 @@ class ReproduceConfig:
     rollout_model: str = "gnn"
     rollout_policies: list[str] = field(default_factory=lambda: ["expert", "model", "masked", "random"])
     rollout_objects: list[int] = field(default_factory=lambda: [5, 15])
-    rollout_episodes: int = 100
+    rollout_episodes: Any = 100  # per rollout count, or a list: one number per rollout_objects entry
     rollout_seed: int = 2000
+    # The learning curve (profile=beyond): `curve_models` trained on train_graphs_k states per
+    # count for each k of `curve_graphs` (seed 0, the main runs' options), scored on fresh states
+    # of `curve_objects`; the main runs (train_graphs per count) are its largest point. Each
+    # smaller set trains for more epochs, epochs * train_graphs / k, at most `curve_epoch_factor` x.
+    curve_models: list[str] = field(default_factory=list)
+    curve_graphs: list[int] = field(default_factory=list)
+    curve_objects: list[int] = field(default_factory=list)
+    curve_epoch_factor: int = 4
     # Plans against the shortest (profile=beyond): the expert, the optimal planner (n <= 6) and
     # the rollout model's masked and verified policies on the same scenes; and the expert's
     # staging against nearest_free intermediate poses by steps and travel. Empty lists: skipped.
@@ -635,9 +643,33 @@ class ReproduceConfig:
             f"optimal_objects must be counts in 1..8 (the search grows fast), got {self.optimal_objects!r}",
         )
         _require(self.optimal_scenes >= 1, f"optimal_scenes must be >= 1, got {self.optimal_scenes!r}")
+        episodes = self.rollout_episodes
+        if isinstance(episodes, int) and not isinstance(episodes, bool):
+            episodes = [episodes] * len(self.rollout_objects)
         _require(
-            1 <= self.rollout_episodes <= MAX_EPISODES,
-            f"rollout_episodes must be in 1..{MAX_EPISODES}, got {self.rollout_episodes!r}",
+            isinstance(episodes, list)
+            and len(episodes) == len(self.rollout_objects)
+            and all(isinstance(e, int) and 1 <= e <= MAX_EPISODES for e in episodes),
+            f"rollout_episodes must be a count in 1..{MAX_EPISODES} or one per rollout_objects "
+            f"({len(self.rollout_objects)}), got {self.rollout_episodes!r}",
+        )
+        self.rollout_episodes = (
+            list(episodes) if isinstance(self.rollout_episodes, list) else self.rollout_episodes
+        )
+        _require(
+            all(m in self.models for m in self.curve_models),
+            f"curve_models must be trained models {self.models}, got {self.curve_models!r}",
+        )
+        _require(
+            all(isinstance(g, int) and 10 <= g < self.train_graphs for g in self.curve_graphs),
+            f"curve_graphs must be counts in 10..train_graphs-1 ({self.train_graphs - 1}), got {self.curve_graphs!r}",
+        )
+        _require(
+            all(n in self.eval_objects for n in self.curve_objects),
+            f"curve_objects must be among eval_objects, got {self.curve_objects!r}",
+        )
+        _require(
+            self.curve_epoch_factor >= 1, f"curve_epoch_factor must be >= 1, got {self.curve_epoch_factor!r}"
         )
         if isinstance(self.train_objects, int) and not isinstance(self.train_objects, bool):
             self.train_objects = [self.train_objects]

@@ -67,6 +67,8 @@ EPISODES_FILE = "episodes.parquet"
 RESULTS_FILE = "results.parquet"
 ROLLOUTS_FILE = "rollouts.parquet"  # the report's rollout table
 REPORT_FILE = "REPORT.md"
+CURVE_DIR = "curve"  # profile=beyond's learning-curve runs under OUT; the report reads only its table
+LEARNING_CURVE_FILE = "learning_curve.parquet"  # OUT/curve/: accuracy per model, training-set size, count
 REPORT_INPUTS = "report_inputs.sha256"  # reproduce: what its report read (an unchanged one is kept)
 TRAIN_RRD = "train.rrd"
 MANIFEST_FILE = ".pantry-output.json"  # in every output folder: stage, config, files (pantry/outputs.py)

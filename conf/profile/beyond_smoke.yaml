@@ -19,7 +19,10 @@ train_options:
 rollout_model: relational_plus
 rollout_policies: [expert, masked, verified]
 rollout_objects: [5, 12]
-rollout_episodes: 2
+rollout_episodes: [2, 1]  # one number per rollout_objects entry
 optimal_objects: [3]
 strategy_objects: [5]
 optimal_scenes: 2
+curve_models: [gnn, relational_plus]
+curve_graphs: [10, 20]
+curve_objects: [5]

@@ -154,6 +154,38 @@ def strategy_lines(sweep: Path) -> list[str]:
     ]
 
 
+def learning_curve_rows(sweep: Path) -> list[dict]:
+    """OUT/curve/learning_curve.parquet's rows (model, train_states, n_objects, accuracy, epochs)."""
+    path = sweep / keys.CURVE_DIR / keys.LEARNING_CURVE_FILE
+    return pq.read_table(path).to_pylist() if path.is_file() else []
+
+
+def curve_lines(sweep: Path, figure: str | None = None) -> list[str]:
+    rows = learning_curve_rows(sweep)
+    if not rows:
+        return []
+    counts = sorted({r["n_objects"] for r in rows})
+    body = []
+    for model in sorted({r["model"] for r in rows}):
+        for states in sorted({r["train_states"] for r in rows if r["model"] == model}):
+            mine = {r["n_objects"]: r for r in rows if r["model"] == model and r["train_states"] == states}
+            epochs = next(iter(mine.values()))["epochs"]
+            body.append(
+                [model, states, epochs, *(percent(mine[n]["accuracy"]) if n in mine else "–" for n in counts)]
+            )
+    shown = [f"![learning curve]({figure})", ""] if figure else []
+    return [
+        "### Learning curve",
+        "",
+        "Fresh-state accuracy of seed 0 against the number of states generated for training "
+        "(every count 1–10, the same share each; 70 % of them form the training split); smaller "
+        "sets train for more epochs (about the largest's optimiser steps, at most 4x its epochs).",
+        "",
+        *shown,
+        *table(["model", "training states", "epochs", *(f"n={n}" for n in counts)], body),
+    ]
+
+
 def timing_lines(sweep: Path) -> list[str]:
     path = sweep / "stage_seconds.json"
     if not path.is_file():
@@ -166,9 +198,9 @@ def timing_lines(sweep: Path) -> list[str]:
     ]
 
 
-def beyond_section(sweep: Path, results: list[dict]) -> list[str]:
+def beyond_section(sweep: Path, results: list[dict], curve_figure: str | None = None) -> list[str]:
     """The section's lines, or none when the sweep holds nothing beyond the paper's protocol."""
-    parts = [optimal_lines(sweep), strategy_lines(sweep)]
+    parts = [optimal_lines(sweep), strategy_lines(sweep), curve_lines(sweep, curve_figure)]
     if not any(parts) and not (sweep / "stage_seconds.json").is_file():
         return []
     parts = [accuracy_lines(results), rollout_lines(sweep), *parts, timing_lines(sweep)]

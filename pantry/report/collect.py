@@ -181,8 +181,10 @@ def _natural(path: Path) -> list:
 
 
 def _visible(path: Path, root: Path) -> bool:
-    # Hidden folders hold unfinished outputs (`.name.pantry-staging`) or swapped-out old ones.
-    return not any(part.startswith(".") for part in path.relative_to(root).parts)
+    # Hidden folders hold unfinished outputs (`.name.pantry-staging`) or swapped-out old ones;
+    # a reproduce sweep's learning-curve runs are reported by their own table, not as runs.
+    parts = path.relative_to(root).parts
+    return not any(part.startswith(".") for part in parts) and parts[:1] != (keys.CURVE_DIR,)
 
 
 def _finished_outputs(root: Path) -> dict[Path, str]:

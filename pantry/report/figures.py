@@ -279,3 +279,27 @@ def rollout_success(rollouts: list[dict]) -> Figure | None:
     ax.set_title("Closed-loop rollouts: episodes solved", fontsize="medium")
     _legend_outside(fig, ax)
     return fig
+
+
+def learning_curve(rows: list[dict]) -> Figure | None:
+    """Fresh-state accuracy against the number of training states, per model and object count
+    (profile=beyond's learning curve; rows of OUT/curve/learning_curve.parquet)."""
+    if not rows:
+        return None
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    series = sorted({(r["model"], r["n_objects"]) for r in rows})
+    names = [f"{model} / n = {n}" for model, n in series]
+    for (model, n), name, style in zip(series, names, series_styles(names).values()):
+        groups: dict[int, list[float]] = {}
+        for r in rows:
+            if (r["model"], r["n_objects"]) == (model, n):
+                groups.setdefault(r["train_states"], []).append(r["accuracy"])
+        _band(ax, groups, name, style, True, True)
+    ax.set_xscale("log")
+    ax.set_xlabel("training states (every count 1-10 mixed)")
+    _percent_axis(ax, "fresh-state accuracy (%)")
+    ax.set_ylim(50, 101)
+    ax.set_title("Learning curve: accuracy on fresh states against training-set size", fontsize="medium")
+    _legend_outside(fig, ax)
+    return fig

@@ -11,7 +11,7 @@ from pantry.outputs import check_out, commit_output
 from pantry.parquet import parquet_bytes
 from pantry.provenance import provenance_json
 from pantry.report import figures as draw
-from pantry.report.beyond import beyond_section
+from pantry.report.beyond import beyond_section, learning_curve_rows
 from pantry.report.collect import collect_sweep, ordered_models
 from pantry.report.markdown import render
 from pantry.report.tables import (
@@ -29,6 +29,7 @@ FIGURE_FILES = {
     "fig5": "fig5_zero_shot.png",
     "confusion": "confusion.png",
     "rollout": "rollout_success.png",
+    "curve": "learning_curve.png",
 }
 
 
@@ -87,6 +88,7 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
         "fig5": draw.fig5_zero_shot(results),
         "confusion": draw.confusion_figure(results),
         "rollout": draw.rollout_success(rollouts),
+        "curve": draw.learning_curve(learning_curve_rows(found.root)),  # profile=beyond's
     }
     # Each figure twice: PNG for REPORT.md, SVG for papers and slides (same name, .svg).
     pngs = {k: None if fig is None else draw.png_bytes(fig) for k, fig in drawn.items()}
@@ -96,11 +98,13 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
         "fig5": "no run has a zero-shot evaluation (pantry evaluate)",
         "confusion": "no model has an evaluation at its training object count",
         "rollout": "no rollouts (episodes.parquet) under the sweep",
+        "curve": "no learning curve (profile=beyond's curve/learning_curve.parquet)",
     }
     linked = {k: f"{FIGURES_DIR}/{FIGURE_FILES[k]}" for k, png in pngs.items() if png is not None}
-    skipped = {k: reasons[k] for k, png in pngs.items() if png is None}
+    # the learning curve is profile=beyond's alone: no note in other reports that it is missing
+    skipped = {k: reasons[k] for k, png in pngs.items() if png is None and k != "curve"}
     report = render(found, results, rollouts, linked, skipped)
-    beyond = beyond_section(found.root, results)  # profile=beyond's tables, when it wrote them
+    beyond = beyond_section(found.root, results, linked.get("curve"))  # profile=beyond's tables
     report = report.rstrip("\n") + "\n\n" + "\n".join(beyond) if beyond else report
 
     files = {keys.RESULTS_FILE: parquet_bytes(results_table)}

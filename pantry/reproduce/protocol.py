@@ -78,24 +78,32 @@ def _timed(name: str, log: Log, work: Callable[[], object]) -> object:
     return result
 
 
-def train_configs(cfg: ReproduceConfig, train_data: list[str]) -> list[TrainConfig]:
-    """One training run per model and seed, under OUT/train/<model>_s<seed>."""
+def train_configs(
+    cfg: ReproduceConfig,
+    train_data: list[str],
+    models: list[str] | None = None,
+    seeds: list[int] | None = None,
+    epochs: int | None = None,
+    root: str = "train",
+    tag: str = "",
+) -> list[TrainConfig]:
+    """One training run per model and seed, under OUT/<root>/<model><tag>_s<seed>."""
     runs = []
-    for name in cfg.models:
+    for name in cfg.models if models is None else models:
         # conf/model/<name>.yaml, as `pantry train model=<name>` builds it; the mlp's input
         # width follows the training scenes
         extra = {"n_objects": cfg.train_objects[0]} if name == "mlp" else {}
         model = model_config(name, **extra)
-        for seed in cfg.seeds:
+        for seed in cfg.seeds if seeds is None else seeds:
             runs.append(
                 TrainConfig(
                     data=list(train_data),
                     seed=seed,
-                    epochs=cfg.epochs,
+                    epochs=cfg.epochs if epochs is None else epochs,
                     batch_size=cfg.batch_size,
                     lr=cfg.lr,
                     split=cfg.split,
-                    out=f"{cfg.out}/train/{name}_s{seed}",
+                    out=f"{cfg.out}/{root}/{name}{tag}_s{seed}",
                     progress=False,
                     model=model,
                     **cfg.train_options,
@@ -107,12 +115,16 @@ def train_configs(cfg: ReproduceConfig, train_data: list[str]) -> list[TrainConf
 def rollout_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
     """Every policy at every object count, on the first seed's run of `rollout_model`."""
     run = f"{cfg.out}/train/{cfg.rollout_model}_s{cfg.seeds[0]}"
+    episodes = cfg.rollout_episodes
+    if isinstance(episodes, int):
+        episodes = [episodes] * len(cfg.rollout_objects)
+    per_count = dict(zip(cfg.rollout_objects, episodes, strict=True))
     return [
         RolloutConfig(
             run=run,
             policy=PolicyConfig(name=policy),
             n_objects=n,
-            episodes=cfg.rollout_episodes,
+            episodes=per_count[n],
             seed=cfg.rollout_seed,
             out=f"{run}/rollout_{policy}_n{n}",
             progress=False,
@@ -197,7 +209,10 @@ def _report_inputs(out: Path) -> str:
     """sha256 over every file a report reads (metrics, evaluations, episodes): its freshness."""
     digest = hashlib.sha256()
     names = (keys.METRICS_JSON, keys.METRICS_PARQUET, keys.EVALUATION_FILE, keys.EPISODES_FILE)
-    for path in sorted(p for name in names for p in (out / "train").rglob(name)):
+    found = [p for name in names for p in (out / "train").rglob(name)]
+    # profile=beyond's tables beside the runs: plans against the shortest, the learning curve
+    found += [*(out / "optimal").glob("*.parquet"), out / keys.CURVE_DIR / keys.LEARNING_CURVE_FILE]
+    for path in sorted(p for p in found if p.is_file()):
         digest.update(str(path.relative_to(out)).encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
 
@@ -237,6 +252,85 @@ def _optimality(cfg: ReproduceConfig) -> None:
             sink = pa.BufferOutputStream()
             pq.write_table(pa.Table.from_pylist(rows), sink, compression="zstd")
             write_bytes(out / name, sink.getvalue().to_pybytes())
+
+
+def curve_epochs(cfg: ReproduceConfig, graphs: int) -> int:
+    """Epochs of a learning-curve run on `graphs` states per count: about the main runs' number
+    of optimiser steps, at most `curve_epoch_factor` times their epochs."""
+    return min(cfg.curve_epoch_factor * cfg.epochs, -(-cfg.epochs * cfg.train_graphs // graphs))
+
+
+def _learning_curve(
+    cfg: ReproduceConfig, workers: Workers, evaluation: EvaluateConfig, eval_data: list[str]
+) -> None:
+    """OUT/curve/learning_curve.parquet: fresh-state accuracy of `curve_models` against the
+    number of training states, seed 0; the main runs are the largest point."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pantry.atomic import write_bytes
+
+    seed = cfg.seeds[0]
+    base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
+    chosen = [p for p in eval_data if _count_of(p) in cfg.curve_objects]
+    runs: list[TrainConfig] = []
+    points: list[tuple[str, str, int]] = []  # (model, run folder, states per count)
+    for graphs in cfg.curve_graphs:
+        data = [f"{cfg.data_root}/curve/n{n}_g{graphs}_s{cfg.train_seed}" for n in cfg.train_objects]
+        for n, path in zip(cfg.train_objects, data, strict=True):
+            ensure_dataset(generator_config(base, n, graphs, cfg.train_seed, path, cfg.progress))
+        made = train_configs(
+            cfg,
+            data,
+            cfg.curve_models,
+            [seed],
+            curve_epochs(cfg, graphs),
+            root=keys.CURVE_DIR,
+            tag=f"_g{graphs}",
+        )
+        runs += made
+        points += [(_variant(r.out), r.out, graphs) for r in made]
+    for model in cfg.curve_models:  # the main run of seed 0 is the largest point
+        points.append((model, f"{cfg.out}/train/{model}_s{seed}", cfg.train_graphs))
+    groups = [[run] for run in runs]  # mixed counts train alone: one job per run
+    workers.map(_train_many, groups, _trained)
+    jobs = [dataclasses.replace(evaluation, run=r.out, out=f"{r.out}/eval", data=chosen) for r in runs]
+    workers.map(evaluate_run, jobs, previous_evaluation)
+    rows = []
+    for model, run_out, graphs in points:
+        path = Path(run_out) / "eval" / keys.EVALUATION_FILE
+        if not path.is_file():
+            continue
+        for row in pq.read_table(path).to_pylist():
+            if row["n_objects"] in cfg.curve_objects and row.get("applicable", True):
+                rows.append(
+                    {
+                        "model": model,
+                        "train_states": graphs * len(cfg.train_objects),
+                        "n_objects": int(row["n_objects"]),
+                        "accuracy": float(row["accuracy"]),
+                        "epochs": curve_epochs(cfg, graphs) if graphs != cfg.train_graphs else cfg.epochs,
+                    }
+                )
+    if rows:
+        sink = pa.BufferOutputStream()
+        pq.write_table(pa.Table.from_pylist(rows), sink, compression="zstd")
+        write_bytes(Path(cfg.out) / keys.CURVE_DIR / keys.LEARNING_CURVE_FILE, sink.getvalue().to_pybytes())
+
+
+def _variant(run: str) -> str:
+    """The conf/model option of run folder <option>[_g<k>]_s<seed>."""
+    name = Path(run).name.rsplit("_s", 1)[0]
+    return name.rsplit("_g", 1)[0] if "_g" in name else name
+
+
+def _count_of(path: str) -> int | None:
+    from pantry.dataset.reader import read_info
+
+    try:
+        return int(read_info(path)["config"]["n_objects"])
+    except (KeyError, TypeError, ValueError, OSError):
+        return None
 
 
 def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
@@ -330,6 +424,9 @@ def _run_stages(
 
     if cfg.optimal_objects or cfg.strategy_objects:
         _timed("plans against the shortest", log, lambda: _optimality(cfg))
+
+    if cfg.curve_models and cfg.curve_graphs:
+        _timed("learning curve", log, lambda: _learning_curve(cfg, workers, evaluation, eval_data))
 
     # wall time per stage, for the report's beyond-the-paper section (not a reproducible artifact)
     write_text(Path(cfg.out) / STAGE_SECONDS, json.dumps(stage_seconds, indent=2) + "\n")

@@ -162,3 +162,13 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
 
     info = read_info(next((out / "datasets" / "eval").glob("n12_*")))
     assert info["config"]["world"]["grow_from"] == 10
+    episodes = {(r["policy"], r["n_objects"]): r["episodes"] for r in rollouts}
+    assert episodes[("masked", 5)] == 2 and episodes[("masked", 12)] == 1  # one count per rollout count
+    # the learning curve: 10 and 20 states per count (3 counts) and the main runs' 40
+    curve = pq.read_table(out / "curve" / "learning_curve.parquet").to_pylist()
+    assert sorted((r["model"], r["train_states"]) for r in curve) == sorted(
+        (m, k) for m in ("gnn", "relational_plus") for k in (30, 60, 120)
+    )
+    assert {r["epochs"] for r in curve if r["train_states"] == 30} == {2 * 4}  # 40 / 10 = 4x, capped at 4
+    report = (out / "report" / keys.REPORT_FILE).read_text()
+    assert "### Learning curve" in report and "figures/learning_curve.png" in report
