@@ -1,29 +1,33 @@
 # @package _global_
 # Beyond the paper (issue 9): models trained on scenes of every count 1..10 on the growing table
-# (world=table_large), scored on fresh states of 1..15, 20, 30, 50 and 100 objects, and run in
-# the closed loop at 5..50 objects. `pantry reproduce profile=beyond`. Sized for 30 min on 2 free
-# cores, not yet timed end to end (a relational_plus epoch on 2.8k states took 25 s on a loaded
-# machine, the gnn's 1.7 s): lower seeds, epochs or train_graphs if it runs longer.
+# (world=table_large), scored on fresh states of 1..15, 20, 30, 50 and 100 objects, run in the
+# closed loop at 5..100 objects, a learning curve, plans against the shortest (n <= 6).
+# `pantry reproduce profile=beyond`; sized for 30 min on this 2-core machine (README: the
+# measured wall time per stage).
 defaults:
   - override /world: table_large
 out: runs/beyond
 data_root: datasets/beyond
 train_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
-train_graphs: 1000  # per count: 10 000 states
+train_graphs: 4000  # per count: 40 000 states, 28 000 of them in each seed's training split
 eval_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 20, 30, 50, 100]
 eval_graphs: 300
 models: [gnn, relational_plus, attention]
 seeds: 3
-epochs: 20
-batch_size: 64
+epochs: 10
+batch_size: 128
 lr: 0.003
 split: episode
 train_options:
   lr_schedule: cosine
+  select: best_val  # the checkpoint holds the best validation epoch's weights
 rollout_model: relational_plus
-rollout_policies: [expert, model, masked, verified]
-rollout_objects: [5, 15, 30, 50]
-rollout_episodes: 100
+rollout_policies: [model, masked, verified]  # the expert's own steps are every rollout's yardstick
+rollout_objects: [5, 15, 30, 50, 100]
+rollout_episodes: [200, 200, 60, 20, 6]  # what fits in the 30 minutes beside the rest (n = 100: ~10 s an episode)
 optimal_objects: [2, 3, 4, 5, 6]
 strategy_objects: [5, 15, 30]
 optimal_scenes: 20
+curve_models: [gnn, relational_plus]
+curve_graphs: [100, 300, 1000]  # per count: 1k, 3k, 10k states; the main runs are the 40k point
+curve_objects: [5, 15, 30]

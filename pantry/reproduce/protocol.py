@@ -400,14 +400,17 @@ def _run_stages(
     eval_data = _timed("generate evaluation data", log, generate_eval)
 
     runs = train_configs(cfg, train_data)
-    groups = runs_by_model(runs)
+    # Seeds of one model stack in one job; mixed object counts train alone anyway, so there
+    # each run is a job of its own and the workers share them out evenly.
+    groups = [[r] for r in runs] if len(cfg.train_objects) > 1 else runs_by_model(runs)
     trained = _timed(f"train {len(runs)} runs", log, lambda: workers.map(_train_many, groups, _trained))
-    for group, finals in zip(groups, trained, strict=True):  # s per epoch of the runs trained now
-        seconds = [f["seconds_per_epoch"] for f in finals if f.get("seconds_per_epoch") is not None]
-        if seconds:
-            log(
-                f"[train {Path(group[0].out).name.rsplit('_s', 1)[0]}, per epoch] {sum(seconds) / len(seconds):.1f} s"
-            )
+    per_model: dict[str, list[float]] = {}  # s per epoch of the runs trained now
+    for group, finals in zip(groups, trained, strict=True):
+        for run, final in zip(group, finals, strict=True):
+            if final.get("seconds_per_epoch") is not None:
+                per_model.setdefault(_variant(run.out), []).append(final["seconds_per_epoch"])
+    for model, seconds in per_model.items():
+        log(f"[train {model}, per epoch] {sum(seconds) / len(seconds):.1f} s")
 
     eval_jobs = [
         dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))
