@@ -626,14 +626,39 @@ class ReproduceConfig:
     strategy_objects: list[int] = field(default_factory=list)
     optimal_scenes: int = 20
     optimal_seed: int = 3000
+    # The simulated loop (profile=sim, pantry.sim): each of `sim_policies` on the arm, with
+    # truth and camera perception, the camera noise-free and noisy, at each of `sim_objects`
+    # ([]: skipped), on `sim_world` (profile=sim: conf/world/sim.yaml).
+    sim_objects: list[int] = field(default_factory=list)
+    sim_policies: list[str] = field(default_factory=lambda: ["expert", "masked"])
+    sim_episodes: int = 10
+    sim_depth_noise: float = 0.005  # the noisy camera: depth noise std, as a fraction of the depth
+    sim_dropout: float = 0.05  # and the fraction of pixels without a reading
     world: WorldConfig = field(default_factory=WorldConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+    sim_world: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
         _finite(self, "")
-        for name in self.rollout_policies:
+        for name in [*self.rollout_policies, *self.sim_policies]:
             PolicyConfig(name=name)  # names the bad policy
+        _require(
+            not any(p in MODEL_POLICIES for p in self.sim_policies) or self.rollout_model in self.models,
+            f"rollout_model={self.rollout_model!r} must be one of the trained models {self.models}",
+        )
+        _require(
+            1 <= self.sim_episodes <= MAX_EPISODES,
+            f"sim_episodes must be in 1..{MAX_EPISODES}, got {self.sim_episodes!r}",
+        )
+        _require(
+            all(isinstance(n, int) and 1 <= n <= MAX_OBJECTS for n in self.sim_objects),
+            f"sim_objects must be counts in 1..{MAX_OBJECTS}, got {self.sim_objects!r}",
+        )
+        _require(
+            not self.sim_objects or bool(self.sim_world.objects),
+            "sim_objects needs sim_world (profile=sim sets it from conf/world/sim.yaml)",
+        )
         _require(
             not self.rollout_policies or self.rollout_model in self.models,
             f"rollout_model={self.rollout_model!r} must be one of the trained models {self.models}",

@@ -125,7 +125,7 @@ def collect_sweep(sweep: str | Path) -> Sweep:
                 unmatched.append(output.path)
             else:
                 run.evaluations.append(output)
-        elif outputs[folder] == "rollout":
+        elif outputs[folder] == "rollout" and not _simulated(folder):  # those: the simulation section
             output = _read_output(folder / keys.EPISODES_FILE, root, EPISODE_COLUMNS, "rollout")
             run = owner.of(output)
             (orphans if run is None else run.rollouts).append(output)
@@ -133,6 +133,13 @@ def collect_sweep(sweep: str | Path) -> Sweep:
     rank = {name: i for i, name in enumerate(ordered_models(r.model for r in runs.values()))}
     ordered = sorted(runs.values(), key=lambda r: (rank[r.model], r.seed, _natural(r.path)))
     return Sweep(root, ordered, orphans, unmatched, _datasets(ordered, root), str(sweep))
+
+
+def _simulated(folder: Path) -> bool:
+    """A rollout in the simulator (perception=camera or executor=arm): the report's sim section."""
+    manifest = read_manifest(folder)
+    config = (manifest.config if manifest else None) or {}
+    return config.get("perception", "truth") != "truth" or config.get("executor", "teleport") != "teleport"
 
 
 def _mark_changed_data(runs: dict[Path, Run], root: Path) -> None:

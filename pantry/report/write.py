@@ -14,6 +14,7 @@ from pantry.report import figures as draw
 from pantry.report.beyond import beyond_section, learning_curve_rows
 from pantry.report.collect import collect_sweep, ordered_models
 from pantry.report.markdown import render
+from pantry.report.sim import sim_section
 from pantry.report.tables import (
     RESULTS_SCHEMA,
     ROLLOUTS_SCHEMA,
@@ -106,6 +107,8 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
     report = render(found, results, rollouts, linked, skipped)
     beyond = beyond_section(found.root, results, linked.get("curve"))  # profile=beyond's tables
     report = report.rstrip("\n") + "\n\n" + "\n".join(beyond) if beyond else report
+    simulated = sim_section(found.root)  # profile=sim's rollouts under OUT/sim, when it wrote them
+    report = report.rstrip("\n") + "\n\n" + "\n".join(simulated) if simulated else report
 
     files = {keys.RESULTS_FILE: parquet_bytes(results_table)}
     if rollouts:

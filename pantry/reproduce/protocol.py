@@ -367,7 +367,12 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         "train_data": train_data,
         "eval_data": eval_data,
         "runs": [r.out for r in runs],
-        "finals": [final for group in runs_by_model(runs) for final in _trained(group) or []],
+        # metrics.json holds numbers only: the model is the run folder's conf/model option
+        "finals": [
+            {"model": Path(run.out).name.rsplit("_s", 1)[0]} | final
+            for group in runs_by_model(runs)
+            for run, final in zip(group, _trained(group) or [])
+        ],
         "report": str(Path(cfg.out) / "report"),
     }
 
@@ -424,6 +429,12 @@ def _run_stages(
 
     rollouts = rollout_configs(cfg)
     _timed(f"rollout {len(rollouts)} configs", log, lambda: workers.map(_rollout, rollouts, _rollout_done))
+
+    if cfg.sim_objects:  # profile=sim: the loop with camera, perception and the arm in PyBullet
+        from pantry.reproduce.sim import sim_configs, sim_done, sim_rollout
+
+        sims = sim_configs(cfg)
+        _timed(f"simulate {len(sims)} configs", log, lambda: workers.map(sim_rollout, sims, sim_done))
 
     if cfg.optimal_objects or cfg.strategy_objects:
         _timed("plans against the shortest", log, lambda: _optimality(cfg))

@@ -50,3 +50,15 @@ def test_the_default_loop_writes_no_simulator_columns(tmp_path):
     assert keys.METRICS_SIM not in metrics
     assert list(rows[0]) == EPISODES_SCHEMA.names
     assert not (tmp_path / "plain" / TIMING_FILE).exists()
+
+
+def test_the_expert_with_noise_free_perception_and_the_arm_solves_every_episode(tmp_path):
+    # world=sim (the arm's gaps and two-level stacks): 5 episodes of 4 objects, camera + arm.
+    overrides = ["perception=camera", "executor=arm", "world=sim", "n_objects=4", "episodes=5"]
+    metrics, rows = run(tmp_path, "solve", *overrides)
+    assert [row["reason"] for row in rows] == ["solved"] * 5
+    assert metrics["success_rate"] == 1.0
+    sim = metrics[keys.METRICS_SIM]
+    assert sum(sim["failures"].values()) == 0
+    assert sim["pose_error"]["p50"] <= 5e-3
+    assert sim["max_drift"] < 0.01  # the settled world stays where the planner put it

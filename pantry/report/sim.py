@@ -1,0 +1,141 @@
+"""REPORT.md's simulation section (profile=sim): the loop with camera, perception and arm.
+
+Drawn from the rollouts under OUT/sim/ (pantry.reproduce.sim): per object count,
+policy and condition (truth / noise-free camera / noisy camera) the success rate
+with its episode count, the failures by reason and the scenes skipped as
+physically unstable; the pose error of perception; the seconds per step of
+render, perception, planning and arm. No OUT/sim: no section.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pyarrow.parquet as pq
+
+from pantry import keys
+from pantry.outputs import read_manifest
+from pantry.report.markdown import percent, table
+
+CONDITION_ORDER = ("truth", "camera", "camera_noisy")
+TIMING_FILE = "sim_timing.json"
+
+
+def _millimetres(value: float | None) -> str:
+    return "–" if value is None else f"{1000 * value:.1f}"
+
+
+def _rows(root: Path) -> list[dict]:
+    rows = []
+    for metrics_path in sorted((root / "sim").glob("*/" + keys.METRICS_JSON)):
+        folder = metrics_path.parent
+        manifest = read_manifest(folder)
+        config = (manifest.config if manifest else None) or {}
+        metrics = json.loads(metrics_path.read_text())
+        camera = (config.get("sim") or {}).get("camera") or {}
+        noisy = bool(camera.get("depth_noise") or camera.get("dropout"))
+        condition = (
+            "truth" if config.get("perception") == "truth" else ("camera_noisy" if noisy else "camera")
+        )
+        timing_path = folder / TIMING_FILE
+        episodes = pq.read_table(folder / keys.EPISODES_FILE).to_pylist()
+        rows.append(
+            {
+                "n": config.get("n_objects"),
+                "policy": (config.get("policy") or {}).get("name"),
+                "condition": condition,
+                "noise": f"{camera.get('depth_noise', 0)} / {camera.get('dropout', 0)}",
+                "episodes": len(episodes),
+                "solved": sum(bool(e["success"]) for e in episodes),
+                "metrics": metrics,
+                "timing": json.loads(timing_path.read_text()) if timing_path.is_file() else None,
+            }
+        )
+    order = {c: k for k, c in enumerate(CONDITION_ORDER)}
+    return sorted(rows, key=lambda r: (r["n"], r["policy"], order.get(r["condition"], 9)))
+
+
+def sim_section(root: Path) -> list[str]:
+    rows = _rows(root)
+    if not rows:
+        return []
+    success, errors, costs = [], [], []
+    for r in rows:
+        sim = r["metrics"].get(keys.METRICS_SIM) or {}
+        failures = ", ".join(f"{k} {v}" for k, v in (sim.get("failures") or {}).items() if v) or "none"
+        rate = r["solved"] / r["episodes"] if r["episodes"] else None
+        head = [r["n"], r["policy"], r["condition"]]
+        success.append(
+            [
+                *head,
+                f"{percent(rate)} ({r['solved']} of {r['episodes']})",
+                failures,
+                sim.get("scenes_unstable"),
+            ]
+        )
+        pose = sim.get("pose_error") or {}
+        if r["condition"] != "truth":
+            errors.append(
+                [
+                    *head,
+                    r["noise"],
+                    *(_millimetres(pose.get(q)) for q in ("p50", "p90", "p99", "max")),
+                    sim.get("missed_detections"),
+                ]
+            )
+        t = r["timing"]
+        if t:
+            parts = [
+                f"{t.get(k, 0.0):.3f}" for k in ("render_s", "perception_s", "planning_s", "arm_s", "step_s")
+            ]
+            costs.append([*head, t.get("steps"), *parts])
+    lines = [
+        "## Simulation: camera, perception, planner and arm (profile=sim)",
+        "",
+        "The paper's section 3.2 loop in PyBullet (docs/sim.md): per step a depth camera renders the "
+        "table, perception estimates the poses, the policy chooses a move on that belief, the "
+        "rail-mounted Panda picks and places it, physics settles, and the next step starts from what "
+        "the simulator shows. `truth` feeds the simulator's poses; `camera` the noise-free depth "
+        "camera's estimate; `camera_noisy` adds depth noise and dropout. Every row uses the arm, "
+        "`world=sim` and the same scenes.",
+        "",
+        "### Success and why episodes fail",
+        "",
+        *table(
+            ["objects", "policy", "perception", "solved", "failures by reason", "unstable scenes skipped"],
+            success,
+        ),
+    ]
+    if errors:
+        lines += [
+            "### Pose error of perception (mm, every seen object at every step)",
+            "",
+            *table(
+                ["objects", "policy", "perception", "noise / dropout", "p50", "p90", "p99", "max", "missed"],
+                errors,
+            ),
+        ]
+    if costs:
+        lines += [
+            "### Seconds per step",
+            "",
+            "Mean wall time per step on the machine that ran it (render, perception, the policy's "
+            "planning, the arm's planning and motion with the settling physics).",
+            "",
+            *table(
+                [
+                    "objects",
+                    "policy",
+                    "perception",
+                    "steps",
+                    "render",
+                    "perception",
+                    "planning",
+                    "arm",
+                    "step",
+                ],
+                costs,
+            ),
+        ]
+    return lines

@@ -1,0 +1,40 @@
+"""`pantry reproduce profile=sim_smoke`: the simulated section runs, is reported, and is reused."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from pantry import keys
+from pantry.cli.app import compose_config, to_schema
+from pantry.reproduce.protocol import reproduce
+from pantry.reproduce.sim import CONDITIONS
+
+
+@pytest.fixture(autouse=True)
+def _no_analytics(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("CI", "1")
+
+
+def test_profile_sim_smoke_reports_every_policy_and_condition(tmp_path):
+    out = tmp_path / "sim"
+    cfg = to_schema(compose_config("reproduce", ["profile=sim_smoke", f"out={out}", "progress=false"]))
+    reproduce(cfg, log=lambda line: None)
+    folders = sorted(p.name for p in (out / "sim").iterdir() if p.is_dir())
+    expected = sorted(f"{p}_{c}_n3" for p in cfg.sim_policies for c in CONDITIONS)
+    assert folders == expected
+    report = (out / "report" / keys.REPORT_FILE).read_text()
+    section = report[report.index("## Simulation") :]
+    for condition in CONDITIONS:
+        assert f"| 3 | expert | {condition} |" in section
+        assert f"| 3 | masked | {condition} |" in section
+    assert "### Pose error of perception" in section and "### Seconds per step" in section
+    # the simulated rollouts stay out of the paper's rollout table
+    assert "camera_noisy" not in report[: report.index("## Simulation")]
+    metrics = out / "sim" / "expert_camera_n3" / keys.METRICS_JSON
+    before = metrics.stat().st_mtime_ns
+    reproduce(cfg, log=lambda line: None)  # a second run reuses every simulated rollout
+    assert metrics.stat().st_mtime_ns == before
+    sim = json.loads(metrics.read_text())[keys.METRICS_SIM]
+    assert sim["pose_error"]["p50"] <= 5e-3
