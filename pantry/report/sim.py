@@ -48,6 +48,8 @@ def _rows(root: Path) -> list[dict]:
                 "noise": f"{camera.get('depth_noise', 0)} / {camera.get('dropout', 0)}",
                 "episodes": len(episodes),
                 "solved": sum(bool(e["success"]) for e in episodes),
+                "moves": sum(int(e["steps"]) for e in episodes),  # attempted, the failed one included
+                "failed_moves": sum(e["reason"] == keys.OUTCOME_MOVE_FAILED for e in episodes),
                 "metrics": metrics,
                 "timing": json.loads(timing_path.read_text()) if timing_path.is_file() else None,
             }
@@ -70,6 +72,7 @@ def sim_section(root: Path) -> list[str]:
             [
                 *head,
                 f"{percent(rate)} ({r['solved']} of {r['episodes']})",
+                f"{r['moves'] - r['failed_moves']} of {r['moves']}",
                 failures,
                 sim.get("scenes_unstable"),
             ]
@@ -103,7 +106,15 @@ def sim_section(root: Path) -> list[str]:
         "### Success and why episodes fail",
         "",
         *table(
-            ["objects", "policy", "perception", "solved", "failures by reason", "unstable scenes skipped"],
+            [
+                "objects",
+                "policy",
+                "perception",
+                "solved",
+                "moves done",
+                "failures by reason",
+                "unstable scenes skipped",
+            ],
             success,
         ),
     ]
