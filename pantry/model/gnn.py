@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from pantry.keys import N_CLASSES
-from pantry.model.graph_conv import GraphConv, equal_graph_size
+from pantry.model.graph_conv import GraphConv, dense_convolve, equal_graph_size
 
 
 class GNN(nn.Module):
@@ -44,3 +47,22 @@ class GNN(nn.Module):
         for conv in self.convs:
             h = conv.forward_dense(h).relu_()  # (G, n, hidden); in place: h is fresh
         return self.head(h).reshape(x.shape[0], -1)  # (N, n_classes)
+
+    def frozen(self, n: int) -> Callable[[Tensor], Tensor]:
+        """Logits (n, n_classes) of one complete graph x (n, F), with the weights as they are now.
+
+        The planning loop's form of `forward` (weights do not change during a rollout):
+        each layer's combined weights are computed once here instead of in every call,
+        and the one-graph layout needs no check. The same operations on the same
+        values as `forward`, so the same logits bit for bit (tests compare them).
+        """
+        layers = [conv.dense_weights(n) for conv in self.convs]
+        head_weight, head_bias = self.head.weight, self.head.bias
+
+        def logits(x: Tensor) -> Tensor:
+            h = x.reshape(1, n, x.shape[1])  # (1, n, F)
+            for w_self, w_graph, bias in layers:
+                h = dense_convolve(h, w_self, w_graph, bias).relu_()  # (1, n, hidden)
+            return F.linear(h, head_weight, head_bias).reshape(n, -1)  # (n, n_classes)
+
+        return logits

@@ -127,13 +127,18 @@ class GraphConv(nn.Module):
         # the FLOPs of Θ1 x_i + Θ2 (S - x_i), and the fastest form measured
         # (benchmarks/graph_conv.py). A one-node graph has S = x_i, so the Θ2
         # terms cancel and Θ1 x_i + b remains, PyG's zero message.
+        return dense_convolve(x, *self.dense_weights(n))
+
+    def dense_weights(self, n: int) -> tuple[Tensor, Tensor, Tensor | None]:
+        """(w_self, w_graph, bias) of `forward_dense` on graphs of n nodes (see its comment).
+
+        A planning loop with fixed weights computes them once (`GNN.frozen`).
+        """
         scale = 1.0 if self.aggr == "add" else 1.0 / max(n - 1, 1)
         w_rel, w_root = self.lin_rel.weight, self.lin_root.weight  # (out, F), (out, F)
-        graph_sum = x.sum(dim=1, keepdim=True)  # (G, 1, F)
         w_self = torch.sub(w_root, w_rel, alpha=scale)  # (out, F)
         w_graph = w_rel if scale == 1.0 else w_rel * scale  # (out, F)
-        graph_term = F.linear(graph_sum, w_graph, self.lin_rel.bias)  # (G, 1, out)
-        return F.linear(x, w_self) + graph_term  # (G, n, out)
+        return w_self, w_graph, self.lin_rel.bias
 
     def _forward_mixed(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
         # Graphs of different sizes: segment sums with index_add_, which needs no
@@ -149,6 +154,13 @@ class GraphConv(nn.Module):
 
     def extra_repr(self) -> str:
         return f"{self.in_channels}, {self.out_channels}, aggr={self.aggr!r}"
+
+
+def dense_convolve(x: Tensor, w_self: Tensor, w_graph: Tensor, bias: Tensor | None) -> Tensor:
+    """(G, n, F) -> (G, n, out): GraphConv.forward_dense with its combined weights given."""
+    graph_sum = x.sum(dim=1, keepdim=True)  # (G, 1, F)
+    graph_term = F.linear(graph_sum, w_graph, bias)  # (G, 1, out)
+    return F.linear(x, w_self) + graph_term  # (G, n, out)
 
 
 def equal_graph_size(batch: Tensor, n_graphs: int) -> int | None:

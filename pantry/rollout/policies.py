@@ -17,6 +17,7 @@ that applies decisions and ends episodes is `pantry.rollout.runner`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,6 +85,8 @@ class ModelScorer:
         self._x = torch.empty(0)
         self._pos = np.empty((0, 3), dtype=np.float32)
         self._batch = torch.empty(0, dtype=torch.int64)
+        self._frozen: dict[int, Callable[[torch.Tensor], torch.Tensor]] = {}  # per object count
+        self._logits: Callable[[torch.Tensor], torch.Tensor] = self._forward
 
     def reset(self, scene: Scene) -> None:
         parts = [scene.pos, scene.goal] + ([scene.sizes] if self.include_sizes else [])
@@ -91,13 +94,20 @@ class ModelScorer:
         self._x = torch.from_numpy(features)
         self._pos = features[:, :3]  # a view: writing it updates the tensor the model reads
         self._batch = torch.zeros(scene.n, dtype=torch.int64)  # one complete graph
+        if scene.n not in self._frozen:
+            frozen = getattr(self.model, "frozen", None)  # the GNN's one-graph form: same logits, less work
+            with torch.inference_mode():
+                self._frozen[scene.n] = frozen(scene.n) if frozen is not None else self._forward
+        self._logits = self._frozen[scene.n]
+
+    def _forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model(x, self._batch, 1)  # (n, C)
 
     def probabilities(self, pos: np.ndarray) -> np.ndarray:
         """(n, C) float32 softmax of the model's logits with the objects at `pos`."""
         self._pos[:] = pos  # float64 -> float32, as the datasets are read for training
         with torch.inference_mode():
-            logits = self.model(self._x, self._batch, 1)  # (n, C)
-            return torch.softmax(logits, dim=1).numpy()
+            return torch.softmax(self._logits(self._x), dim=1).numpy()
 
 
 class ModelPolicy(Policy):

@@ -145,3 +145,22 @@ def test_gnn_scene_logits_do_not_depend_on_batching_or_node_order(
         shuffled = gnn(x[start : start + n][perm], torch.zeros(n, dtype=torch.long), 1)
         torch.testing.assert_close(shuffled, alone[perm], **TOL)
         start += n
+
+
+@pytest.mark.parametrize("aggr", ["add", "mean"])
+@pytest.mark.parametrize("n", [1, 5, 15])
+def test_the_frozen_one_graph_gnn_matches_pyg_and_forward_bit_for_bit(aggr: str, n: int) -> None:
+    torch.manual_seed(n)
+    gnn = GNN(aggr=aggr, layers=3)
+    x, batch, _ = scenes([n], seed=n)
+    with torch.inference_mode():
+        frozen = gnn.frozen(n)(x)
+        assert torch.equal(frozen, gnn(x, batch, 1))  # the planning loop's logits are forward's
+    convs = [pyg_nn.GraphConv(a, 50, aggr=aggr) for a in (6, 50, 50)]
+    for theirs, ours in zip(convs, gnn.convs, strict=True):
+        theirs.load_state_dict(ours.state_dict(), strict=True)
+    edge_index = torch.ones(n, n, dtype=torch.bool).fill_diagonal_(False).nonzero().t()  # (2, E)
+    h = x
+    for conv in convs:
+        h = conv(h, edge_index).relu()
+    torch.testing.assert_close(frozen, gnn.head(h).detach(), **TOL)
