@@ -159,14 +159,23 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
     return None
 
 
-def _rollout(job: RolloutConfig) -> dict:
-    """Roll out `job`, unless OUT already holds this rollout of this very checkpoint."""
-    done = _rollout_done(job)
-    if done is not None:
-        return done
-    from pantry.rollout.runner import rollout
+def _rollouts(jobs: list[RolloutConfig]) -> list[dict]:
+    """Roll out every job (one object count, every policy) in one process, each scene solved once.
 
-    return rollout(job).metrics
+    A job whose OUT already holds this rollout of this very checkpoint is not run again.
+    """
+    from pantry.rollout.runner import rollout, rollout_many
+
+    def one(job: RolloutConfig, memo) -> dict:
+        done = _rollout_done(job)
+        return done if done is not None else rollout(job, memo).metrics
+
+    return rollout_many(jobs, one)
+
+
+def _rollouts_done(jobs: list[RolloutConfig]) -> list[dict] | None:
+    done = [_rollout_done(job) for job in jobs]
+    return None if None in done else done
 
 
 def _train_many(runs: list[TrainConfig]) -> list[dict]:
@@ -428,7 +437,10 @@ def _run_stages(
     )
 
     rollouts = rollout_configs(cfg)
-    _timed(f"rollout {len(rollouts)} configs", log, lambda: workers.map(_rollout, rollouts, _rollout_done))
+    # One job per object count: its policies meet the same scenes, solved once for all of them.
+    by_count = [[job for job in rollouts if job.n_objects == n] for n in sorted(set(cfg.rollout_objects))]
+    by_count.sort(key=lambda jobs: -jobs[0].n_objects)  # the largest (slowest) first
+    _timed(f"rollout {len(rollouts)} configs", log, lambda: workers.map(_rollouts, by_count, _rollouts_done))
 
     if cfg.sim_objects:  # profile=sim: the loop with camera, perception and the arm in PyBullet
         from pantry.reproduce.sim import sim_configs, sim_done, sim_rollout

@@ -17,7 +17,7 @@ import contextlib
 import dataclasses
 import json
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -65,23 +65,61 @@ class EpisodeResult:
 
 
 @dataclass
+class Solved:
+    """Scene k of a rollout seed, the expert's solution (None: it has none) and its expert cache."""
+
+    scene: Scene
+    solution: list[Step] | None
+    expert: ExpertCache | None
+
+
+class SceneMemo:
+    """Solved scenes shared by the rollouts of several policies in one process.
+
+    Scene k depends only on the seed, the object count, the world and the expert,
+    so every policy meets the same scenes: solving each once serves them all. The
+    expert cache of a scene (labels and intermediate poses by state, pure functions
+    of the poses) is shared as well, so a state that several policies visit is
+    labelled once.
+    """
+
+    def __init__(self) -> None:
+        self._solved: dict[tuple, Solved] = {}
+
+    def get(self, cfg: RolloutConfig, k: int) -> Solved:
+        key = (cfg.seed, cfg.n_objects, repr(cfg.world), repr(cfg.expert), k)
+        solved = self._solved.get(key)
+        if solved is None:
+            solved = self._solved[key] = solve_scene(cfg, k)
+        return solved
+
+
+def solve_scene(cfg: RolloutConfig, k: int) -> Solved:
+    """Scene k of `cfg`'s seed, solved by the expert (DESIGN.md section 3)."""
+    scene = sample_scene(np.random.default_rng([cfg.seed, k]), cfg.n_objects, cfg.world)
+    try:
+        solution = solve(scene, cfg.expert.intermediate, cfg.expert.grid_step)
+    except NoIntermediatePose:
+        return Solved(scene, None, None)
+    return Solved(scene, solution, ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution))
+
+
+@dataclass
 class SceneStream:
     """Scenes for the episodes, in order, skipping those the expert cannot solve."""
 
     cfg: RolloutConfig
+    memo: SceneMemo | None = None
     drawn: int = 0
     skipped: int = 0
 
-    def __iter__(self) -> Iterator[tuple[int, Scene, list[Step]]]:
+    def __iter__(self) -> Iterator[tuple[int, Scene, list[Step], ExpertCache]]:
         cfg = self.cfg
-        inset = cfg.sim.stack_inset if cfg.simulated else 0.0
         while True:
             k = self.drawn
             self.drawn += 1
-            scene = sample_scene(np.random.default_rng([cfg.seed, k]), cfg.n_objects, cfg.world, inset)
-            try:
-                solution = solve(scene, cfg.expert.intermediate, cfg.expert.grid_step)
-            except NoIntermediatePose:
+            solved = self.memo.get(cfg, k) if self.memo is not None else solve_scene(cfg, k)
+            if solved.solution is None:
                 self.skipped += 1
                 judged = self.drawn >= MIN_SCENES_FOR_SKIP_CHECK
                 if judged and self.skipped > cfg.max_skip_fraction * self.drawn:
@@ -91,7 +129,7 @@ class SceneStream:
                         "use fewer objects or a larger table"
                     ) from None
                 continue
-            yield k, scene, solution
+            yield k, solved.scene, solved.solution, solved.expert
 
 
 def run_episode(
@@ -104,9 +142,15 @@ def run_episode(
     log: RolloutLogWriter | None,
     scene_index: int = 0,
     world: SimWorld | None = None,
+    expert: ExpertCache | None = None,
 ) -> EpisodeResult:
-    """Run `policy` on `scene` until solved, an illegal move, or the step budget; log every state."""
-    expert = ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution)
+    """Run `policy` on `scene` until solved, an illegal move, or the step budget; log every state.
+
+    `expert` is the scene's expert cache (shared by the policies of a SceneMemo); by
+    default a fresh one from `solution`.
+    """
+    if expert is None:
+        expert = ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution)
     result = EpisodeResult(episode, scene_index, False, 0, len(solution), 0, "step_budget")
     # Labels go to the log, and for a model to the agreement metric; otherwise skip them.
     want_labels = log is not None or policy.uses_model or policy.name == "expert"
@@ -264,8 +308,12 @@ def logged_config(cfg: RolloutConfig) -> dict:
     return config
 
 
-def rollout(cfg: RolloutConfig) -> RolloutSummary:
-    """Run `cfg.episodes` episodes of the configured policy and write OUT's three files."""
+def rollout(cfg: RolloutConfig, memo: SceneMemo | None = None) -> RolloutSummary:
+    """Run `cfg.episodes` episodes of the configured policy and write OUT's three files.
+
+    `memo` shares solved scenes (and their expert caches) with other rollouts of this
+    process (`rollout_many`); the results are the same with or without it.
+    """
     torch.set_num_threads(cfg.threads)
     cfg, run = resolve_config(cfg)
     # The clock is read once, and the value goes into the logged config: rerunning it
@@ -274,7 +322,7 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     policy = build_policy(cfg, run)
     out = prepare_out(cfg)
     config_yaml = OmegaConf.to_yaml(OmegaConf.create(logged_config(cfg)))
-    scenes = SceneStream(cfg)
+    scenes = SceneStream(cfg, memo)
     world = None
     if cfg.simulated:
         from pantry.rollout.sim_world import SimWorld
@@ -298,9 +346,9 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
                 sim=cfg.simulated,
             )
         with log or contextlib.nullcontext():
-            for episode, (k, scene, solution) in zip(range(cfg.episodes), episodes):
+            for episode, (k, scene, solution, expert) in zip(range(cfg.episodes), episodes):
                 rng = np.random.default_rng([cfg.seed, k, RANDOM_STREAM])
-                results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k, world))
+                results.append(run_episode(episode, scene, solution, policy, cfg, rng, log, k, world, expert))
                 bar.update(success=f"{np.mean([r.success for r in results]):.2f}")
         bar.close()
         if world is not None:
@@ -310,17 +358,25 @@ def rollout(cfg: RolloutConfig) -> RolloutSummary:
     return RolloutSummary(out, summary.metrics, summary.inputs)
 
 
+def rollout_many(
+    cfgs: list[RolloutConfig], run: Callable[[RolloutConfig, SceneMemo], object] = rollout
+) -> list:
+    """`run(cfg, memo)` for each config in order, with one SceneMemo: each scene solved once."""
+    memo = SceneMemo()
+    return [run(cfg, memo) for cfg in cfgs]
+
+
 class _standing:
     """The scene stream less the scenes whose expert path or goal would fall over (counted)."""
 
     def __init__(self, scenes: SceneStream, world: SimWorld) -> None:
         self.scenes, self.unstable = scenes, 0
 
-    def __iter__(self) -> Iterator[tuple[int, Scene, list[Step]]]:
+    def __iter__(self) -> Iterator[tuple[int, Scene, list[Step], ExpertCache]]:
         from pantry.rollout.sim_world import physically_stable
 
-        for k, scene, solution in self.scenes:
+        for k, scene, solution, expert in self.scenes:
             if physically_stable(scene, solution):
-                yield k, scene, solution
+                yield k, scene, solution, expert
             else:
                 self.unstable += 1
