@@ -19,6 +19,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import dataclasses  # noqa: E402
 import io  # noqa: E402
 import shutil  # noqa: E402
 import statistics  # noqa: E402
@@ -92,9 +93,11 @@ def floor(data: Path, out: Path, seed: int, epochs: int, batch_size: int = 32, l
     pq.write_table(pa.Table.from_pylist(rows), out / "metrics.parquet")
 
 
-def timed(work: Callable[[int], object], r: int) -> tuple[float, float]:
+def timed(prepare: Callable[[int], Callable[[], object]], r: int) -> tuple[float, float]:
+    """(wall s, CPU s) of repetition r of a case; `prepare(r)` (configs, not timed) gives the work."""
+    work = prepare(r)
     wall, cpu = time.perf_counter(), time.process_time()
-    work(r)
+    work()
     return time.perf_counter() - wall, time.process_time() - cpu
 
 
@@ -112,25 +115,35 @@ def main() -> None:
         data = root / "data"
         write_dataset(data, to_schema(compose_config("generate", [f"n_graphs={args.graphs}", "seed=0"])))
 
-        def cfg(seed: int, tag: str, *extra: str):
-            overrides = [f"data={data}", f"out={root / tag / f's{seed}'}", f"seed={seed}"]
-            overrides += [f"epochs={args.epochs}", "progress=false", *extra]
-            return to_schema(compose_config("train", overrides))
+        # split=graph: the paper's split, the floor's, and one split size for every seed (an
+        # older pantry, without the option, always split so)
+        common = [f"data={data}", f"epochs={args.epochs}", "progress=false", "out=unused"]
+        try:
+            template = to_schema(compose_config("train", [*common, "split=graph"]))
+        except Exception:  # pragma: no cover - the "before" column's pantry
+            template = to_schema(compose_config("train", common))
 
-        cases: dict[str, Callable[[int], object]] = {
-            "floor": lambda r: floor(data, root / f"floor{r}", 0, args.epochs),
-            "pantry": lambda r: train_many([cfg(0, f"one{r}")]),
-            f"pantry {args.seeds} seeds": lambda r: train_many(
-                [cfg(s, f"many{r}") for s in range(args.seeds)]
-            ),
+        def cfg(seed: int, tag: str, **extra):
+            # composed once above: Hydra's composition (~0.3 s a config) is not training time
+            return dataclasses.replace(template, seed=seed, out=str(root / tag / f"s{seed}"), **extra)
+
+        def pantry(tag: str, seeds: int, **extra) -> Callable[[int], Callable[[], object]]:
+            def prepare(r: int) -> Callable[[], object]:
+                configs = [cfg(s, f"{tag}{r}", **extra) for s in range(seeds)]
+                return lambda: train_many(configs)
+
+            return prepare
+
+        cases: dict[str, Callable[[int], Callable[[], object]]] = {
+            "floor": lambda r: lambda: floor(data, root / f"floor{r}", 0, args.epochs),
+            "pantry": pantry("one", 1),
+            f"pantry {args.seeds} seeds": pantry("many", args.seeds),
         }
         if args.fused:
-            cases["pantry fused"] = lambda r: train_many([cfg(0, f"fused{r}", "fused=true")])
-            cases[f"pantry {args.seeds} seeds fused"] = lambda r: train_many(
-                [cfg(s, f"manyf{r}", "fused=true") for s in range(args.seeds)]
-            )
-        cases["floor"](-1)  # warm-up: imports, allocator, first-call costs
-        train_many([cfg(0, "warm", "epochs=1")])
+            cases["pantry fused"] = pantry("fused", 1, fused=True)
+            cases[f"pantry {args.seeds} seeds fused"] = pantry("manyf", args.seeds, fused=True)
+        cases["floor"](-1)()  # warm-up: imports, allocator, first-call costs
+        train_many([cfg(0, "warm", epochs=1)])
         times: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}
         for r in range(args.repeats):
             for name, work in cases.items():

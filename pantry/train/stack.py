@@ -8,9 +8,14 @@ one Adam call. A seed's numbers must not depend on which other seeds share its s
 - the forward and backward are the same batched kernels whether the stack holds
   one seed or ten (a lone seed is a stack of one), and each seed's slice of a
   batched matmul, sum or elementwise op is computed from that slice alone;
-- Adam updates each seed's slice of each weight as a tensor of its own (views of
-  the stacked leaves), so even the vector/scalar split of an elementwise kernel
-  falls where it would for that seed alone.
+- Adam's elementwise ops run over each stacked weight whole (one tensor per
+  weight, not per seed and weight: a tenth of the kernel calls for ten seeds).
+  That gives each seed what it would get alone only because torch's CPU
+  elementwise kernels compute an element the same way wherever it falls (in a
+  vectorised block or in the scalar tail); tests/train/test_stack.py checks that
+  property of the installed torch directly, beside the bytes of whole runs. The
+  optional fused kernel makes no such promise, so `fused=true` still steps each
+  seed's slices as tensors of their own.
 
 tests/train/test_stack.py checks the result: a seed's weights and metrics are the
 same bytes alone, first or last in a stack.
@@ -112,6 +117,13 @@ class StackedAdam:
         self._grads = views({n: p.grad for n, p in model.params.items()})
         self._exp_avg, self._exp_avg_sq = views(self.exp_avg), views(self.exp_avg_sq)
         self._steps: list[Tensor] = []  # the fused kernel reads a step tensor per weight
+        # The foreach step's lists: one stacked (S, ...) tensor per weight.
+        self._whole = (
+            [p.detach() for p in model.params.values()],
+            [p.grad for p in model.params.values()],
+            [self.exp_avg[n] for n in model.names],
+            [self.exp_avg_sq[n] for n in model.names],
+        )
 
     def zero_grad(self) -> None:
         for p in self.model.params.values():
@@ -128,15 +140,15 @@ class StackedAdam:
         # per tensor, since every tensor has taken the same number of steps.
         group = self.param_groups[0]
         beta1, beta2 = group["betas"]
-        count = len(self._params)
-        torch._foreach_lerp_(self._exp_avg, self._grads, 1 - beta1)
-        torch._foreach_mul_(self._exp_avg_sq, beta2)
-        torch._foreach_addcmul_(self._exp_avg_sq, self._grads, self._grads, 1 - beta2)
+        params, grads, exp_avg, exp_avg_sq = self._whole
+        torch._foreach_lerp_(exp_avg, grads, 1 - beta1)
+        torch._foreach_mul_(exp_avg_sq, beta2)
+        torch._foreach_addcmul_(exp_avg_sq, grads, grads, 1 - beta2)
         step_size = (group["lr"] / (1 - beta1 ** float(self.count))) * -1
-        denom = torch._foreach_sqrt(self._exp_avg_sq)
-        torch._foreach_div_(denom, [(1 - beta2 ** float(self.count)) ** 0.5] * count)
+        denom = torch._foreach_sqrt(exp_avg_sq)
+        torch._foreach_div_(denom, (1 - beta2 ** float(self.count)) ** 0.5)
         torch._foreach_add_(denom, group["eps"])
-        torch._foreach_addcdiv_(self._params, self._exp_avg, denom, [step_size] * count)
+        torch._foreach_addcdiv_(params, exp_avg, denom, step_size)
 
     def _fused_step(self) -> None:
         group = self.param_groups[0]

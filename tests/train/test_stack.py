@@ -12,6 +12,7 @@ from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.dataset import write_dataset
 from pantry.dataset.tensors import load_dataset
+from pantry.train import loop
 from pantry.train.checkpoint import load_checkpoint, model_from_config
 from pantry.train.loop import train_many
 from pantry.train.split import split_indices
@@ -26,8 +27,24 @@ def data(tmp_path_factory) -> Path:
 
 
 def config(data: Path, out: Path, seed: int, *overrides: str):
-    args = [f"data={data}", f"out={out}", f"seed={seed}", "epochs=3", "progress=false", *overrides]
-    return to_schema(compose_config("train", args))
+    # split=graph (the paper's): every seed's training split has one size, so seeds stack
+    # (split=episode gives each seed its own split sizes, and each seed trains alone)
+    args = [f"data={data}", f"out={out}", f"seed={seed}", "epochs=3", "progress=false", "split=graph"]
+    return to_schema(compose_config("train", [*args, *overrides]))
+
+
+@pytest.fixture
+def stacks(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The number of seeds in each stack trained during the test."""
+    sizes: list[int] = []
+    build = loop.build_cohort
+
+    def spy(members):
+        sizes.append(len(members))
+        return build(members)
+
+    monkeypatch.setattr(loop, "build_cohort", spy)
+    return sizes
 
 
 def tensors(payload: dict) -> dict[str, torch.Tensor]:
@@ -38,11 +55,12 @@ def tensors(payload: dict) -> dict[str, torch.Tensor]:
 
 
 @pytest.mark.parametrize("model", ["gnn", "mlp"])
-def test_a_seed_is_the_same_alone_and_in_a_stack(model: str, data: Path, tmp_path) -> None:
+def test_a_seed_is_the_same_alone_and_in_a_stack(model: str, data: Path, tmp_path, stacks) -> None:
     alone = config(data, tmp_path / "alone", 3, f"model={model}")
     stack = [config(data, tmp_path / f"stack_s{s}", s, f"model={model}") for s in (5, 3, 7)]
     [final_alone] = train_many([alone])
     finals = train_many(stack)
+    assert stacks == [1, 3]
     assert finals[1] == final_alone
     assert finals[0]["seed"] == 5 and finals[0] != final_alone
     a, b = Path(alone.out), Path(stack[1].out)
@@ -51,10 +69,11 @@ def test_a_seed_is_the_same_alone_and_in_a_stack(model: str, data: Path, tmp_pat
     assert ta.keys() == tb.keys() and all(torch.equal(ta[k], tb[k]) for k in ta)
 
 
-def test_stacked_training_matches_a_plain_loop(data: Path, tmp_path) -> None:
+def test_stacked_training_matches_a_plain_loop(data: Path, tmp_path, stacks) -> None:
     """The simplest form: torch's Adam on one model, batches cut with GraphDataset.subset."""
     cfg = config(data, tmp_path / "run", 2, "epochs=2")
     train_many([cfg, config(data, tmp_path / "other", 9, "epochs=2")])
+    assert stacks == [2]
     dataset = load_dataset(data)
     train_part = dataset.subset(split_indices(dataset, cfg.split, 0.7, 0.2, seed=2)["train"])
     torch.manual_seed(2)
@@ -79,3 +98,35 @@ def test_a_stack_resumes_like_an_uninterrupted_run(data: Path, tmp_path) -> None
     train_many(cut)
     resumed = train_many([config(data, tmp_path / f"c{s}", s, "epochs=4", "resume=true") for s in (0, 1)])
     assert resumed == whole
+
+
+def test_elementwise_kernels_treat_an_element_alike_wherever_it_falls() -> None:
+    """What StackedAdam relies on: Adam's ops over a stacked (S, ...) weight give each seed's
+    slice the bytes the same ops give that slice alone (vectorised block or scalar tail).
+
+    Odd sizes put slice boundaries inside vector blocks; gradients span many magnitudes.
+    """
+    g = torch.Generator().manual_seed(0)
+    shapes = [(50, 6), (50,), (50, 50), (3, 50), (3,), (7, 13), (1,), (33, 17)]
+    n_seeds = 5
+
+    def adam(params, grads, exp_avg, exp_avg_sq, t):
+        torch._foreach_lerp_(exp_avg, grads, 0.1)
+        torch._foreach_mul_(exp_avg_sq, 0.999)
+        torch._foreach_addcmul_(exp_avg_sq, grads, grads, 0.001)
+        denom = torch._foreach_sqrt(exp_avg_sq)
+        torch._foreach_div_(denom, (1 - 0.999**t) ** 0.5)
+        torch._foreach_add_(denom, 1e-8)
+        torch._foreach_addcdiv_(params, exp_avg, denom, -3e-3 / (1 - 0.9**t))
+
+    whole = [[torch.randn(n_seeds, *s, generator=g) for s in shapes]] + [
+        [torch.zeros(n_seeds, *s) for s in shapes] for _ in range(2)
+    ]
+    sliced = [[t.clone() for t in group] for group in whole]
+    for t in range(1, 40):
+        grads = [torch.randn(n_seeds, *s, generator=g) * 10.0 ** float(t % 14 - 12) for s in shapes]
+        adam(*whole[:1], grads, *whole[1:], t)
+        per_seed = [[x[k] for k in range(n_seeds) for x in group] for group in [*sliced, grads]]
+        adam(per_seed[0], per_seed[3], per_seed[1], per_seed[2], t)
+    for a, b in zip(whole, sliced, strict=True):
+        assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
