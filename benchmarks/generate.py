@@ -62,6 +62,7 @@ def main() -> None:
     if cores:
         os.sched_setaffinity(0, {cores[0]})  # one core for the side-by-side rows
     print(f"{'n':>4} {'graphs':>7} {'pantry/s':>10} {'graphs':>7} {'reference/s':>12} {'ratio':>7}")
+    ratios: dict[int, float] = {}
     for n in args.counts:
         graphs = max(20, int(GRAPHS.get(n, 300) * args.scale))
         cfg = config(n, graphs, args.strategy)
@@ -83,6 +84,10 @@ def main() -> None:
                 )
         ours, theirs = graphs / ours, ref_graphs / theirs
         print(f"{n:>4} {graphs:>7} {ours:>10.0f} {ref_graphs:>7} {theirs:>12.1f} {ours / theirs:>6.2f}x")
+        ratios[n] = ours / theirs
+    if ratios:
+        shown = ", ".join(f"{r:.1f}x at n={n}" for n, r in ratios.items())
+        print(f"generation, pantry / reference: {shown} (goal >= 3 at every n)")
     if args.large:
         if cores:
             os.sched_setaffinity(0, set(cores))
@@ -98,9 +103,11 @@ def main() -> None:
         after = os.times()
         # CPU seconds of this process and its workers: what the work costs however busy the machine is
         cpu = sum(after[:4]) - sum(before[:4])
+        load = " / ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
         print(
             f"{args.large} states at n=5 on {workers} worker(s): {elapsed:.1f} s wall "
-            f"({args.large / elapsed:.0f}/s), {cpu:.1f} CPU s"
+            f"({args.large / elapsed:.0f}/s), {cpu:.1f} CPU s, load average {load} "
+            f"(goal: 100000 in <= 10 s, i.e. {args.large / 10:.0f} in <= {args.large / 1e4:.1f} s)"
         )
 
 

@@ -2,13 +2,15 @@
 
     .venv/bin/python benchmarks/graph_conv.py --objects 5 15 100 --graphs 256 --repeats 30
 
-Both networks get the same weights, the same batch of complete graphs and the same
-optimiser (Adam, lr 3e-3); PyG gets the complete-graph edge list, built once outside
-the timed loop. A repetition is a block of consecutive steps, as a training loop runs
-them; blocks alternate between the two networks so that drift and other load hit both
-alike. The table gives median times per step, the ratio PyG / pantry measured in the
-same run, and the largest absolute forward difference (also relative to the largest
-output, since the add-aggregated outputs grow with n).
+All networks get the same weights, the same batch of complete graphs and the same
+optimiser (Adam, lr 3e-3). PyG runs two ways: its scatter path (the complete-graph
+edge list, `edge_index` (2, E)) and its sparse path (the transposed adjacency as a
+`torch.sparse` CSR tensor, which GraphConv multiplies with `spmm`); both are built
+once outside the timed loop. A repetition is a block of consecutive steps, as a
+training loop runs them; blocks rotate through the networks so that drift and other
+load hit all alike. The table gives median times per step, the ratios PyG / pantry
+measured in the same run, and the largest absolute forward difference of each PyG
+path (also relative to the largest output, since add-aggregated outputs grow with n).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+import warnings
 from collections.abc import Callable
 
 import torch
@@ -53,6 +56,18 @@ def complete_edge_index(n_graphs: int, n: int) -> Tensor:
     return local.repeat(1, n_graphs) + offsets  # (2, E)
 
 
+def complete_adj_t(n_graphs: int, n: int) -> Tensor:
+    """The transposed adjacency of `complete_edge_index` as a torch.sparse CSR tensor (N, N)."""
+    edge_index = complete_edge_index(n_graphs, n)
+    size = n_graphs * n
+    values = torch.ones(edge_index.shape[1])
+    # adj_t[i, j] = 1 for an edge j -> i: rows are targets, what PyG's spmm path reads
+    coo = torch.sparse_coo_tensor(edge_index.flip(0), values, (size, size)).coalesce()
+    with warnings.catch_warnings():  # "sparse CSR support is in beta": known, and what PyG uses
+        warnings.simplefilter("ignore", UserWarning)
+        return coo.to_sparse_csr()
+
+
 def train_step(model: nn.Module, optimiser: torch.optim.Optimizer, y: Tensor, *inputs) -> None:
     optimiser.zero_grad(set_to_none=True)
     loss = nn.functional.cross_entropy(model(*inputs), y)
@@ -81,41 +96,51 @@ def bench(n: int, args: argparse.Namespace) -> dict[str, float]:
     batch = torch.arange(args.graphs).repeat_interleave(n)  # (N,)
     edge_index = complete_edge_index(args.graphs, n)  # (2, E)
 
+    adj_t = complete_adj_t(args.graphs, n)  # (N, N) sparse CSR
+
     ours = GNN(args.features, args.hidden, args.layers, N_CLASSES, args.aggr)
-    theirs = PygGNN(args.features, args.hidden, args.layers, N_CLASSES, args.aggr)
-    theirs.load_state_dict(ours.state_dict(), strict=True)
+    scatter = PygGNN(args.features, args.hidden, args.layers, N_CLASSES, args.aggr)
+    sparse = PygGNN(args.features, args.hidden, args.layers, N_CLASSES, args.aggr)
+    scatter.load_state_dict(ours.state_dict(), strict=True)
+    sparse.load_state_dict(ours.state_dict(), strict=True)
     with torch.no_grad():
-        reference = theirs(x, edge_index)  # (N, C)
-        diff = max_abs_diff(ours(x, batch, args.graphs), reference)
+        mine = ours(x, batch, args.graphs)
+        reference = scatter(x, edge_index)  # (N, C)
+        diff = max_abs_diff(mine, reference)
+        diff_sparse = max_abs_diff(mine, sparse(x, adj_t))
         scale = float(reference.abs().max())
 
     adam = {"default": {}, "foreach": {"foreach": True}, "fused": {"fused": True}}[args.adam]
-    opt_ours = torch.optim.Adam(ours.parameters(), lr=3e-3, **adam)
-    opt_theirs = torch.optim.Adam(theirs.parameters(), lr=3e-3, **adam)
+    networks = {  # name -> (network, its inputs after x)
+        "ours": (ours, (x, batch, args.graphs)),
+        "scatter": (scatter, (x, edge_index)),
+        "sparse": (sparse, (x, adj_t)),
+    }
 
-    def step_ours() -> None:
-        train_step(ours, opt_ours, y, x, batch, args.graphs)
+    def stepper(network: nn.Module, inputs: tuple) -> Callable[[], None]:
+        optimiser = torch.optim.Adam(network.parameters(), lr=3e-3, **adam)
+        return lambda: train_step(network, optimiser, y, *inputs)
 
-    def step_theirs() -> None:
-        train_step(theirs, opt_theirs, y, x, edge_index)
-
+    steps = {name: stepper(network, inputs) for name, (network, inputs) in networks.items()}
     for _ in range(args.warmup):
-        step_ours()
-        step_theirs()
-    t_ours, t_theirs = [], []
+        for step in steps.values():
+            step()
+    times: dict[str, list[float]] = {name: [] for name in steps}
     for _ in range(args.repeats):
-        t_ours.append(timed(step_ours, args.block))
-        t_theirs.append(timed(step_theirs, args.block))
-    ms_ours = statistics.median(t_ours) * 1e3
-    ms_theirs = statistics.median(t_theirs) * 1e3
+        for name, step in steps.items():
+            times[name].append(timed(step, args.block))
+    ms = {name: statistics.median(t) * 1e3 for name, t in times.items()}
     return {
         "n": n,
         "edges": edge_index.shape[1],
-        "pyg_ms": ms_theirs,
-        "ours_ms": ms_ours,
-        "ratio": ms_theirs / ms_ours,
+        "pyg_ms": ms["scatter"],
+        "sparse_ms": ms["sparse"],
+        "ours_ms": ms["ours"],
+        "ratio": ms["scatter"] / ms["ours"],
+        "sparse_ratio": ms["sparse"] / ms["ours"],
         "diff": diff,
         "rel": diff / scale,
+        "sparse_rel": diff_sparse / scale,
     }
 
 
@@ -145,15 +170,20 @@ def main() -> None:
         f"aggr={args.aggr}, Adam {args.adam}, {args.threads} thread(s), "
         f"median of {args.repeats} x {args.block} steps, torch {torch.__version__}"
     )
-    header = f"{'n':>5} {'edges':>10} {'pyg ms':>10} {'pantry ms':>10} {'pyg/pantry':>11} "
-    print(header + f"{'target':>7} {'max |diff|':>11} {'/ max |y|':>10}")
+    header = f"{'n':>5} {'edges':>9} {'pantry ms':>10} {'scatter ms':>11} {'sparse ms':>10} "
+    print(
+        header + f"{'scatter/pantry':>15} {'sparse/pantry':>14} {'target':>7} {'rel diff':>9} {'sparse':>8}"
+    )
+    summary = []
     for n in args.objects:
         r = bench(n, args)
         target = f"{TARGETS[n]:.0f}x" if n in TARGETS else "-"
         print(
-            f"{r['n']:>5} {r['edges']:>10} {r['pyg_ms']:>10.3f} {r['ours_ms']:>10.3f} "
-            f"{r['ratio']:>10.1f}x {target:>7} {r['diff']:>11.2e} {r['rel']:>10.1e}"
+            f"{r['n']:>5} {r['edges']:>9} {r['ours_ms']:>10.3f} {r['pyg_ms']:>11.3f} {r['sparse_ms']:>10.3f} "
+            f"{r['ratio']:>14.1f}x {r['sparse_ratio']:>13.1f}x {target:>7} {r['rel']:>9.1e} {r['sparse_rel']:>8.1e}"
         )
+        summary.append(f"n={n}: scatter {r['ratio']:.1f}x, sparse {r['sparse_ratio']:.1f}x")
+    print("PyG / pantry per training step: " + "; ".join(summary))
 
 
 if __name__ == "__main__":
