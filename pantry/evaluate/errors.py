@@ -51,8 +51,10 @@ def node_rules(pos: np.ndarray, goal: np.ndarray, sizes: np.ndarray, table: Tabl
             rules.append("leave: at its goal")
         elif not a.free[i]:
             rules.append("leave: not free (carries or hemmed in)")
+        elif not legal[i] and goal_hits[i].any():
+            rules.append("leave: another object stands in its goal")
         elif not legal[i]:
-            rules.append("leave: goal move not legal now")
+            rules.append("leave: its goal's carrier is not there (raised goal)")
         elif a.surrounds[i].any():
             rules.append("leave: its goal would wall another in")
         else:
@@ -70,9 +72,12 @@ def exact_geometry(dataset: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndar
                  for cols in (keys.POS, keys.GOAL, keys.SIZE))  # fmt: skip
 
 
-def error_rules(run: str | Path, dataset: str | Path, world: WorldConfig) -> dict[str, dict[str, int]]:
+def error_rules(
+    run: str | Path, dataset: str | Path, world: WorldConfig, examples: list | None = None, keep: int = 0
+) -> dict[str, dict[str, int]]:
     """rule -> {"nodes": objects it decided, "wrong": of them the model got wrong,
-    "as_<label>": wrong ones by the model's label}, over every state of `dataset`."""
+    "as_<label>": wrong ones by the model's label}, over every state of `dataset`; the
+    first `keep` wrong objects are appended to `examples` (graph, node, true, predicted, rule)."""
     from pantry.config import ModelConfig
 
     payload = load_checkpoint(run)
@@ -90,13 +95,23 @@ def error_rules(run: str | Path, dataset: str | Path, world: WorldConfig) -> dic
         w = world.sized_for(n)
         table = Table(w.width, w.depth, w.staging_depth, w.gripper_clearance)
         rules = node_rules(pos[a:b], goal[a:b], sizes[a:b], table)
-        for rule, truth, guess in zip(rules, y[a:b], pred[a:b], strict=True):
+        for node, (rule, truth, guess) in enumerate(zip(rules, y[a:b], pred[a:b], strict=True)):
             entry = counts.setdefault(rule, {"nodes": 0, "wrong": 0})
             entry["nodes"] += 1
             if truth != guess:
                 entry["wrong"] += 1
                 key = f"as_{keys.LABEL_NAMES[int(guess)]}"
                 entry[key] = entry.get(key, 0) + 1
+                if examples is not None and len(examples) < keep:
+                    examples.append(
+                        {
+                            "graph": g,
+                            "node": node,
+                            "true": keys.LABEL_NAMES[int(truth)],
+                            "predicted": keys.LABEL_NAMES[int(guess)],
+                            "rule": rule,
+                        }
+                    )
     return counts
 
 
