@@ -190,7 +190,7 @@ def _train_many(runs: list[TrainConfig]) -> list[dict]:
 
 def _trained(runs: list[TrainConfig]) -> list[dict] | None:
     """The final metrics of `runs` when every one is finished with this config, else None."""
-    from pantry.train.loop import run_state
+    from pantry.train.loop import identity, run_state
 
     finals = []
     for run in runs:
@@ -199,7 +199,9 @@ def _trained(runs: list[TrainConfig]) -> list[dict] | None:
                 return None
         except PantryError:
             return None  # the worker reports it
-        finals.append(json.loads((Path(run.out) / keys.METRICS_JSON).read_text()) | {"up_to_date": True})
+        # metrics.json holds numbers only: what the run is comes from its config, as train_many says it
+        done = json.loads((Path(run.out) / keys.METRICS_JSON).read_text())
+        finals.append(done | identity(run) | {"up_to_date": True})
     return finals
 
 

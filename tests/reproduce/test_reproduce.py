@@ -71,6 +71,12 @@ def test_second_run_redoes_nothing(smoke, monkeypatch) -> None:
     )
     assert (checkpoint.stat().st_mtime_ns, report.stat().st_mtime_ns) == stamps
     assert len(result["finals"]) == 6
+    # what `pantry reproduce` prints from them: each model's test accuracy over its seeds
+    assert {m: len(accs) for m, accs in protocol.summarise_finals(result["finals"]).items()} == {
+        "gnn": 2,
+        "mlp": 2,
+        "baseline": 2,
+    }
 
 
 @pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
