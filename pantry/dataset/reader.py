@@ -209,6 +209,24 @@ def _fingerprint_of(nodes_sha: str, graphs_sha: str) -> str:
     return hashlib.sha256(f"{nodes_sha}\n{graphs_sha}\n".encode()).hexdigest()
 
 
+_FINGERPRINTS: dict[tuple, str] = {}  # (folder, stat of its files) -> fingerprint, this process
+
+
 def fingerprint(path: str | Path) -> str:
-    """Names the exact data a model saw: a hash of the two tables' verified sha256 digests."""
-    return read_verified(path)[3]
+    """Names the exact data a model saw: a hash of the two tables' verified sha256 digests.
+
+    Verified once per process per state of the files: the up-to-date checks of a
+    protocol ask for the same datasets hundreds of times. The key holds each file's
+    inode, size and modification and change times, so a file that is rewritten or
+    touched in any way (the change time cannot be set back) is read and verified anew.
+    """
+    folder = dataset_folder(path)
+    files = [dataset_file(folder, name) for name in (keys.INFO_FILE, keys.NODES_FILE, keys.GRAPHS_FILE)]
+    try:
+        stats = tuple((s.st_ino, s.st_size, s.st_mtime_ns, s.st_ctime_ns) for s in map(Path.stat, files))
+    except OSError:
+        return read_verified(path)[3]  # the reader names what is missing
+    key = (str(folder.resolve()), stats)
+    if key not in _FINGERPRINTS:
+        _FINGERPRINTS[key] = read_verified(path)[3]
+    return _FINGERPRINTS[key]

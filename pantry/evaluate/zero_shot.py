@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -33,12 +34,16 @@ def generator_config(
     base: dict, n_objects: int, n_graphs: int, seed: int, out: str, progress: str | bool
 ) -> GenerateConfig:
     """The training data's generator config with another object count, size and seed."""
-    merged = OmegaConf.merge(
-        OmegaConf.structured(GenerateConfig),
-        {k: v for k, v in base.items() if k in ("world", "expert", "max_drop_fraction")},
-        {"n_objects": n_objects, "n_graphs": n_graphs, "seed": seed, "out": out, "progress": progress},
-    )
-    return OmegaConf.to_object(merged)
+    kept = {k: v for k, v in base.items() if k in ("world", "expert", "max_drop_fraction")}
+    given = {"n_objects": n_objects, "n_graphs": n_graphs, "seed": seed, "out": out, "progress": progress}
+    key = json.dumps([kept, given], sort_keys=True, default=str)
+    if key not in _GENERATOR_CONFIGS:  # OmegaConf's merge costs ~0.1 s; checks ask many times
+        merged = OmegaConf.merge(OmegaConf.structured(GenerateConfig), kept, given)
+        _GENERATOR_CONFIGS[key] = OmegaConf.to_object(merged)
+    return copy.deepcopy(_GENERATOR_CONFIGS[key])  # the caller's own: it may replace fields
+
+
+_GENERATOR_CONFIGS: dict[str, GenerateConfig] = {}
 
 
 def expand_datasets(entries: list[str]) -> list[str]:

@@ -159,23 +159,23 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
     return None
 
 
-def _rollouts(jobs: list[RolloutConfig]) -> list[dict]:
-    """Roll out every job (one object count, every policy) in one process, each scene solved once.
+def _solve_scenes(job: RolloutConfig):
+    """The SceneMemo of `job`'s scenes: the expert solves them once for every policy's rollout."""
+    from pantry.rollout.runner import SceneMemo
 
-    A job whose OUT already holds this rollout of this very checkpoint is not run again.
-    """
-    from pantry.rollout.runner import rollout, rollout_many
-
-    def one(job: RolloutConfig, memo) -> dict:
-        done = _rollout_done(job)
-        return done if done is not None else rollout(job, memo).metrics
-
-    return rollout_many(jobs, one)
+    return SceneMemo().fill(job)
 
 
-def _rollouts_done(jobs: list[RolloutConfig]) -> list[dict] | None:
-    done = [_rollout_done(job) for job in jobs]
-    return None if None in done else done
+def _rollout(job_and_scenes: tuple) -> dict:
+    """Roll out a job on the solved scenes given with it (the expert solves the rest, if any)."""
+    job, scenes = job_and_scenes
+    from pantry.rollout.runner import rollout
+
+    return rollout(job, scenes).metrics
+
+
+def _rollout_there(job_and_scenes: tuple) -> dict | None:
+    return _rollout_done(job_and_scenes[0])
 
 
 def _train_many(runs: list[TrainConfig]) -> list[dict]:
@@ -369,7 +369,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
 
     workers = Workers(cfg.jobs)
     try:
-        eval_data, runs = _run_stages(cfg, log, workers, evaluation, train_data, stage_seconds)
+        eval_data, runs, trained = _run_stages(cfg, log, workers, evaluation, train_data, stage_seconds)
     finally:
         workers.close()
     write_text(Path(cfg.out) / "reproduce.yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)))
@@ -379,11 +379,8 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         "eval_data": eval_data,
         "runs": [r.out for r in runs],
         # metrics.json holds numbers only: the model is the run folder's conf/model option
-        "finals": [
-            {"model": Path(run.out).name.rsplit("_s", 1)[0]} | final
-            for group in runs_by_model(runs)
-            for run, final in zip(group, _trained(group) or [])
-        ],
+        # what the train stage returned: checking every run again would load each checkpoint twice
+        "finals": [{"model": Path(run.out).name.rsplit("_s", 1)[0]} | final for run, final in trained],
         "report": str(Path(cfg.out) / "report"),
     }
 
@@ -403,7 +400,7 @@ def _run_stages(
     evaluation: EvaluateConfig,
     train_data: list[str],
     stage_seconds: dict[str, float],
-) -> tuple[list[str], list[TrainConfig]]:
+) -> tuple[list[str], list[TrainConfig], list[tuple[TrainConfig, dict]]]:
     def generate_eval() -> list[str]:
         # One job per dataset: evaluation_datasets would generate them one after another.
         jobs = [
@@ -439,10 +436,20 @@ def _run_stages(
     )
 
     rollouts = rollout_configs(cfg)
+
     # One job per object count: its policies meet the same scenes, solved once for all of them.
-    by_count = [[job for job in rollouts if job.n_objects == n] for n in sorted(set(cfg.rollout_objects))]
-    by_count.sort(key=lambda jobs: -jobs[0].n_objects)  # the largest (slowest) first
-    _timed(f"rollout {len(rollouts)} configs", log, lambda: workers.map(_rollouts, by_count, _rollouts_done))
+    def roll_out() -> None:
+        # The expert solves each object count's scenes once (a job per count, in the workers);
+        # then every (count, policy) rollout is a job of its own, carrying its count's solved
+        # scenes, so the workers share the policies out evenly.
+        todo = [job for job in rollouts if _rollout_done(job) is None]
+        counts = sorted({job.n_objects for job in todo}, reverse=True)
+        firsts = [next(job for job in todo if job.n_objects == n) for n in counts]
+        memos = dict(zip(counts, workers.map(_solve_scenes, firsts), strict=True))
+        jobs = [(job, memos.get(job.n_objects)) for job in rollouts]
+        workers.map(_rollout, jobs, _rollout_there)
+
+    _timed(f"rollout {len(rollouts)} configs", log, roll_out)
 
     if cfg.sim_objects:  # profile=sim: the loop with camera, perception and the arm in PyBullet
         from pantry.reproduce.sim import sim_configs, sim_done, sim_rollout
@@ -471,7 +478,16 @@ def _run_stages(
         write_text(stamp, inputs)
 
     _timed("report", log, report)
-    return eval_data, runs
+    by_run = {
+        run.out: final
+        for group, finals in zip(groups, trained, strict=True)
+        for run, final in zip(group, finals, strict=True)
+    }
+    return eval_data, runs, [(run, by_run[run.out]) for run in runs_in_model_order(runs)]
+
+
+def runs_in_model_order(runs: list[TrainConfig]) -> list[TrainConfig]:
+    return [run for group in runs_by_model(runs) for run in group]
 
 
 def summarise_finals(finals: Iterable[dict]) -> dict[str, list[float]]:

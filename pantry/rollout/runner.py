@@ -17,7 +17,7 @@ import contextlib
 import dataclasses
 import json
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -92,6 +92,14 @@ class SceneMemo:
         if solved is None:
             solved = self._solved[key] = solve_scene(cfg, k)
         return solved
+
+    def fill(self, cfg: RolloutConfig) -> SceneMemo:
+        """Solve the scenes `cfg`'s episodes start from (as the rollout resolves it), ahead of
+        the rollouts: a memo sent to several processes spares each of them the solving."""
+        cfg, _ = resolve_config(cfg)
+        for _ in zip(range(cfg.episodes), SceneStream(cfg, self)):
+            pass
+        return self
 
 
 def solve_scene(cfg: RolloutConfig, k: int) -> Solved:
@@ -312,7 +320,7 @@ def rollout(cfg: RolloutConfig, memo: SceneMemo | None = None) -> RolloutSummary
     """Run `cfg.episodes` episodes of the configured policy and write OUT's three files.
 
     `memo` shares solved scenes (and their expert caches) with other rollouts of this
-    process (`rollout_many`); the results are the same with or without it.
+    process or shipped to several (`SceneMemo.fill`); the results are the same with or without it.
     """
     torch.set_num_threads(cfg.threads)
     cfg, run = resolve_config(cfg)
@@ -356,14 +364,6 @@ def rollout(cfg: RolloutConfig, memo: SceneMemo | None = None) -> RolloutSummary
         unstable = getattr(episodes, "unstable", None)
         summary = write_outputs(staging, cfg, results, scenes.skipped, run, unstable)
     return RolloutSummary(out, summary.metrics, summary.inputs)
-
-
-def rollout_many(
-    cfgs: list[RolloutConfig], run: Callable[[RolloutConfig, SceneMemo], object] = rollout
-) -> list:
-    """`run(cfg, memo)` for each config in order, with one SceneMemo: each scene solved once."""
-    memo = SceneMemo()
-    return [run(cfg, memo) for cfg in cfgs]
 
 
 class _standing:
