@@ -155,12 +155,9 @@ def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict
     for rep in range(repeats):
         for log in (True, False) if rep % 2 == 0 else (False, True):
             overrides = [f"run={run}", "policy=masked", f"n_objects={N_OBJECTS}", f"episodes={episodes}"]
-            overrides += [
-                f"log={str(log).lower()}",
-                f"out={root}/log_{log}",
-                "progress=false",
-                "overwrite=true",
-            ]
+            overrides += [f"log={str(log).lower()}", f"out={root}/log_{log}", "progress=false"]
+            if "overwrite" in RolloutConfig.__dataclass_fields__:  # an older pantry rewrote OUT freely
+                overrides.append("overwrite=true")
             cfg = to_schema(compose_config("rollout", overrides))
             with WriterClock() as clock:
                 start = time.process_time()
