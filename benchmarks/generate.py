@@ -20,14 +20,19 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests.reference from a checkout
 
 import inspect  # noqa: E402
 import time  # noqa: E402
 
+# pantry first, from wherever PYTHONPATH or the install puts it (run_all.py --before points
+# PYTHONPATH at an older checkout); then the reference generator, always this checkout's.
 from pantry.cli.app import compose_config, to_schema  # noqa: E402
 from pantry.dataset.generate import generate_tables  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tests.reference.generator import generate as reference_generate  # noqa: E402
+
+sys.path.pop(0)
 
 # States per object count: enough for a steady rate, small enough for `make bench`.
 GRAPHS = {5: 2000, 15: 600, 30: 200, 50: 100}
