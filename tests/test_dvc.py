@@ -257,6 +257,16 @@ def test_a_world_value_makes_a_new_dataset_version_and_the_old_one_comes_back(pi
     diff = json.loads(run([DVC, "metrics", "diff", "--json"], path, env).stdout)
     train = diff["runs/dvc/train/gnn_s0/metrics.json"]["test_accuracy"]
     assert isinstance(train["old"], float) and isinstance(train["new"], float)
+    # the committed version, listed and fetched beside the workspace without touching it
+    listed = run([DVC, "ls", ".", "datasets/dvc/train", "--rev", "HEAD", "--dvc-only", "-R"], path, env)
+    assert set(listed.stdout.split()) >= {keys.NODES_FILE, keys.GRAPHS_FILE}
+    run(
+        [DVC, "get", ".", "datasets/dvc/train", "--rev", "HEAD", "-o", str(path.parent / "train-v1")],
+        path,
+        env,
+    )
+    fetched = digests(path.parent / "train-v1")
+    assert fetched == {k.removeprefix("dvc/train/"): v for k, v in old.items() if k.startswith("dvc/train/")}
     # back to the first version: dvc.lock from git, the data from DVC's cache
     git(path, env, "checkout", "HEAD", "--", "dvc.lock", WORLD)
     run([DVC, "checkout"], path, env)
@@ -279,7 +289,6 @@ def test_push_wipe_pull_leaves_nothing_to_rerun(pipeline, tmp_path) -> None:
     assert ran(run([DVC, "repro"], path, env).stdout) == set()
 
 
-@pytest.mark.slow
 def test_an_experiment_on_the_evaluation_sets_reruns_no_training(pipeline) -> None:
     """`dvc exp run -S` on an evaluation-only value: new eval sets and scores, the same runs."""
     path, env, _ = pipeline
