@@ -66,6 +66,8 @@ def main() -> None:
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     if cores:
         os.sched_setaffinity(0, {cores[0]})  # one core for the side-by-side rows
+    generate_tables(config(5, 20, args.strategy))  # warm-up: first-call costs are no rate
+    reference_generate(5, 20, 0, strategy=args.strategy, max_drop_fraction=MAX_DROP)
     print(f"{'n':>4} {'graphs':>7} {'pantry/s':>10} {'graphs':>7} {'reference/s':>12} {'ratio':>7}")
     ratios: dict[int, float] = {}
     for n in args.counts:
@@ -112,7 +114,7 @@ def main() -> None:
         print(
             f"{args.large} states at n=5 on {workers} worker(s): {elapsed:.1f} s wall "
             f"({args.large / elapsed:.0f}/s), {cpu:.1f} CPU s, load average {load} "
-            f"(goal: 100000 in <= 10 s, i.e. {args.large / 10:.0f} in <= {args.large / 1e4:.1f} s)"
+            f"(goal: 100000 in <= 10 s, i.e. {args.large} in <= {args.large / 1e4:.1f} s)"
         )
 
 

@@ -92,9 +92,9 @@ def step_cost(cfg: RolloutConfig, run: TrainedRun, episodes: list, passes: int) 
                 policy.decide(state, cache)  # warm the cache: pose scans are not the policy's cost
             for _ in range(passes):
                 for state in states:
-                    start = time.perf_counter_ns()
+                    start = time.process_time_ns()  # CPU time: other load stays out of it
                     policy.decide(state, cache)
-                    samples.append(time.perf_counter_ns() - start)
+                    samples.append(time.process_time_ns() - start)
         medians[name] = float(np.median(samples)) / 1e3
     return medians
 
@@ -104,14 +104,14 @@ def world_costs(cfg: RolloutConfig, episodes: list) -> dict[str, float]:
     labels, poses = [], []
     for _, states in episodes:
         for state in states[:6]:
-            start = time.perf_counter_ns()
+            start = time.process_time_ns()
             analyse(state)
-            labels.append(time.perf_counter_ns() - start)
+            labels.append(time.process_time_ns() - start)
             node = int(np.argmax(state.free()))
-            start = time.perf_counter_ns()
+            start = time.process_time_ns()
             with contextlib.suppress(NoIntermediatePose):  # a scan that finds nothing costs the same
                 intermediate_pose(state, node, cfg.expert.intermediate, cfg.expert.grid_step)
-            poses.append(time.perf_counter_ns() - start)
+            poses.append(time.process_time_ns() - start)
     return {"labels": float(np.median(labels)) / 1e3, "pose": float(np.median(poses)) / 1e3}
 
 

@@ -33,7 +33,7 @@ BENCHMARKS = {  # name -> arguments at make-bench size
     "generate": ["generate.py", "--scale", "1", "--repeat", "1", "--large", "20000"],
     "train": ["train.py", "--epochs", "100", "--repeats", "1"],
     "graph_conv": ["graph_conv.py", "--objects", "5", "15", "50", "--repeats", "5"],
-    "rollout": ["rollout.py", "--episodes", "5", "--repeats", "3"],
+    "rollout": ["rollout.py", "--episodes", "20", "--repeats", "3"],  # fewer: writer start-up dominates
     "sim_step": ["sim_step.py", "5", "2"],
 }
 HEADLINE = re.compile(r"goal|/ floor|seeds /|/ pantry|/ python|overhead")
@@ -52,7 +52,11 @@ def run(name: str, pythonpath: str | None) -> tuple[str, float, str, list[str]]:
     status = "ok" if done.returncode == 0 else f"failed ({done.returncode})"
     if done.returncode:
         output += "\n" + done.stderr.strip()[-1500:]
-    headlines = [line.strip() for line in output.splitlines() if HEADLINE.search(line)]
+    headlines = [  # a table's own rows stay in its section
+        line.strip()
+        for line in output.splitlines()
+        if HEADLINE.search(line) and not line.lstrip().startswith("|")
+    ]
     return output, seconds, status, headlines
 
 
@@ -97,6 +101,8 @@ def main() -> None:
         "",
         f"`make bench` on {platform.machine()} with {platform.python_version()}, {when}, load average "
         f"at the end {load} (1 / 5 / 15 min). Ratios are measured within one run.",
+        "",
+        "The paper profile's wall time per stage, fresh and re-run: benchmarks/reproduce_profile.md.",
     ]
     if args.before:
         lines += [
@@ -110,7 +116,7 @@ def main() -> None:
         cells = []
         for side in sides:
             _, seconds, status, headlines = results[name, side]
-            cells += [f"{seconds:.0f}", status, "<br>".join(headlines) or "-"]
+            cells += [f"{seconds:.0f}", status, "<br>".join(h.replace("|", "\\|") for h in headlines) or "-"]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     sections = []
     for name in args.only:

@@ -73,7 +73,16 @@ def _checkout() -> Path | None:
 
 
 def git_state() -> dict:
-    """{'git_commit': sha or None, 'git_dirty': bool or None} of the code that runs."""
+    """{'git_commit': sha or None, 'git_dirty': bool or None} of the code that runs.
+
+    Asked of git once per process: the code that runs is what the process imported,
+    and a stage writes provenance for every artifact (ten seeds: ten runs' worth).
+    """
+    return dict(_git_state())
+
+
+@functools.cache
+def _git_state() -> dict:
     root = _checkout()
     if root is None:
         return {"git_commit": None, "git_dirty": None}
