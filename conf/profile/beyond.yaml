@@ -2,8 +2,8 @@
 # Beyond the paper (issue 9): models trained on scenes of every count 1..10 on the growing table
 # (world=table_large), scored on fresh states of 1..15, 20, 30, 50 and 100 objects, run in the
 # closed loop at 5..100 objects, a learning curve, plans against the shortest (n <= 6).
-# `pantry reproduce profile=beyond`; sized for 30 min on this 2-core machine (README: the
-# measured wall time per stage).
+# `pantry reproduce profile=beyond`; sized for 30 min on this 2-core machine, measured at 44 min
+# while other jobs held the load at 6-9 (README: the wall time per stage).
 defaults:
   - override /world: table_large
 out: runs/beyond
