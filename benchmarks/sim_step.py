@@ -1,6 +1,6 @@
 """Time one step of the simulated loop (render + perception + planning + arm) at n objects.
 
-    .venv/bin/python benchmarks/sim_step.py [N_OBJECTS] [EPISODES] [executor=arm|teleport]
+    .venv/bin/python benchmarks/sim_step.py [N_OBJECTS] [EPISODES] [OVERRIDES...]   (default: executor=arm world=sim)
 
 Prints the mean seconds per step of each part, as the rollout's sim_timing.json
 records them, and the success and failure counts of the same episodes.
@@ -21,7 +21,7 @@ from pantry.rollout.sim_metrics import TIMING_FILE
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 15
     episodes = int(sys.argv[2]) if len(sys.argv) > 2 else 1
-    extra = sys.argv[3:] or ["executor=arm"]
+    extra = sys.argv[3:] or ["executor=arm", "world=sim"]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "sim"
         overrides = ["perception=camera", f"n_objects={n}", f"episodes={episodes}", f"out={out}"]

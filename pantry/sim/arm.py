@@ -53,6 +53,8 @@ HOME_Z = 0.9  # hand height at home and the highest safe height the arm reaches 
 RELEASE_DROP = 0.0005  # metres above its destination where the box is let go
 FINGER_MARGIN = 0.008  # open each finger this much wider than the box's half-width
 SHALLOW_GRASP = 0.008  # metres below the top: the fallback grasp (the finger pads are about 18 mm tall)
+FINGER_HALF_WIDTH = 0.012  # metres: half the finger pad's width along the box's face
+SHIFT_MIN = 0.01  # a face shorter than the pad plus twice this is gripped at its middle only
 TOUCH_TOL = 1e-3  # metres: a finger this close to the box touches it
 CONTACT_TOL = 5e-4  # metres of penetration a path may show before it counts as a collision
 FINGERTIP_BELOW_HAND = 0.012  # the fingertips reach this far below the hand's grasp point
@@ -108,14 +110,21 @@ class Arm:
         return float(pose[2] + self.sim.sizes[i, 2] - depth)
 
     def _waypoints(
-        self, i: int, start: np.ndarray, dest: np.ndarray, quarter: int, safe: float, depth: float
+        self,
+        i: int,
+        start: np.ndarray,
+        dest: np.ndarray,
+        quarter: int,
+        safe: float,
+        depth: float,
+        shift: np.ndarray,
     ) -> list[Waypoint]:
         size = self.sim.sizes[i]
         width = size[int(quarter % 2 == 0)]  # even quarters close along y: across the y extent
         open_ = min(self.cfg.finger_stroke, width / 2 + FINGER_MARGIN)
         hold = width / 2
-        pick = np.array([start[0], start[1], self._grasp_height(i, start, depth)])
-        place = np.array([dest[0], dest[1], self._grasp_height(i, dest, depth) + RELEASE_DROP])
+        pick = np.array([*(start[:2] + shift), self._grasp_height(i, start, depth)])
+        place = np.array([*(dest[:2] + shift), self._grasp_height(i, dest, depth) + RELEASE_DROP])
         home = self.home_hand
         legs = [  # (from, to, fingers, carrying)
             (home, [home[0], home[1], safe], open_, False),
@@ -168,19 +177,36 @@ class Arm:
             quarters = (1, 3, 0, 2) if size[0] < size[1] else (0, 2, 1, 3)
             # Then the same with a shallow grasp: the wrist rides higher over a tall neighbour.
             reasons = []
+            # Each with the fingers at the middle of the box's faces, then slid along them to
+            # either end: the hand and wrist move away from a neighbour on that side.
+            reasons = []
             for depth in dict.fromkeys(depths):
                 for quarter in quarters:
                     if size[int(quarter % 2 == 0)] / 2 + 1e-3 > cfg.finger_stroke:
                         continue
-                    plan, reason = self._check(i, start, dest, quarter, safe, others, depth)
-                    if not reason:
-                        return plan[0], plan[1], ""
-                    reasons.append(reason)
+                    for shift in self._shifts(size, quarter):
+                        plan, reason = self._check(i, start, dest, quarter, safe, others, depth, shift)
+                        if not reason:
+                            return plan[0], plan[1], ""
+                        reasons.append(reason)
             reason = keys.SIM_COLLISION if keys.SIM_COLLISION in reasons else keys.SIM_UNREACHABLE
             return [], [], reason
         finally:
             p.restoreState(state, physicsClientId=sim.client)
             p.removeState(state, physicsClientId=sim.client)
+
+    @staticmethod
+    def _shifts(size: np.ndarray, quarter: int) -> list[np.ndarray]:
+        """Grasp points along the fingers' faces: the middle, then both ends (fingers still on the box)."""
+        along = 0 if quarter % 2 == 0 else 1  # even quarters close along y: the faces run along x
+        reach = size[along] / 2 - FINGER_HALF_WIDTH
+        out = [np.zeros(2)]
+        if reach > SHIFT_MIN:
+            for sign in (1.0, -1.0):
+                shift = np.zeros(2)
+                shift[along] = sign * reach
+                out.append(shift)
+        return out
 
     def _config_collides(
         self, q, w: Waypoint, i: int, grip: tuple, obstacles: list[int], low: float, always: bool = False
@@ -217,16 +243,24 @@ class Arm:
             out.append((q, Waypoint(self.panda.hand_pose()[0], w.fingers, w.carrying)))
         return out
 
-    def _check(self, i, start, dest, quarter, safe, others, depth):
+    def _check(self, i, start, dest, quarter, safe, others, depth, shift):
         sim = self.sim
         # The box upright in the hand, gripped at the grasp height (the planned grasp).
-        pick = [start[0], start[1], self._grasp_height(i, start, depth)]
+        pick = [*(start[:2] + shift).tolist(), self._grasp_height(i, start, depth)]
         inv_pos, inv_orn = p.invertTransform(pick, self.panda.down[quarter])
         grip = p.multiplyTransforms(inv_pos, inv_orn, sim._centre(i, start).tolist(), [0, 0, 0, 1])
-        points = self._waypoints(i, start, dest, quarter, safe, depth)
+        points = self._waypoints(i, start, dest, quarter, safe, depth, shift)
         obstacles = [sim.body_ids[k] for k in others] + sim.table_ids
         low_tops = sim.poses()[:, 2] + sim.sizes[:, 2]
         low = max([0.0, *low_tops[others]]) + 0.01
+        # The grasp and the release first, on every IK branch: where both collide on all of
+        # them, no path helps, and checking these two poses costs far less than the path.
+        first_carried = next(k for k, w in enumerate(points) if w.carrying)
+        last_carried = max(k for k, w in enumerate(points) if w.carrying)
+        for w in (points[first_carried - 1], points[last_carried]):
+            branches = self.panda.branches(w.hand, w.fingers, quarter)
+            if not any(not self._config_collides(b, w, i, grip, obstacles, low) for b in branches):
+                return None, keys.SIM_COLLISION if branches else keys.SIM_UNREACHABLE
         q, previous = self.home.copy(), self.home_hand
         qs, planned = [], []
         reason = ""
