@@ -30,9 +30,10 @@ from pantry.config import (
 )
 from pantry.dataset import ensure_dataset
 from pantry.errors import PantryError
-from pantry.evaluate.zero_shot import evaluate_run, evaluation_datasets, generator_config, previous_evaluation
+from pantry.evaluate.datasets import evaluation_datasets, generator_config, previous_evaluation
 from pantry.outputs import claim_folder
 from pantry.provenance import read_provenance
+from pantry.train.state import checkpoint_sha256, finished, identity
 
 Log = Callable[[str], None]
 STAGE_SECONDS = "stage_seconds.json"  # wall time per stage, read by the report's beyond section
@@ -141,8 +142,6 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
     out = Path(job.out)
     try:
         done = read_provenance(out).get("inputs", {})
-        from pantry.train.checkpoint import checkpoint_sha256  # torch: only when a rollout is checked
-
         checkpoint = checkpoint_sha256(job.run)
         same = (
             done.get("policy"),
@@ -188,17 +187,28 @@ def _train_many(runs: list[TrainConfig]) -> list[dict]:
     ]
 
 
-def _trained(runs: list[TrainConfig]) -> list[dict] | None:
-    """The final metrics of `runs` when every one is finished with this config, else None."""
-    from pantry.train.loop import identity, run_state
+def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
+    """pantry.evaluate.zero_shot.evaluate_run, imported (with torch) only when a run is scored."""
+    from pantry.evaluate.zero_shot import evaluate_run as score
 
+    return score(cfg)
+
+
+def _trained(runs: list[TrainConfig]) -> list[dict] | None:
+    """The final metrics of `runs` when every one is finished with this config, else None.
+
+    The manifest says so without torch for a run plainly up to date; any other run is
+    decided by run_state, which reads its checkpoint."""
     finals = []
     for run in runs:
-        try:
-            if run_state(run) != "done":
-                return None
-        except PantryError:
-            return None  # the worker reports it
+        if not finished(run):
+            from pantry.train.loop import run_state  # torch: only for a run not plainly done
+
+            try:
+                if run_state(run) != "done":
+                    return None
+            except PantryError:
+                return None  # the worker reports it
         # metrics.json holds numbers only: what the run is comes from its config, as train_many says it
         done = json.loads((Path(run.out) / keys.METRICS_JSON).read_text())
         finals.append(done | identity(run) | {"up_to_date": True})

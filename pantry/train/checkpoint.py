@@ -6,7 +6,6 @@ reads them without executing anything.
 
 from __future__ import annotations
 
-import hashlib
 import io
 import warnings
 from pathlib import Path
@@ -18,6 +17,7 @@ from pantry.atomic import write_bytes
 from pantry.config import ModelConfig
 from pantry.errors import PantryError
 from pantry.model import build_model
+from pantry.train.state import checkpoint_sha256  # noqa: F401 (re-exported)
 
 FORMAT = "pantry-checkpoint-1"
 
@@ -94,8 +94,3 @@ def model_from_checkpoint(payload: dict, expected: ModelConfig | None = None) ->
             f"checkpoint weights do not fit model {cfg.name}: {str(err).splitlines()[0]}"
         ) from None
     return model
-
-
-def checkpoint_sha256(run: str | Path) -> str:
-    """sha256 of run folder `run`'s checkpoint file: names the exact weights an output used."""
-    return hashlib.sha256((Path(run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()

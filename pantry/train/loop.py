@@ -42,24 +42,9 @@ from pantry.train.rerun_metrics import MetricsStream, check_reachable
 from pantry.train.schedule import Selection, class_weights, lr_at, set_lr
 from pantry.train.split import split_indices, split_table
 from pantry.train.stack import StackedAdam, StackedModel
+from pantry.train.state import NOT_CONTENT, content_config, identity  # noqa: F401 (re-exported)
 
-# Keys that change how a run is executed or shown, not what it computes.
-NOT_CONTENT = (
-    "out",
-    "resume",
-    "overwrite",
-    "rerun",
-    "rerun_url",
-    "progress",
-    "threads",
-    "evaluate",
-    "checkpoint_every",
-)
 METRIC_NAMES = list(keys.METRIC_NAMES)
-
-
-def content_config(cfg: TrainConfig, drop: tuple[str, ...] = ()) -> dict:
-    return {k: v for k, v in dataclasses.asdict(cfg).items() if k not in NOT_CONTENT + drop}
 
 
 def _content(config: dict, drop: tuple[str, ...]) -> dict:
@@ -426,11 +411,6 @@ def member_inputs(member: Member) -> dict:
         "fingerprints": list(member.run.data.fingerprints),
         "split_sizes": member.run.split_sizes,
     }
-
-
-def identity(cfg: TrainConfig) -> dict:
-    """What a run is, for callers; metrics.json holds numbers only (DVC compares them across commits)."""
-    return {"model": cfg.model.name, "seed": cfg.seed, "epochs": cfg.epochs, "split": cfg.split}
 
 
 def write_final(member: Member, final: dict, inputs: dict) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.reproduce import protocol
 from pantry.reproduce.protocol import reproduce
+from pantry.train.state import finished
 
 ROOT = Path(__file__).resolve().parents[2]
 PANTRY = str(Path(sys.executable).parent / "pantry")
@@ -77,6 +79,37 @@ def test_second_run_redoes_nothing(smoke, monkeypatch) -> None:
         "mlp": 2,
         "baseline": 2,
     }
+
+
+def test_up_to_date_protocol_never_imports_torch(smoke) -> None:
+    """Deciding that everything is up to date reads manifests and fingerprints, not checkpoints:
+    importing torch alone costs seconds on a loaded machine."""
+    out, _ = smoke
+    script = (
+        "import sys\n"
+        "from pantry.cli.app import compose_config, to_schema\n"
+        "from pantry.reproduce.protocol import reproduce\n"
+        f"cfg = to_schema(compose_config('reproduce', ['profile=smoke', 'out={out}', 'progress=false']))\n"
+        "result = reproduce(cfg, lambda _: None)\n"
+        "print(len(result['finals']), 'torch' in sys.modules)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["6", "False"]
+
+
+def test_a_run_is_plainly_finished_only_with_its_own_config_and_data(smoke) -> None:
+    out, _ = smoke
+    cfg = to_schema(compose_config("reproduce", ["profile=smoke", f"out={out}", "progress=false"]))
+    train_data = [f"{cfg.data_root}/n{n}_s{cfg.train_seed}" for n in cfg.train_objects]
+    run = next(r for r in protocol.train_configs(cfg, train_data) if r.out.endswith("/gnn_s0"))
+    assert finished(run)
+    assert not finished(dataclasses.replace(run, lr=run.lr * 2))  # another config trains anew
+    assert not finished(dataclasses.replace(run, epochs=run.epochs + 1))  # more epochs extend it
+    assert not finished(dataclasses.replace(run, data=[train_data[0], train_data[0]]))
+    assert not finished(dataclasses.replace(run, out=str(out / "train" / "nowhere")))
 
 
 @pytest.mark.parametrize("launcher", ["joblib", "submitit_local"])
