@@ -8,6 +8,7 @@ fingerprints only. Scoring itself is in pantry.evaluate.zero_shot.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -30,12 +31,13 @@ def generator_config(
 ) -> GenerateConfig:
     """The training data's generator config with another object count, size and seed."""
     kept = {k: v for k, v in base.items() if k in ("world", "expert", "max_drop_fraction")}
-    given = {"n_objects": n_objects, "n_graphs": n_graphs, "seed": seed, "out": out, "progress": progress}
-    key = json.dumps([kept, given], sort_keys=True, default=str)
-    if key not in _GENERATOR_CONFIGS:  # OmegaConf's merge costs ~0.1 s; checks ask many times
-        merged = OmegaConf.merge(OmegaConf.structured(GenerateConfig), kept, given)
+    key = json.dumps(kept, sort_keys=True, default=str)
+    if key not in _GENERATOR_CONFIGS:  # OmegaConf's merge costs ~0.1 s: once per generator, not per dataset
+        merged = OmegaConf.merge(OmegaConf.structured(GenerateConfig), kept)
         _GENERATOR_CONFIGS[key] = OmegaConf.to_object(merged)
-    return copy.deepcopy(_GENERATOR_CONFIGS[key])  # the caller's own: it may replace fields
+    # the caller's own copy (it may replace fields); replace runs __post_init__'s checks again
+    given = {"n_objects": int(n_objects), "n_graphs": int(n_graphs), "seed": int(seed), "out": str(out)}
+    return dataclasses.replace(copy.deepcopy(_GENERATOR_CONFIGS[key]), progress=progress, **given)
 
 
 _GENERATOR_CONFIGS: dict[str, GenerateConfig] = {}
