@@ -35,6 +35,12 @@ def git(path: Path, *args: str) -> str:
     return result.stdout.strip()
 
 
+def asked_anew() -> dict:
+    """git_state asks git once per process; each check here is a new state of the checkout."""
+    provenance._git_state.cache_clear()
+    return provenance.git_state()
+
+
 def test_git_state_is_the_commit_and_whether_the_code_changed(tmp_path, monkeypatch) -> None:
     repo = tmp_path / "checkout"
     (repo / "pantry").mkdir(parents=True)
@@ -45,23 +51,24 @@ def test_git_state_is_the_commit_and_whether_the_code_changed(tmp_path, monkeypa
     monkeypatch.setattr(provenance, "_checkout", lambda: repo)
     git(repo, "init", "-q")
     # a repository without a commit: no commit to name, and the code is not what any commit holds
-    assert provenance.git_state() == {"git_commit": None, "git_dirty": True}
+    assert asked_anew() == {"git_commit": None, "git_dirty": True}
     git(repo, "add", "-A")
     git(repo, "commit", "-qm", "one")
     head = git(repo, "rev-parse", "HEAD")
-    assert provenance.git_state() == {"git_commit": head, "git_dirty": False}
+    assert asked_anew() == {"git_commit": head, "git_dirty": False}
     # outputs and the lock file are not code: a new dataset version leaves the code clean
     (repo / "dvc.lock").write_text("schema: '2.0'\nstages: {}\n")
     (repo / "datasets").mkdir()
     (repo / "datasets" / "new.parquet").write_bytes(b"PAR1")
-    assert provenance.git_state() == {"git_commit": head, "git_dirty": False}
+    assert asked_anew() == {"git_commit": head, "git_dirty": False}
     for code in (repo / "pantry" / "x.py", repo / "conf" / "a.yaml"):
         original = code.read_text()
         code.write_text(original + "# edited\n")
-        assert provenance.git_state() == {"git_commit": head, "git_dirty": True}, code
+        assert asked_anew() == {"git_commit": head, "git_dirty": True}, code
         code.write_text(original)
     monkeypatch.setattr(provenance, "_checkout", lambda: None)  # an installed wheel, no git
-    assert provenance.git_state() == {"git_commit": None, "git_dirty": None}
+    assert asked_anew() == {"git_commit": None, "git_dirty": None}
+    provenance._git_state.cache_clear()  # the rest of the process sees its own checkout again
 
 
 def test_every_stage_records_command_overrides_experiment_and_code(tmp_path, monkeypatch) -> None:
