@@ -41,7 +41,28 @@ def asked_anew() -> dict:
     return provenance.git_state()
 
 
-def test_git_state_is_the_commit_and_whether_the_code_changed(tmp_path, monkeypatch) -> None:
+def forget_git_state() -> None:
+    """pantry asks git once per process and keeps the answer: drop it."""
+    cached = getattr(provenance, "_git_state", None)
+    if cached is not None and hasattr(cached, "cache_clear"):
+        cached.cache_clear()
+
+
+def state() -> dict:
+    """provenance.git_state() asked afresh."""
+    forget_git_state()
+    return provenance.git_state()
+
+
+@pytest.fixture
+def fresh_git_state():
+    """No git answer about a scratch repository outlives the test that made it."""
+    forget_git_state()
+    yield
+    forget_git_state()
+
+
+def test_git_state_is_the_commit_and_whether_the_code_changed(tmp_path, monkeypatch, fresh_git_state) -> None:
     repo = tmp_path / "checkout"
     (repo / "pantry").mkdir(parents=True)
     (repo / "conf").mkdir()
