@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from pantry import keys
+from pantry.config import WorldConfig
 from pantry.errors import PantryError
 from pantry.rollout.records import Episode, EpisodeHeader, Move, Outcome, StepRecord, Table
 
@@ -23,10 +24,15 @@ AT_GOAL_TOL = 1e-6  # DESIGN.md section 2, "at goal"
 
 
 def _table(info: dict[str, Any]) -> Table:
+    """The table the dataset was generated on, grown for its object count (world=table_large)."""
     config = info.get("config") if isinstance(info.get("config"), dict) else {}
     world = config.get("world") if isinstance(config.get("world"), dict) else {}
     dims = {name: float(world.get(name, fallback)) for name, fallback in DEFAULT_TABLE.items()}
-    return Table(**dims)
+    # The generator sampled on `sized_for(n_objects)`; drawing the configured table instead
+    # would put a grown scene's objects off its edges.
+    grow_from = int(world.get("grow_from", 0) or 0)
+    sized = WorldConfig(**dims, grow_from=grow_from).sized_for(int(config.get("n_objects", 0) or 0))
+    return Table(width=sized.width, depth=sized.depth, staging_depth=sized.staging_depth)
 
 
 def _columns(table: pa.Table, names: tuple[str, ...]) -> np.ndarray:

@@ -349,3 +349,24 @@ def test_dataset_folder_becomes_expert_episodes(tmp_path: Path, monkeypatch) -> 
 def test_dataset_folder_through_the_real_reader(tmp_path: Path) -> None:
     write_dataset(tmp_path / "n2")
     check_dataset_episodes(episodes_from_dataset(tmp_path / "n2"))
+
+
+def test_a_grown_table_replays_at_its_grown_size(tmp_path: Path) -> None:
+    """world=table_large at 20 objects samples on a work area sqrt(20/10) times the configured
+    0.8 x 0.6 m one; replay must draw that table, or the scene's objects fall off its edges."""
+    from pantry.dataset import write_dataset as write_pantry_dataset
+    from tests.conftest import generate_config
+
+    out = tmp_path / "n20"
+    write_pantry_dataset(out, generate_config("world=table_large", "n_objects=20", "n_graphs=20", "seed=3"))
+    episodes = episodes_from_dataset(out)
+    assert episodes
+    for episode in episodes:
+        table = episode.header.table
+        assert table.width == pytest.approx(0.8 * 2**0.5)  # 1.1314 m
+        assert table.depth == pytest.approx(0.6 * 2**0.5)  # 0.8485 m
+        assert table.staging_depth == pytest.approx(0.3)  # the strip does not grow
+        start = episode.header.start
+        assert start[:, 0].max() <= table.width and start[:, 1].max() <= table.depth
+    # some object stands beyond the configured 0.8 m, so the old table was really wrong
+    assert max(e.header.start[:, 0].max() for e in episodes) > 0.8
