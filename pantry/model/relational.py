@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -173,6 +175,48 @@ class Relational(nn.Module):
             new = node(update(torch.cat([h, m], dim=-1)).relu_()).relu_()  # (G, n, H)
             h = norm(h + new if self.residual and h.shape[-1] == new.shape[-1] else new)
         return self.head(h)  # (G, n, C)
+
+    def frozen(self, n: int) -> Callable[[Tensor], Tensor]:
+        """Logits (G n, n_classes) of G complete graphs of n objects, x (G n, F) graph after
+        graph, with the weights as they are now.
+
+        The planning loop's form of `forward` (weights do not change during a rollout; a
+        lookahead scores several successor states in one call): Θ1's receiver and sender
+        weights are regrouped once here instead of in every call, and the pairs j = i are
+        zeroed in place on the diagonal instead of through an (n, n) mask over every pair,
+        which at 100 objects was a fifth of the time. The same operations on the same
+        values as `forward` otherwise, so the same logits bit for bit (tests compare them).
+        """
+        layers = []
+        width = self.node_features
+        for edge, message, update, node, norm in zip(
+            self.lin_edge, self.lin_message, self.lin_update, self.lin_node, self.norms, strict=True
+        ):
+            receiver, sender = self._split_edge_weight(edge.weight, width)
+            layers.append((receiver, sender, edge.bias, message, update, node, norm))
+            width = self.hidden
+        eye = torch.eye(n, dtype=torch.bool)
+        degree = (~eye).unsqueeze(0).sum(dim=2, keepdim=True).clamp_(min=1)  # (1, n, 1): n - 1
+        n_sizes = 3 if self.include_sizes else 0
+
+        def logits(x: Tensor) -> Tensor:
+            dense = x.reshape(-1, n, x.shape[1])  # (G, n, F)
+            pos, goal, sizes = dense[..., 0:3], dense[..., 3:6], dense[..., 6 : 6 + n_sizes]
+            h = torch.cat([goal - pos, pos[..., 2:3], goal[..., 2:3], sizes], dim=-1)  # (G, n, 5 + S)
+            geometry = torch.cat([pos, goal, sizes], dim=-1)  # (G, n, 6 + S)
+            for receiver, sender, bias, message, update, node, norm in layers:
+                node_terms = torch.cat([h, geometry], dim=-1)
+                u = F.linear(node_terms, receiver, bias)  # (G, n, H)
+                v = F.linear(node_terms, sender)  # (G, n, H)
+                hidden_ij = (u.unsqueeze(2) + v.unsqueeze(1)).relu_()  # (G, n, n, H)
+                messages = message(hidden_ij).relu_()  # (G, n, n, H), >= 0
+                messages.diagonal(dim1=1, dim2=2).zero_()  # no message from an object to itself
+                m = torch.cat([self._aggregate(messages, degree, a) for a in self.aggregations], dim=-1)
+                new = node(update(torch.cat([h, m], dim=-1)).relu_()).relu_()  # (G, n, H)
+                h = norm(h + new if self.residual and h.shape[-1] == new.shape[-1] else new)
+            return self.head(h).reshape(-1, self.head.out_features)  # (G n, C)
+
+        return logits
 
     @staticmethod
     def _aggregate(messages: Tensor, degree: Tensor, aggr: str) -> Tensor:

@@ -156,6 +156,22 @@ def test_extended_network_equals_the_pairwise_definition(extra: dict) -> None:
     torch.testing.assert_close(fast, alone, **TOL)
 
 
+@pytest.mark.parametrize("extra", [{"aggr": "max"}, {"aggr": "add"}, *VARIANTS])
+@pytest.mark.parametrize("n", [1, 2, 7])
+def test_the_frozen_planning_form_matches_the_definition_and_forward_bit_for_bit(n: int, extra: dict) -> None:
+    net = model(in_features=9, layers=3, **extra)
+    graphs = 3  # a lookahead scores several successor states of one scene in one call
+    x, batch, _ = scenes([n] * graphs, 9, seed=n)
+    with torch.inference_mode():
+        frozen = net.frozen(n)
+        for g in range(graphs):
+            one = x[batch == g]
+            assert torch.equal(frozen(one), net(one, torch.zeros(n, dtype=torch.int64), 1))
+        together = frozen(x)  # (graphs n, C)
+        slow = torch.cat([pairwise_reference(net, x[batch == g]) for g in range(graphs)])
+    torch.testing.assert_close(together, slow, **TOL)
+
+
 @settings(max_examples=15, deadline=None)
 @given(
     n=st.integers(1, 9),
