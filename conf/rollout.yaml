@@ -17,6 +17,7 @@ out: ${rollout_root:${run}}/rollout_${policy.name}_n${n_objects}
 log: true
 log_start: now      # log time of step 0: now (recorded in the log's config), ns since 1970, or ISO 8601
 log_step_seconds: 1.0
+scene_text: false   # a text label over each object in the Foxglove scene (class, expert, probabilities)
 progress: auto     # a bar on a terminal, plain lines in a log; true | false
 threads: 1
 world_from_run: true

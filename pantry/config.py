@@ -518,6 +518,9 @@ class RolloutConfig:
     # same bytes), nanoseconds since 1970, or an ISO 8601 time (UTC unless it says).
     log_start: str = "now"
     log_step_seconds: float = 1.0  # log time between steps: Foxglove plays this fast at 1x
+    # A text label over each object in the log's Foxglove scene (class, the expert's class,
+    # probabilities): off by default, since it is most of a logged step's bytes and writing time.
+    scene_text: bool = False
     progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     threads: int = 1  # torch intra-op threads; one scene at a time runs fastest on one
     # Scenes must match what the model was trained on: with a run, the table, catalog

@@ -128,6 +128,10 @@ def _entity(entity_id: str, stamp: dict[str, int], **primitives: list) -> dict[s
 TEXT_COLOR = (1.0, 1.0, 1.0, 1.0)
 TEXT_LIFT = 0.02  # the label floats this far above the box's top face
 
+# Entity ids: the step's scene (on keys.TOPIC_SCENE) and the episode's fixed one (keys.TOPIC_SCENE_GOALS).
+OBJECTS, LABELS, MOVE = "objects", "labels", "move"
+TABLE, STAGING, GOALS = "table", "staging", "goals"
+
 
 def object_text(step: StepRecord, i: int, code: int | None) -> str:
     """The label Foxglove shows over object i: its class, the expert's, the probabilities."""
@@ -139,42 +143,9 @@ def object_text(step: StepRecord, i: int, code: int | None) -> str:
     return " | ".join(parts)
 
 
-def _object_entity(
-    header: EpisodeHeader, step: StepRecord, i: int, code: int | None, stamp: dict[str, int]
-) -> dict[str, Any]:
-    """Object i as a cube in its class colour with a floating text label."""
-    size = header.sizes[i]
-    center = box_center(step.poses[i], size)
-    top = center + np.array([0.0, 0.0, size[2] / 2.0 + TEXT_LIFT])
-    label = None if step.labels is None else int(step.labels[i])
-    meta = _object_metadata(header.object_types[i], code, label)
-    return _object_layout(
-        f"object/{i}",
-        stamp,
-        _vec(center),
-        _vec(size),
-        _rgba(class_color(code)),
-        _vec(top),
-        object_text(step, i, code),
-        meta,
-    )
-
-
-def _object_metadata(object_type: str, code: int | None, label: int | None) -> list[dict[str, str]]:
-    meta = [{"key": "type", "value": object_type}]
-    if code is not None:
-        meta.append({"key": "class", "value": keys.LABEL_NAMES[code]})
-    if label is not None:
-        meta.append({"key": "expert", "value": keys.LABEL_NAMES[label]})
-    return meta
-
-
-def _object_layout(
-    entity_id: str, stamp: Any, center: Any, size: Any, color: Any, top: Any, text: Any, meta: Any
-) -> dict[str, Any]:
-    """An object's entity from its parts (also filled with placeholders: `SceneEncoder` templates)."""
-    cube = {"pose": {"position": center, "orientation": dict(_IDENTITY)}, "size": size, "color": color}
-    label = {
+def _label(top: Any, text: Any) -> dict[str, Any]:
+    """A text primitive floating at `top` (also filled with placeholders: `SceneEncoder` templates)."""
+    return {
         "pose": {"position": top, "orientation": dict(_IDENTITY)},
         "billboard": True,
         "font_size": 14.0,
@@ -182,36 +153,68 @@ def _object_layout(
         "color": _rgba(TEXT_COLOR),
         "text": text,
     }
-    return _entity(entity_id, stamp, cubes=[cube], texts=[label], metadata=meta)
 
 
-def scene_update(
-    header: EpisodeHeader, step: StepRecord, time_ns: int, shown: set[str]
-) -> tuple[dict[str, Any], set[str]]:
-    """The SceneUpdate of one step, and the entity ids it shows.
+def _stamp(time_ns: int) -> dict[str, int]:
+    return {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
 
-    Entities are replaced by id; `shown` (the ids of the previous update) lets us
-    delete what is no longer there, e.g. objects of a bigger previous episode or the
-    arrow of the previous step.
+
+def goals_update(header: EpisodeHeader, time_ns: int) -> dict[str, Any]:
+    """The SceneUpdate of what stays put for an episode: the table, the staging strip, the goals.
+
+    One message per episode, on its own topic: Foxglove keeps the latest message of
+    every topic when it seeks, so the goals stay in view at any step without being
+    sent again with each one. The goal boxes are one entity (faint cubes in object
+    order) whose metadata gives each object's type; replacing it each episode also
+    removes the goals of a larger previous episode.
     """
-    stamp = {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
-    sizes = header.sizes
-    classes = step.classes
+    stamp = _stamp(time_ns)
     entities = [
         _entity(name, stamp, cubes=[_cube(center, size, color)])
         for name, center, size, color in table_boxes(header.table)
     ]
-    for i in range(header.n_objects):
-        code = None if classes is None else int(classes[i])
-        entities.append(_object_entity(header, step, i, code, stamp))
-        goal = _cube(box_center(header.goals[i], sizes[i]), sizes[i], GOAL_COLOR)
-        entities.append(_entity(f"goal/{i}", stamp, cubes=[goal]))
+    goals = [
+        _cube(box_center(header.goals[i], header.sizes[i]), header.sizes[i], GOAL_COLOR)
+        for i in range(header.n_objects)
+    ]
+    types = [{"key": f"object/{i}", "value": t} for i, t in enumerate(header.object_types)]
+    entities.append(_entity(GOALS, stamp, cubes=goals, metadata=types))
+    return {"deletions": [], "entities": entities}
+
+
+def scene_update(
+    header: EpisodeHeader, step: StepRecord, time_ns: int, shown: AbstractSet[str], text: bool = False
+) -> tuple[dict[str, Any], set[str]]:
+    """The SceneUpdate of one step, and the entity ids it shows.
+
+    The objects are one entity, a cube per object in its class colour, in object
+    order; the move is an arrow from the object to its destination; with `text`,
+    a label over each object gives its class, the expert's and the probabilities
+    (`object_text`). Every update replaces the objects whole, so a seek shows the
+    state of that step. `shown` (the ids of the previous update) lets us delete
+    what is no longer there: the arrow of the previous step.
+    """
+    stamp = _stamp(time_ns)
+    sizes = header.sizes
+    classes = step.classes
+    codes = [None if classes is None else int(classes[i]) for i in range(header.n_objects)]
+    cubes = [
+        _cube(box_center(step.poses[i], sizes[i]), sizes[i], class_color(code))
+        for i, code in enumerate(codes)
+    ]
+    entities = [_entity(OBJECTS, stamp, cubes=cubes)]
+    if text:
+        labels = []
+        for i, code in enumerate(codes):
+            top = box_center(step.poses[i], sizes[i]) + np.array([0.0, 0.0, sizes[i][2] / 2.0 + TEXT_LIFT])
+            labels.append(_label(_vec(top), object_text(step, i, code)))
+        entities.append(_entity(LABELS, stamp, texts=labels))
     if step.move is not None:
         m = step.move
         tail = box_center(step.poses[m.node], sizes[m.node])
         head = box_center(m.dest, sizes[m.node])
         color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
-        entities.append(_entity("move", stamp, arrows=[_arrow(tail, head, color)]))
+        entities.append(_entity(MOVE, stamp, arrows=[_arrow(tail, head, color)]))
     ids = {e["id"] for e in entities}
     deletions = [{"timestamp": stamp, "type": 0, "id": gone} for gone in sorted(shown - ids)]
     return {"deletions": deletions, "entities": entities}, ids
@@ -223,10 +226,15 @@ def json_text(obj: Any) -> str:
     NaN and infinity are not JSON, and orjson would write them as null: a policy or
     pose producing them is a bug worth failing on, so they are refused here.
     """
-    text = orjson.dumps(obj).decode()
-    if "null" in text and _has_non_finite(obj):
+    return json_bytes(obj).decode()
+
+
+def json_bytes(obj: Any) -> bytes:
+    """`json_text(obj)` as UTF-8, what the log stores (orjson writes bytes: no round trip through str)."""
+    data = orjson.dumps(obj)
+    if b"null" in data and _has_non_finite(obj):
         raise ValueError("log message holds NaN or infinity, which JSON cannot carry")
-    return text
+    return data
 
 
 def _has_non_finite(obj: Any) -> bool:
@@ -239,56 +247,25 @@ def _has_non_finite(obj: Any) -> bool:
     return False
 
 
-_SLOTS = ("center", "color", "top", "text", "meta")  # what varies in an object's entity text
 _PLAIN_TEXT = re.compile(r"[ -~]*")  # printable ASCII
 _JSON_SPECIAL = re.compile(r'["\\]')
 
 
-def _template(entity: dict[str, Any], marks: dict[str, str]) -> tuple[list[str], list[str]]:
-    """An entity's text after its timestamp, as literal pieces around the slots marked in it.
-
-    `entity` holds the marker string `marks[slot]` where each slot's value goes.
-    Returns (pieces, slots): the text is pieces[0] + value of slots[0] + pieces[1]
-    + ... + pieces[-1].
-    """
-    text = json_text(entity)
-    text = text[len('{"timestamp":') + len(json_text(entity["timestamp"])) :]
-    quoted = {slot: json_text(mark) for slot, mark in marks.items()}
-    pieces, slots = [text], []
-    while True:
-        found = [(pieces[-1].find(q), slot) for slot, q in quoted.items()]
-        found = [(at, slot) for at, slot in found if at >= 0]
-        if not found:
-            return pieces, slots
-        at, slot = min(found)
-        rest = pieces.pop()
-        pieces += [rest[:at], rest[at + len(quoted[slot]) :]]
-        slots.append(slot)
+def _split(obj: Any, mark: str) -> tuple[str, ...]:
+    """`json_text(obj)` cut around each place where it holds the string `mark`."""
+    return tuple(json_text(obj).split(json_text(mark)))
 
 
-def _fill(pieces: list[str], slots: list[str], values: dict[str, str]) -> tuple[list[str], list[str]]:
-    """The template with the slots in `values` written into its pieces."""
-    out, left = [pieces[0]], []
-    for slot, piece in zip(slots, pieces[1:], strict=True):
-        if slot in values:
-            out[-1] += values[slot] + piece
-        else:
-            out.append(piece)
-            left.append(slot)
-    return out, left
+def _entity_template(entity_id: str, **primitives: str) -> tuple[str, ...]:
+    """An entity's text after `{"timestamp":<stamp>` (its first key), cut where the marked list goes."""
+    text = _split(_entity(entity_id, {}, **{k: [v] for k, v in primitives.items()}), "@list@")
+    return (text[0][len('{"timestamp":{}') :], *text[1:])
 
 
-# An object entity's template, built once from `_object_layout` (its one definition) with
-# a marker string in each slot; each episode writes in the ids and sizes.
-_OBJECT_SLOTS = ("id", "size", "center", "color", "top", "text", "meta")
-_OBJECT_MARKS = {slot: f"@{slot}@" for slot in _OBJECT_SLOTS}
-_OBJECT_TEMPLATE = _template(
-    _object_layout(**{k if k != "id" else "entity_id": v for k, v in _OBJECT_MARKS.items()}, stamp={}),
-    _OBJECT_MARKS,
-)
-
-
-_MOVE_TEMPLATE = _template(_entity("move", {}, arrows=["@arrow@"]), {"arrow": "@arrow@"})
+_OBJECTS_TEMPLATE = _entity_template(OBJECTS, cubes="@list@")
+_LABELS_TEMPLATE = _entity_template(LABELS, texts="@list@")
+_MOVE_TEMPLATE = _entity_template(MOVE, arrows="@list@")
+_LABEL_TEMPLATE = _split(_label("@list@", "@list@"), "@list@")  # around the position and the text
 
 
 @functools.cache
@@ -320,85 +297,54 @@ def _hundredths() -> tuple[np.ndarray, np.ndarray]:
 
 
 class SceneEncoder:
-    """`scene_update` already serialised, from a per-episode template and plain floats.
+    """`scene_update` already serialised, from cached pieces and plain floats.
 
     The log stores JSON as compact `json_text(msg)`, which is compositional: a
-    list's text is its items' texts joined by commas. Within an episode the text of
-    a step's entity list is a fixed sequence of literal pieces (the table, the
-    staging strip, the goals, every object entity's constant parts: see
-    `_object_template`) around slots: each entity's timestamp, and per object its
-    position (text kept per pose, so only a moved object is formatted again), its
-    class colour, metadata (kept per class) and label text. A step fills the slots
-    from plain lists and joins once. The bytes equal those of serialising
-    `scene_update`'s message (tests compare them); a step costs a fraction of
-    building and encoding the whole scene (benchmarks/rollout.py).
+    list's text is its items' texts joined by commas. So the objects entity is its
+    fixed text around the joined cubes, and a cube's text is kept per object, pose
+    and class: in a step one object moves and a few change class, so most cubes
+    are dictionary look-ups. The bytes equal those of serialising `scene_update`'s
+    message (tests compare them); a step costs a fraction of building and encoding it.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, text: bool = False) -> None:
+        self.text = text
         self._header: EpisodeHeader | None = None
-        self._pieces: list[str] = []  # the literal text between slots, len(slots) + 1 of them
-        self._n_slots = 0
-        self._object_slots: list[str] = []  # the slot order inside one object's entity
         self._ids: frozenset[str] = frozenset()  # what an update shows, without and with the arrow
         self._ids_with_move: frozenset[str] = frozenset()
         self._half: list[float] = []  # half of each object's height
         self._lift: list[float] = []  # from the centre to the label: half the height + TEXT_LIFT
-        self._where: list[dict[bytes, tuple[str, str]]] = []  # per object: pose -> (centre, top) text
-        self._meta: dict[tuple[int, int | None, int | None], str] = {}
-        self._colors = {code: json_text(_rgba(class_color(code))) for code in (None, 0, 1, 2)}
+        self._cubes: list[dict[tuple[bytes, int | None], str]] = []  # per object: (pose, class) -> cube
+        self._tops: list[dict[bytes, str]] = []  # per object: pose -> label position
         self._probs_format = " ".join(f"{name[0]} {{:.2f}}" for name in keys.LABEL_NAMES)
         self._initials = tuple(f"{name[0]} " for name in keys.LABEL_NAMES)
         # Label texts are ASCII without quotes or backslashes, so quoting them is their JSON.
         assert all(_PLAIN_TEXT.fullmatch(n) and not _JSON_SPECIAL.search(n) for n in keys.LABEL_NAMES)
 
-    def _tail(self, entity: dict[str, Any]) -> str:
-        """An entity's text after `{"timestamp":<stamp>` (its first key)."""
-        text = json_text(entity)
-        return text[len('{"timestamp":') + len(json_text(entity["timestamp"])) :]
-
     def _start(self, header: EpisodeHeader) -> None:
-        self._header, self._meta = header, {}
+        self._header = header
         n = header.n_objects
-        self._where = [{} for _ in range(n)]
-        self._ids = frozenset(
-            ["table", "staging", *(f"object/{i}" for i in range(n)), *(f"goal/{i}" for i in range(n))]
-        )
-        self._ids_with_move = self._ids | {"move"}
-        stamp = {"sec": 0, "nsec": 0}
-        # Slots, in order: stamp, stamp, then per object: stamp, its own slots, stamp (its goal).
-        pieces = [""]
-        for name, center, size, color in table_boxes(header.table):
-            pieces += [self._tail(_entity(name, stamp, cubes=[_cube(center, size, color)])) + ","]
-        for i in range(n):
-            fixed = {"id": json_text(f"object/{i}"), "size": json_text(_vec(header.sizes[i]))}
-            own, slots = _fill(*_OBJECT_TEMPLATE, fixed)
-            self._object_slots = slots
-            pieces += own[:-1] + [own[-1] + ","]
-            goal = _cube(box_center(header.goals[i], header.sizes[i]), header.sizes[i], GOAL_COLOR)
-            pieces += [self._tail(_entity(f"goal/{i}", stamp, cubes=[goal])) + ","]
-        pieces[-1] = pieces[-1][:-1]  # no comma after the last entity
-        self._pieces, self._n_slots = pieces, len(pieces) - 1
+        self._cubes = [{} for _ in range(n)]
+        self._tops = [{} for _ in range(n)]
+        self._ids = frozenset([OBJECTS, LABELS] if self.text else [OBJECTS])
+        self._ids_with_move = self._ids | {MOVE}
         heights = header.sizes[:, 2].tolist()
         self._half = [h / 2.0 for h in heights]
         self._lift = [h / 2.0 + TEXT_LIFT for h in heights]
 
-    def _position(self, i: int, pose: list[float], raw: bytes) -> tuple[str, str]:
-        """The centre and label-position texts of object i at `pose` (as box_center, top)."""
-        found = self._where[i].get(raw)
-        if not found:
-            x, y, z = pose
-            cz = z + self._half[i]
-            # the label sits at centre + (0, 0, lift): x + 0.0 is what numpy's sum gives
-            found = (json_text(_xyz(x, y, cz)), json_text(_xyz(x + 0.0, y + 0.0, cz + self._lift[i])))
-            self._where[i][raw] = found
-        return found
+    def _cube(self, i: int, pose: list[float], raw: bytes, code: int | None) -> str:
+        """The text of object i's cube at `pose` in the colour of class `code` (as scene_update)."""
+        x, y, z = pose
+        size = self._header.sizes[i]
+        center = np.array([x, y, z + self._half[i]])  # box_center's arithmetic
+        text = self._cubes[i][raw, code] = json_text(_cube(center, size, class_color(code)))
+        return text
 
-    def _metadata(self, i: int, code: int | None, label: int | None) -> str:
-        key = (i, code, label)
-        found = self._meta.get(key)
-        if not found:
-            found = self._meta[key] = json_text(_object_metadata(self._header.object_types[i], code, label))
-        return found
+    def _top(self, i: int, pose: list[float], raw: bytes) -> str:
+        x, y, z = pose
+        # centre + (0, 0, lift) as numpy adds it: x + 0.0, y + 0.0
+        text = self._tops[i][raw] = json_text(_xyz(x + 0.0, y + 0.0, z + self._half[i] + self._lift[i]))
+        return text
 
     def _texts(self, step: StepRecord, codes: list, labels: list) -> list[str]:
         """The JSON strings of `object_text` of every object, from plain lists."""
@@ -426,41 +372,43 @@ class SceneEncoder:
         """The serialised SceneUpdate of one step (as `scene_update`), and the ids it shows."""
         if header is not self._header:
             self._start(header)
-        stamp = {"sec": time_ns // 1_000_000_000, "nsec": time_ns % 1_000_000_000}
+        stamp = _stamp(time_ns)
         head = f'{{"timestamp":{{"sec":{stamp["sec"]},"nsec":{stamp["nsec"]}}}'  # = json_text(stamp)
         classes = step.classes
         n = header.n_objects
         codes = [None] * n if classes is None else classes.tolist()
-        labels = [None] * n if step.labels is None else step.labels.tolist()
         raw, width = step.poses.tobytes(), step.poses.itemsize * 3  # one row's bytes: the cache key
-        poses = step.poses.tolist()
-        known = self._where
         rows = [raw[i * width : (i + 1) * width] for i in range(n)]
-        where = [known[i].get(r) or self._position(i, poses[i], r) for i, r in enumerate(rows)]
-        meta = self._meta
-        values = {
-            "center": [w[0] for w in where],
-            "top": [w[1] for w in where],
-            "color": [self._colors[c] for c in codes],
-            "text": self._texts(step, codes, labels),
-            "meta": [meta.get(k) or self._metadata(*k) for k in zip(range(n), codes, labels, strict=True)],
-        }
-        slots = [head] * self._n_slots
-        stride = len(self._object_slots) + 2  # an object's stamp, its slots, its goal's stamp
-        for k, slot in enumerate(self._object_slots):
-            slots[3 + k :: stride] = values[slot]
-        out = [""] * (2 * self._n_slots + 1)
-        out[0::2], out[1::2] = self._pieces, slots
+        known = self._cubes
+        poses = None
+        cubes = []
+        for i, (row, code) in enumerate(zip(rows, codes, strict=True)):
+            found = known[i].get((row, code))
+            if found is None:
+                poses = poses or step.poses.tolist()
+                found = self._cube(i, poses[i], row, code)
+            cubes.append(found)
+        before, after = _OBJECTS_TEMPLATE
+        out = [head, before, ",".join(cubes), after]
+        if self.text:
+            poses = poses or step.poses.tolist()
+            tops = [self._tops[i].get(r) or self._top(i, poses[i], r) for i, r in enumerate(rows)]
+            labels = [None] * n if step.labels is None else step.labels.tolist()
+            a, b, c = _LABEL_TEMPLATE
+            texts = self._texts(step, codes, labels)
+            before, after = _LABELS_TEMPLATE
+            joined = ",".join([f"{a}{top}{b}{text}{c}" for top, text in zip(tops, texts, strict=True)])
+            out += [",", head, before, joined, after]
         ids = self._ids
         if step.move is not None:
             m = step.move
             half = self._half[m.node]
-            x, y, z = poses[m.node]
+            x, y, z = step.poses[m.node].tolist()
             tail = (x, y, z + half)  # box_center, in plain floats
             x, y, z = m.dest.tolist()
             color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
-            (before, after), _ = _MOVE_TEMPLATE
-            out += (",", head, before, json_text(_arrow(tail, (x, y, z + half), color)), after)
+            before, after = _MOVE_TEMPLATE
+            out += [",", head, before, json_text(_arrow(tail, (x, y, z + half), color)), after]
             ids = self._ids_with_move
         gone = shown - ids
         deletions = [{"timestamp": stamp, "type": 0, "id": name} for name in sorted(gone)]

@@ -39,7 +39,7 @@ from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
 from pantry.rollout import sim_log
-from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_text
+from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, goals_update, json_bytes
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
 
 STEP_NS = 1_000_000_000  # default: one step per second of log time, so Foxglove plays a step a second
@@ -52,7 +52,9 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSO
     keys.TOPIC_MOVE: (keys.SCHEMA_MOVE, msgs.MOVE_SCHEMA),
     keys.TOPIC_OUTCOME: (keys.SCHEMA_OUTCOME, msgs.OUTCOME_SCHEMA),
     keys.TOPIC_SCENE: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
+    keys.TOPIC_SCENE_GOALS: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
 }
+SCENE_TOPICS = (keys.TOPIC_SCENE, keys.TOPIC_SCENE_GOALS)  # derived data for Foxglove: never decoded
 
 
 def resolve_log_start(value: str) -> int:
@@ -73,8 +75,7 @@ def resolve_log_start(value: str) -> int:
     return round(moment.timestamp() * 1e6) * 1000
 
 
-def _json_bytes(obj: Any) -> bytes:
-    return json_text(obj).encode()
+_json_bytes = json_bytes
 
 
 class _PythonMcap:
@@ -175,6 +176,8 @@ class RolloutLogWriter:
         step_ns: log time from one step to the next.
         sim: register the simulator's topics (pantry.rollout.sim_log); a plain
             rollout's log leaves them out and keeps its bytes.
+        scene_text: a text label over each object in the Foxglove scene (its class,
+            the expert's, the probabilities); off, a step's scene is a third of the bytes.
 
     Call `write_header`, then `write_step` per state in step order, then
     `write_outcome`, for each episode.
@@ -190,6 +193,7 @@ class RolloutLogWriter:
         step_ns: int = STEP_NS,
         mcap_writer: str = "rust",
         sim: bool = False,
+        scene_text: bool = False,
     ) -> None:
         self.path = Path(path)
         self._backend = MCAP_WRITERS[mcap_writer]
@@ -210,7 +214,7 @@ class RolloutLogWriter:
         self._last_step = -1
         self._chunk_bytes = 0
         self._shown: AbstractSet[str] = frozenset()
-        self._scenes = SceneEncoder()
+        self._scenes = SceneEncoder(text=scene_text)
 
     def __enter__(self) -> RolloutLogWriter:
         try:
@@ -271,6 +275,9 @@ class RolloutLogWriter:
         self._start_tick = self._next_tick
         self._last_step = -1
         self._add(keys.TOPIC_EPISODE, self._start_tick, msgs.to_episode(header))
+        self._add(
+            keys.TOPIC_SCENE_GOALS, self._start_tick, goals_update(header, self._time_ns(self._start_tick))
+        )
 
     def write_step(self, step: StepRecord) -> None:
         """Log one state: poses (and labels), probabilities if any, the move if any, the scene."""
@@ -465,7 +472,7 @@ class _Scan:
                 if not pantry_log or channel is None:
                     raise self._not_pantry()
                 known = channel.topic in SCHEMAS or channel.topic in sim_log.SIM_SCHEMAS
-                if not known or channel.topic == keys.TOPIC_SCENE:
+                if not known or channel.topic in SCENE_TOPICS:
                     self.messages += 1  # counted, but the scene is derived data: not decoded
                     continue
                 schema = schemas.get(channel.schema_id)

@@ -352,6 +352,7 @@ def rollout(cfg: RolloutConfig, memo: SceneMemo | None = None) -> RolloutSummary
                 start_ns=int(cfg.log_start),
                 step_ns=round(cfg.log_step_seconds * 1e9),
                 sim=cfg.simulated,
+                scene_text=cfg.scene_text,
             )
         with log or contextlib.nullcontext():
             for episode, (k, scene, solution, expert) in zip(range(cfg.episodes), episodes):

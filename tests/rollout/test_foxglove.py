@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from pantry import keys
 from pantry.rollout.foxglove_scene import SCENE_SCHEMA, object_text, scene_update
@@ -30,21 +31,28 @@ def test_the_schema_is_foxgloves_own() -> None:
     assert "text" in entity["properties"]["texts"]["items"]["properties"]
 
 
-def test_each_object_carries_a_text_label_with_both_classes_and_probabilities() -> None:
+def test_with_scene_text_each_object_carries_a_label_with_both_classes_and_probabilities() -> None:
     header, step = _step()
-    update, _ = scene_update(header, step, 5_000_000_000, set())
-    objects = {e["id"]: e for e in update["entities"] if e["id"].startswith("object/")}
-    (text,) = objects["object/1"]["texts"]
-    assert text["text"] == "1 intermediate | expert leave | t 0.10 l 0.30 i 0.60"
-    assert text["text"] == object_text(step, 1, 2)
-    assert text["pose"]["position"]["z"] > 0.05  # above the box's top face
-    assert {"key": "expert", "value": "leave"} in objects["object/1"]["metadata"]
+    update, _ = scene_update(header, step, 5_000_000_000, set(), text=True)
+    entities = {e["id"]: e for e in update["entities"]}
+    first, second = entities["labels"]["texts"]
+    assert second["text"] == "1 intermediate | expert leave | t 0.10 l 0.30 i 0.60"
+    assert second["text"] == object_text(step, 1, 2)
+    assert first["text"] == "0 target | expert target | t 0.70 l 0.20 i 0.10"
+    # above the box's top face: the box stands on z = 0 and is 0.05 tall
+    assert second["pose"]["position"]["z"] == pytest.approx(0.05 + 0.02)
+    # without it the step's scene has no labels
+    plain, _ = scene_update(header, step, 5_000_000_000, set())
+    assert [e["id"] for e in plain["entities"]] == ["objects", "move"]
 
 
 def test_the_saved_layout_shows_pantrys_topics() -> None:
     layout = json.loads(LAYOUT.read_text())
     panels = layout["configById"]
-    assert panels["3D!scene"]["topics"] == {keys.TOPIC_SCENE: {"visible": True}}
+    assert panels["3D!scene"]["topics"] == {
+        keys.TOPIC_SCENE: {"visible": True},
+        keys.TOPIC_SCENE_GOALS: {"visible": True},
+    }
     assert panels["3D!scene"]["followTf"] == keys.SCENE_FRAME_ID
     shown = {p.get("topicPath") for p in panels.values()} - {None}
     assert shown == {keys.TOPIC_PROBS, keys.TOPIC_MOVE, keys.TOPIC_OUTCOME}

@@ -104,6 +104,7 @@ def expected_counts(episodes: list[Episode]) -> Counter:
             keys.TOPIC_MOVE: sum(s.move is not None for s in steps),
             keys.TOPIC_OUTCOME: sum(e.outcome is not None for e in episodes),
             keys.TOPIC_SCENE: len(steps),
+            keys.TOPIC_SCENE_GOALS: len(episodes),
         }
     )
 
@@ -148,6 +149,7 @@ def test_config_is_an_attachment_and_provenance_metadata(log_path: Path) -> None
 def test_every_message_is_valid_against_its_json_schema(log_path: Path, episodes) -> None:
     validators: dict[str, jsonschema.Draft202012Validator] = {}
     seen: Counter = Counter()
+    steps = [(e, step) for e in episodes for step in e.steps]
     with open(log_path, "rb") as f:
         reader = NonSeekingReader(f, decoder_factories=[JsonDecoderFactory()])
         for schema, channel, _, msg in reader.iter_decoded_messages(log_time_order=False):
@@ -156,24 +158,53 @@ def test_every_message_is_valid_against_its_json_schema(log_path: Path, episodes
                 jsonschema.Draft202012Validator.check_schema(document)  # a valid JSON Schema
                 validators[channel.topic] = jsonschema.Draft202012Validator(document)
             validators[channel.topic].validate(msg)
-            seen[channel.topic] += 1
             if channel.topic == keys.TOPIC_SCENE:
-                check_scene(msg, episodes[seen[keys.TOPIC_EPISODE] - 1])
+                check_scene(msg, *steps[seen[keys.TOPIC_SCENE]])
+            if channel.topic == keys.TOPIC_SCENE_GOALS:
+                check_goals(msg, episodes[seen[keys.TOPIC_SCENE_GOALS]])
+            seen[channel.topic] += 1
     assert seen == expected_counts(episodes)
 
 
-def check_scene(scene: dict, episode: Episode) -> None:
-    """Objects and goals as cubes, the table and staging strip, an arrow when something moves."""
+def _centres(cubes: list[dict]) -> np.ndarray:
+    return np.array([[c["pose"]["position"][a] for a in "xyz"] for c in cubes])
+
+
+def check_scene(scene: dict, episode: Episode, step: StepRecord) -> None:
+    """The objects as one entity of cubes in object order, at the step's poses, coloured by class."""
     ids = [e["id"] for e in scene["entities"]]
-    n = episode.header.n_objects
-    assert {f"object/{i}" for i in range(n)} | {f"goal/{i}" for i in range(n)} <= set(ids)
-    assert {"table", "staging"} <= set(ids)
+    assert ids == ["objects", "move"] if step.move is not None else ids == ["objects"]
     assert all(e["frame_id"] == keys.SCENE_FRAME_ID for e in scene["entities"])
-    goal = next(e for e in scene["entities"] if e["id"] == "goal/0")["cubes"][0]
-    assert goal["color"]["a"] < 0.5  # faint
-    cube = next(e for e in scene["entities"] if e["id"] == "object/0")["cubes"][0]
-    z = cube["pose"]["position"]["z"]
-    assert z == pytest.approx(cube["size"]["z"] / 2)  # centre = bottom face + sz / 2
+    cubes = scene["entities"][0]["cubes"]
+    sizes = episode.header.sizes
+    assert len(cubes) == episode.header.n_objects
+    # centre = footprint centre, bottom face + sz / 2
+    assert np.allclose(_centres(cubes), step.poses + np.c_[np.zeros((len(sizes), 2)), sizes[:, 2] / 2])
+    assert np.array_equal([[c["size"][a] for a in "xyz"] for c in cubes], sizes)
+    classes = step.probs.argmax(axis=1) if step.probs is not None else step.labels
+    if classes is not None:  # same class, same colour; colours of different classes differ
+        colours = [tuple(c["color"].values()) for c in cubes]
+        for i in range(len(cubes)):
+            for j in range(len(cubes)):
+                assert (colours[i] == colours[j]) == (classes[i] == classes[j])
+
+
+def check_goals(scene: dict, episode: Episode) -> None:
+    """Once per episode: the table, the staging strip behind it, faint goal boxes at the goals."""
+    entities = {e["id"]: e for e in scene["entities"]}
+    assert set(entities) == {"table", "staging", "goals"}
+    table, staging = entities["table"]["cubes"][0], entities["staging"]["cubes"][0]
+    t = episode.header.table
+    assert (table["size"]["x"], table["size"]["y"]) == (t.width, t.depth)
+    assert staging["pose"]["position"]["y"] == pytest.approx(t.depth + t.staging_depth / 2)
+    goals = entities["goals"]["cubes"]
+    sizes = episode.header.sizes
+    assert np.allclose(
+        _centres(goals), episode.header.goals + np.c_[np.zeros((len(sizes), 2)), sizes[:, 2] / 2]
+    )
+    assert all(g["color"]["a"] < 0.5 for g in goals)  # faint
+    types = [m["value"] for m in entities["goals"]["metadata"]]
+    assert types == episode.header.object_types
 
 
 def test_scene_arrow_points_from_object_to_destination(log_path: Path, episodes) -> None:

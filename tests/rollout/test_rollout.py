@@ -128,6 +128,7 @@ def test_the_log_reads_back_with_the_mcap_library(model_rollout: Path, trained_r
         keys.TOPIC_OUTCOME: 20,
         keys.TOPIC_STATE: states,
         keys.TOPIC_SCENE: states,
+        keys.TOPIC_SCENE_GOALS: 20,
         keys.TOPIC_MOVE: steps,
         keys.TOPIC_PROBS: steps,
     }
