@@ -49,7 +49,7 @@ RAIL_FORCE = 2000.0
 
 @functools.cache
 def rail_panda_urdf(finger_stroke: float) -> str:
-    """Write the rail-mounted Panda URDF (absolute mesh paths) once per process; its path."""
+    """The rail-mounted Panda's URDF text (absolute mesh paths), built once per process."""
     folder = Path(pybullet_data.getDataPath()) / "franka_panda"
     text = (folder / "panda.urdf").read_text().replace("package://meshes", str(folder / "meshes"))
     lo, hi = RAIL_LIMITS
@@ -63,10 +63,19 @@ def rail_panda_urdf(finger_stroke: float) -> str:
     )
     text = text.replace('<link name="panda_link0">', rail, 1)
     text = text.replace('upper="0.04" velocity="0.2"', f'upper="{finger_stroke}" velocity="0.2"')
-    folder_out = Path(tempfile.mkdtemp(prefix="pantry-panda-"))
-    path = folder_out / "panda_rail.urdf"
-    path.write_text(text)
-    return str(path)
+    return text
+
+
+def load_rail_panda(client: int, finger_stroke: float, base: list[float], orientation) -> int:
+    """Load the rail-mounted Panda into `client`; its body id.
+
+    PyBullet reads a URDF only from a file, and reads it (and its meshes) whole while
+    loading: the file lives in a temporary folder that is gone once the body exists.
+    """
+    with tempfile.TemporaryDirectory(prefix="pantry-panda-") as folder:
+        path = Path(folder) / "panda_rail.urdf"
+        path.write_text(rail_panda_urdf(finger_stroke))
+        return p.loadURDF(str(path), base, orientation, useFixedBase=True, physicsClientId=client)
 
 
 class Panda:
@@ -75,13 +84,7 @@ class Panda:
     def __init__(self, client: int, cfg: SimConfig) -> None:
         self.client, self.cfg = client, cfg
         flip = p.getQuaternionFromEuler([np.pi, 0.0, 0.0])
-        self.body = p.loadURDF(
-            rail_panda_urdf(cfg.finger_stroke),
-            [0.0, cfg.rail_y, cfg.mount_height],
-            flip,
-            useFixedBase=True,
-            physicsClientId=client,
-        )
+        self.body = load_rail_panda(client, cfg.finger_stroke, [0.0, cfg.rail_y, cfg.mount_height], flip)
         names = [p.getJointInfo(self.body, j, physicsClientId=client)[1].decode() for j in range(self._n)]
         self.rail = names.index("rail_joint")
         self.arm = [names.index(f"panda_joint{k}") for k in range(1, 8)]

@@ -83,3 +83,15 @@ def test_a_move_whose_path_collides_is_refused_and_nothing_moves(sim):
     assert not result.ok and result.reason == keys.SIM_COLLISION
     assert sim.steps == steps  # refused before any physics
     np.testing.assert_allclose(sim.poses(), before, atol=1e-9)
+
+
+def test_loading_the_arm_leaves_no_temporary_files(rollout_cfg, tmp_path, monkeypatch):
+    # The rail URDF is written to a temporary folder for PyBullet to read: none may remain.
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    for _ in range(2):
+        with SimScene(rollout_cfg.sim) as sim:
+            arm = Arm(sim)
+            assert p.getNumJoints(arm.panda.body, physicsClientId=sim.client) > 9  # it did load
+    assert list(tmp_path.iterdir()) == []
