@@ -440,6 +440,9 @@ class SimConfig:
     mount_height: float = 1.1  # base above the table top: reaches z = 0.02 .. 0.9 everywhere
     finger_stroke: float = 0.06  # per finger; the URDF's 0.04 cannot straddle the 85 mm tuna can, and a wider
     # stroke lets more boxes be taken across either side, away from a tall neighbour
+    # A hardware choice (docs/sim.md): each finger on a slim rod this long, so the palm and the
+    # wrist ride this much higher above what the fingertips hold; the rail is raised by as much.
+    finger_extension: float = 0.15
     grasp_depth: float = 0.02  # how far below an object's top the fingertips close
     clearance: float = 0.04  # transport height above everything under the path
     approach: float = 0.08  # pre-grasp / pre-place height above the grasp pose
@@ -452,6 +455,9 @@ class SimConfig:
     # A deviation from the world's rule, for simulated rollouts only: sampled stacks keep their
     # top box's centre this far inside the carrier (physics tips a box balanced on an edge).
     stack_inset: float = 0.005
+    # Another, for the arm: a sampled stack's top box stands with its whole footprint on its carrier,
+    # so no box overhangs another's start or goal, where a gripper from above cannot go.
+    stack_within: bool = True
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self) -> None:
@@ -466,6 +472,7 @@ class SimConfig:
             "clearance",
             "approach",
             "stack_inset",
+            "finger_extension",
         ):
             value = getattr(self, name)
             _require(value >= 0, f"sim.{name} must be >= 0, got {value!r}")

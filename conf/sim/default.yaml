@@ -11,6 +11,7 @@ settle_steps: 240
 rail_y: 0.45
 mount_height: 1.1
 finger_stroke: 0.06
+finger_extension: 0.15  # a hardware choice: slim rods between hand and fingers (docs/sim.md)
 grasp_depth: 0.02
 clearance: 0.04
 approach: 0.08
@@ -21,6 +22,7 @@ place_tol: 0.01
 disturb_tol: 0.005
 tilt_tol: 0.1
 stack_inset: 0.005  # simulated rollouts only: sampled stacks keep the top box this far inside its carrier
+stack_within: true  # simulated rollouts only: a sampled stack's top box has its whole footprint on its carrier
 camera:
   width: 320
   height: 240

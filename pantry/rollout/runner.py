@@ -87,7 +87,7 @@ class SceneMemo:
         self._solved: dict[tuple, Solved] = {}
 
     def get(self, cfg: RolloutConfig, k: int) -> Solved:
-        key = (cfg.seed, cfg.n_objects, repr(cfg.world), repr(cfg.expert), k)
+        key = (cfg.seed, cfg.n_objects, repr(cfg.world), repr(cfg.expert), _stack_rule(cfg), k)
         solved = self._solved.get(key)
         if solved is None:
             solved = self._solved[key] = solve_scene(cfg, k)
@@ -104,12 +104,18 @@ class SceneMemo:
 
 def solve_scene(cfg: RolloutConfig, k: int) -> Solved:
     """Scene k of `cfg`'s seed, solved by the expert (DESIGN.md section 3)."""
-    scene = sample_scene(np.random.default_rng([cfg.seed, k]), cfg.n_objects, cfg.world)
+    rng = np.random.default_rng([cfg.seed, k])
+    scene = sample_scene(rng, cfg.n_objects, cfg.world, *_stack_rule(cfg))
     try:
         solution = solve(scene, cfg.expert.intermediate, cfg.expert.grid_step)
     except NoIntermediatePose:
         return Solved(scene, None, None)
     return Solved(scene, solution, ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution))
+
+
+def _stack_rule(cfg: RolloutConfig) -> tuple[float, bool]:
+    """(stack_inset, stack_within) of sampled stacks: the simulator's deviations (docs/sim.md), else none."""
+    return (cfg.sim.stack_inset, cfg.sim.stack_within) if cfg.simulated else (0.0, False)
 
 
 @dataclass

@@ -57,6 +57,10 @@ FINGER_HALF_WIDTH = 0.012  # metres: half the finger pad's width along the box's
 SHIFT_MIN = 0.01  # a face shorter than the pad plus twice this is gripped at its middle only
 TOUCH_TOL = 1e-3  # metres: a finger this close to the box touches it
 CONTACT_TOL = 5e-4  # metres of penetration a path may show before it counts as a collision
+# The held box may overlap a neighbour more: the world lets boxes stand flush, and the settled
+# simulator's poses are a fraction of a millimetre off the world's, so a box put down against a
+# neighbour overlaps it by that much (the settling pushes them apart, far below disturb_tol).
+HELD_CONTACT_TOL = 2e-3
 FINGERTIP_BELOW_HAND = 0.012  # the fingertips reach this far below the hand's grasp point
 IK_MISS = 0.003  # metres: a waypoint missed by more is unreachable
 BRANCH_JUMP = 0.5  # radians in one waypoint: the IK switched to another branch
@@ -146,12 +150,16 @@ class Arm:
         return out
 
     def _collides(self, bodies: list[int], others: list[int]) -> int | None:
-        """The first of `others` that any of `bodies` penetrates now (kinematic check), else None."""
+        """The first of `others` that any of `bodies` penetrates now (kinematic check), else None.
+
+        The arm may penetrate CONTACT_TOL, a held box (any body but the arm) HELD_CONTACT_TOL.
+        """
         c = self.sim.client
         for body in bodies:
+            tol = CONTACT_TOL if body == self.panda.body else HELD_CONTACT_TOL
             for other in others:
                 for point in p.getClosestPoints(body, other, 0.0, physicsClientId=c):
-                    if point[8] < -CONTACT_TOL:
+                    if point[8] < -tol:
                         return other
         return None
 

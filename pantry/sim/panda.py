@@ -6,10 +6,14 @@ middle line `y = rail_y`, on a prismatic joint along x, every footprint centre i
 at most 0.45 m off the arm's axis and every height from the table to 0.9 m is in
 reach (tests/sim/test_arm.py checks a grid of them).
 
-The model is the stock URDF with two edits, made on a copy at load time: a root
-link `rail` with the prismatic `rail_joint` above `panda_link0`, and a finger
+The model is the stock URDF with three edits, made on a copy at load time: a root
+link `rail` with the prismatic `rail_joint` above `panda_link0`, a finger
 stroke of `finger_stroke` per finger (the stock 0.04 m cannot straddle the
-0.085 m tuna can).
+0.085 m tuna can), and each finger on a slim rod `finger_extension` long (a
+hardware choice: the stock fingertips are 4 cm below a palm 20 cm long, so any
+neighbour 2 cm taller than the box within 10 cm of it along the closing axis is
+in the palm's way). The rail hangs `finger_extension` higher, so the arm's reach
+about the point between the fingertips is the stock one.
 """
 
 from __future__ import annotations
@@ -47,8 +51,23 @@ FINGER_FORCE = 40.0  # N squeezing force per finger
 RAIL_FORCE = 2000.0
 
 
+FINGER_JOINT_Z = 0.0584  # the stock URDF: the fingers' joints below the hand's frame
+GRASP_TARGET_Z = 0.105  # the stock URDF: the point between the fingertips below the hand's frame
+# The rod behind each finger pad (finger frame: y away from the grasped box, z down the finger),
+# set back from the pad's face so that only the pad touches what it holds.
+ROD_WIDTH, ROD_SET_BACK, ROD_OUTER = 0.021, 0.008, 0.0264
+
+
+def _rod(length: float, side: float) -> str:
+    """A visual and a collision box for the rod above a finger (`side` -1 for the mirrored finger)."""
+    thick = ROD_OUTER - ROD_SET_BACK
+    origin = f'<origin rpy="0 0 0" xyz="0 {side * (ROD_SET_BACK + thick / 2):.6f} {-length / 2:.6f}"/>'
+    box = f'<geometry><box size="{ROD_WIDTH} {thick:.6f} {length:.6f}"/></geometry>'
+    return f'<visual>{origin}{box}<material name="panda_white"/></visual><collision>{origin}{box}</collision>'
+
+
 @functools.cache
-def rail_panda_urdf(finger_stroke: float) -> str:
+def rail_panda_urdf(finger_stroke: float, finger_extension: float = 0.0) -> str:
     """The rail-mounted Panda's URDF text (absolute mesh paths), built once per process."""
     folder = Path(pybullet_data.getDataPath()) / "franka_panda"
     text = (folder / "panda.urdf").read_text().replace("package://meshes", str(folder / "meshes"))
@@ -63,10 +82,21 @@ def rail_panda_urdf(finger_stroke: float) -> str:
     )
     text = text.replace('<link name="panda_link0">', rail, 1)
     text = text.replace('upper="0.04" velocity="0.2"', f'upper="{finger_stroke}" velocity="0.2"')
+    if finger_extension > 0:
+        z = FINGER_JOINT_Z + finger_extension
+        text = text.replace(f'xyz="0 0 {FINGER_JOINT_Z}"', f'xyz="0 0 {z:.6f}"')
+        text = text.replace(
+            f'xyz="0 0 {GRASP_TARGET_Z}"', f'xyz="0 0 {GRASP_TARGET_Z + finger_extension:.6f}"'
+        )
+        for name, side in (("panda_leftfinger", 1.0), ("panda_rightfinger", -1.0)):
+            head = f'<link name="{name}">'
+            text = text.replace(head, head + _rod(finger_extension, side), 1)
     return text
 
 
-def load_rail_panda(client: int, finger_stroke: float, base: list[float], orientation) -> int:
+def load_rail_panda(
+    client: int, finger_stroke: float, finger_extension: float, base: list[float], orientation
+) -> int:
     """Load the rail-mounted Panda into `client`; its body id.
 
     PyBullet reads a URDF only from a file, and reads it (and its meshes) whole while
@@ -74,7 +104,7 @@ def load_rail_panda(client: int, finger_stroke: float, base: list[float], orient
     """
     with tempfile.TemporaryDirectory(prefix="pantry-panda-") as folder:
         path = Path(folder) / "panda_rail.urdf"
-        path.write_text(rail_panda_urdf(finger_stroke))
+        path.write_text(rail_panda_urdf(finger_stroke, finger_extension))
         return p.loadURDF(str(path), base, orientation, useFixedBase=True, physicsClientId=client)
 
 
@@ -84,7 +114,9 @@ class Panda:
     def __init__(self, client: int, cfg: SimConfig) -> None:
         self.client, self.cfg = client, cfg
         flip = p.getQuaternionFromEuler([np.pi, 0.0, 0.0])
-        self.body = load_rail_panda(client, cfg.finger_stroke, [0.0, cfg.rail_y, cfg.mount_height], flip)
+        # Raised by the finger extension: the reach about the grasp point stays the stock arm's.
+        base = [0.0, cfg.rail_y, cfg.mount_height + cfg.finger_extension]
+        self.body = load_rail_panda(client, cfg.finger_stroke, cfg.finger_extension, base, flip)
         names = [p.getJointInfo(self.body, j, physicsClientId=client)[1].decode() for j in range(self._n)]
         self.rail = names.index("rail_joint")
         self.arm = [names.index(f"panda_joint{k}") for k in range(1, 8)]

@@ -12,7 +12,9 @@ the middle of the top face's extent in x and y, and the bottom height is the top
 height minus the catalog height of the object it is matched to. Instances are
 matched to objects greedily by distance to the robot's belief (where it last
 knew them) with a top-height check; an object that matches nothing, or shows
-fewer than `MIN_PIXELS` top-face pixels, is reported missing, never invented.
+fewer than `MIN_PIXELS` top-face pixels, or whose "top face" is a sliver
+(`MIN_FACE_EXTENT`: the upper edge of a side, its top hidden under a box of the
+same footprint), is reported missing, never invented.
 With two views the per-object estimates of both are averaged.
 """
 
@@ -29,6 +31,9 @@ TOP_BAND = 0.006  # metres below the top-face height that still count as top fac
 MIN_PIXELS = 4  # fewer top-face pixels than this: the object counts as not seen
 MATCH_RADIUS = 0.08  # metres between a detection and an object's believed footprint centre
 HEIGHT_TOL = 0.02  # metres between a detection's top and an object's believed top
+# A "top face" narrower than this in x or y is the upper edge of a side face: the top is hidden
+# (a box under another of its own footprint), so the object is not seen rather than misplaced.
+MIN_FACE_EXTENT = 0.01
 
 
 @dataclass
@@ -67,6 +72,8 @@ def detect(frame: Frame, camera: Camera, background: set[int]) -> list[Detection
             continue
         top = float(np.median(face[:, 2]))
         lo, hi = np.quantile(face[:, :2], 0.02, axis=0), np.quantile(face[:, :2], 0.98, axis=0)
+        if np.any(hi - lo < MIN_FACE_EXTENT):
+            continue
         out.append(Detection((lo + hi) / 2, top, hi - lo, len(face)))
     return out
 

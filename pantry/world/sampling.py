@@ -36,7 +36,12 @@ def draws_per_scene(n_objects: int) -> int:
 
 
 def place_batch(
-    tries: np.ndarray, sizes: np.ndarray, cfg: WorldConfig, more: MoreUniforms, stack_inset: float = 0.0
+    tries: np.ndarray,
+    sizes: np.ndarray,
+    cfg: WorldConfig,
+    more: MoreUniforms,
+    stack_inset: float = 0.0,
+    stack_within: bool = False,
 ) -> np.ndarray:
     """Poses (C, n, 3) for C configurations of boxes `sizes` (C, n, 3), placed one by one.
 
@@ -62,7 +67,9 @@ def place_batch(
                 u = tries[pending, i, attempt]  # (P, 4)
             else:
                 u = np.stack([more(int(c), PER_TRY) for c in pending])
-            accepted = _try_place(i, pending, u, sizes, pos, lo, hi, level, covered, cfg, stack_inset)
+            accepted = _try_place(
+                i, pending, u, sizes, pos, lo, hi, level, covered, cfg, stack_inset, stack_within
+            )
             pending = pending[~accepted]
             if not len(pending):
                 break
@@ -86,12 +93,16 @@ def _try_place(
     covered: np.ndarray,
     cfg: WorldConfig,
     stack_inset: float = 0.0,
+    stack_within: bool = False,
 ) -> np.ndarray:
     """One try at object i in configurations `rows`; stores the accepted ones, returns which.
 
     `stack_inset` > 0 keeps a stacked box's footprint centre that far inside its
     carrier's top (at most to the carrier's middle): the simulated rollout's margin
     for physics, which tips a box balanced on the edge that the world's rule admits.
+    `stack_within` keeps a stacked box's whole footprint on its carrier's top (a
+    try on a carrier too small for it is rejected): nothing overhangs, so nothing
+    stands under a box but its carrier, where a gripper from above cannot reach.
     """
     size = sizes[rows, i]  # (P, 3)
     placed_lo, placed_hi, placed_pos = lo[rows, :i], hi[rows, :i], pos[rows, :i]  # (P, i, 3)
@@ -111,10 +122,17 @@ def _try_place(
     c_hi = (
         np.take_along_axis(placed_hi, c[:, None, None], axis=1)[:, 0] if i > 0 else np.zeros((len(rows), 3))
     )
+    fits = np.ones(len(rows), dtype=bool)
+    if stack_within:  # the centre's range shrinks by half the box: its footprint stays on the top
+        half = size[:, :2] / 2
+        c_lo = np.concatenate([c_lo[:, :2] + half, c_lo[:, 2:]], axis=1)
+        c_hi = np.concatenate([c_hi[:, :2] - half, c_hi[:, 2:]], axis=1)
+        fits = ~on | np.all(c_lo[:, :2] <= c_hi[:, :2] + TOL, axis=1)
     if stack_inset > 0:  # the plain world's arithmetic stays untouched (same scenes, same bits)
-        middle = (c_lo + c_hi) / 2
-        c_lo = np.minimum(c_lo + stack_inset, middle)
-        c_hi = np.maximum(c_hi - stack_inset, middle)
+        # Footprint only: the carrier's top height (c_hi's z) is where the box stands.
+        middle = (c_lo[:, :2] + c_hi[:, :2]) / 2
+        c_lo = np.concatenate([np.minimum(c_lo[:, :2] + stack_inset, middle), c_lo[:, 2:]], axis=1)
+        c_hi = np.concatenate([np.maximum(c_hi[:, :2] - stack_inset, middle), c_hi[:, 2:]], axis=1)
     # numpy's uniform(low, high) is low + (high - low) * u; the same arithmetic here.
     half_x, half_y = size[:, 0] / 2, size[:, 1] / 2
     x_low = np.where(on, c_lo[:, 0], half_x)
@@ -131,7 +149,8 @@ def _try_place(
     )
     new_lo, new_hi = box_corners(pose, size)  # (P, 3)
     ok = (
-        (new_lo[:, 0] >= -TOL)
+        fits
+        & (new_lo[:, 0] >= -TOL)
         & (new_lo[:, 1] >= -TOL)
         & (new_hi[:, 0] <= cfg.width + TOL)
         & (new_hi[:, 1] <= cfg.depth + TOL)
@@ -157,7 +176,12 @@ def _try_place(
 
 
 def sample_scenes(
-    uniforms: np.ndarray, n_objects: int, cfg: WorldConfig, more: MoreUniforms, stack_inset: float = 0.0
+    uniforms: np.ndarray,
+    n_objects: int,
+    cfg: WorldConfig,
+    more: MoreUniforms,
+    stack_inset: float = 0.0,
+    stack_within: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(type codes (S, n), sizes (S, n, 3), start (S, n, 3), goal (S, n, 3)) of S scenes.
 
@@ -173,7 +197,9 @@ def sample_scenes(
     codes = np.minimum(np.floor(uniforms[:, :n] * len(names)).astype(np.int64), len(names) - 1)
     sizes = catalog[codes]  # (S, n, 3)
     tries = uniforms[:, n:].reshape(n_scenes * 2, n, TRIES_DRAWN, PER_TRY)  # start, goal of each scene
-    poses = place_batch(tries, np.repeat(sizes, 2, axis=0), cfg, lambda c, k: more(c // 2, k), stack_inset)
+    poses = place_batch(
+        tries, np.repeat(sizes, 2, axis=0), cfg, lambda c, k: more(c // 2, k), stack_inset, stack_within
+    )
     return codes, sizes, poses[0::2], poses[1::2]
 
 
@@ -185,16 +211,21 @@ def sample_configuration(rng: np.random.Generator, sizes: np.ndarray, cfg: World
 
 
 def sample_scene(
-    rng: np.random.Generator, n_objects: int, cfg: WorldConfig, stack_inset: float = 0.0
+    rng: np.random.Generator,
+    n_objects: int,
+    cfg: WorldConfig,
+    stack_inset: float = 0.0,
+    stack_within: bool = False,
 ) -> Scene:
     """A scene of `n_objects` catalog objects with independent start and goal configurations.
 
-    `stack_inset`: see `_try_place` (0, the world's own rule, everywhere but the simulator).
+    `stack_inset`, `stack_within`: see `_try_place` (0 and False, the world's own rule,
+    everywhere but the simulator).
     """
     cfg = cfg.sized_for(n_objects)  # world=table_large: the work area grows with the count
     uniforms = rng.random((1, draws_per_scene(n_objects)))
     codes, sizes, start, goal = sample_scenes(
-        uniforms, n_objects, cfg, lambda _, k: rng.random(k), stack_inset
+        uniforms, n_objects, cfg, lambda _, k: rng.random(k), stack_inset, stack_within
     )
     names = list(cfg.objects)
     types = [names[k] for k in codes[0]]

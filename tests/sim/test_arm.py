@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pybullet as p
 import pytest
@@ -95,3 +97,43 @@ def test_loading_the_arm_leaves_no_temporary_files(rollout_cfg, tmp_path, monkey
             arm = Arm(sim)
             assert p.getNumJoints(arm.panda.body, physicsClientId=sim.client) > 9  # it did load
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_finger_rods_lift_the_palm_by_their_length(sim, rollout_cfg):
+    # The stock hand mesh ends 0.066 m below the hand's frame and the grasp point is 0.105 m
+    # below it (the URDF's numbers): the palm's lowest point is 0.039 m above the grasp point,
+    # plus the rods' length.
+    arm = sim.arm
+    arm.panda.reach(np.array([0.4, 0.3, 0.2]), None, 0.03)
+    grasp = arm.panda.hand_pose()[0]
+    names = [p.getJointInfo(arm.panda.body, j)[12].decode() for j in range(arm.panda._n)]
+    palm = p.getAABB(arm.panda.body, names.index("panda_hand"), physicsClientId=sim.client)
+    expected = 0.105 - 0.066 + rollout_cfg.sim.finger_extension
+    # PyBullet pads a mesh's bounding box by its collision margin (a few millimetres).
+    assert palm[0][2] - grasp[2] == pytest.approx(expected, abs=5e-3)
+    arm.go_home()
+
+
+def test_a_short_box_beside_tall_ones_is_picked_and_put_back_with_the_rods(sim, rollout_cfg):
+    # A tuna can (33 mm) with a 190 mm mustard bottle 4 cm away on +x and on +y: the fingers
+    # (8 mm margin + 26 mm thick) fit the gaps, but a palm 0.039 m above the grasp point (13 mm
+    # up the can) passes 52 mm over the table, far under the bottles' tops, on either closing
+    # axis. With 0.15 m rods it passes at 0.202 m, over them. The stock fingers are refused.
+    tuna, mustard, gap = [0.085, 0.085, 0.033], [0.058, 0.095, 0.190], 0.04
+    pos = [[0.3, 0.3, 0.0], [0.3 + 0.0425 + gap + 0.029, 0.3, 0.0], [0.3, 0.3 + 0.0425 + gap + 0.0475, 0.0]]
+    scene = scene_of([tuna, mustard, mustard], pos)
+    away = np.array([0.6, 0.15, 0.0])
+    with SimScene(replace(rollout_cfg.sim, finger_extension=0.0)) as stock:
+        stock_arm = Arm(stock)
+        stock.load(scene)
+        stock.settle()
+        assert stock_arm.move(0, stock.poses(), away).reason == keys.SIM_COLLISION
+    assert rollout_cfg.sim.finger_extension == 0.15
+    sim.load(scene)
+    sim.arm.go_home()
+    sim.settle()
+    result = sim.arm.move(0, sim.poses(), away)
+    assert result.ok, result.reason
+    back = sim.arm.move(0, sim.poses(), scene.pos[0])
+    assert back.ok, back.reason
+    assert np.abs(sim.poses() - scene.pos).max() < 3e-3

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pyarrow.parquet as pq
 
 from pantry import keys
@@ -62,3 +63,34 @@ def test_the_expert_with_noise_free_perception_and_the_arm_solves_every_episode(
     assert sum(sim["failures"].values()) == 0
     assert sim["pose_error"]["p50"] <= 5e-3
     assert sim["max_drift"] < 0.01  # the settled world stays where the planner put it
+
+
+def test_simulated_rollouts_sample_stacks_inside_their_carrier():
+    # sim.stack_within puts a sampled stack's whole top box on its carrier and sim.stack_inset
+    # keeps it that much further in (on an axis with less room, centred), checked here from the poses alone;
+    # the plain loop samples the world's own scenes.
+    from pantry.rollout.runner import SceneStream
+    from pantry.world import sample_scene
+
+    overrides = ["executor=arm", "world=sim", "n_objects=15", "sim.stack_inset=0.01"]
+    cfg = to_schema(compose_config("rollout", overrides))
+    stacks = 0
+    for _, (_k, scene, _, _) in zip(range(6), SceneStream(cfg)):
+        for pos in (scene.pos, scene.goal):
+            tops = pos[:, 2] + scene.sizes[:, 2]
+            for j in np.flatnonzero(pos[:, 2] > 1e-6):
+                offset = np.abs(pos[j, :2] - pos[:, :2])
+                under = np.flatnonzero(
+                    (np.abs(tops - pos[j, 2]) < 1e-6) & (offset <= scene.sizes[:, :2] / 2).all(1)
+                )
+                assert len(under) == 1
+                c = under[0]
+                room = (scene.sizes[c, :2] - scene.sizes[j, :2]) / 2 - offset[c]  # footprint to carrier edge
+                assert np.all((room >= 0.01 - 1e-9) | (offset[c] < 1e-9))  # per axis: inset, or centred
+                stacks += 1
+    assert stacks > 10
+    plain = to_schema(compose_config("rollout", ["world=sim", "n_objects=15"]))
+    scene = next(iter(SceneStream(plain)))[1]
+    assert np.array_equal(
+        scene.pos, sample_scene(np.random.default_rng([plain.seed, 0]), 15, plain.world).pos
+    )

@@ -100,3 +100,16 @@ def test_a_hidden_object_is_reported_missing_not_invented(sim, rollout_cfg):
     estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes, scene.pos)
     assert estimate.seen.tolist() == [True, False, True]
     assert np.isnan(estimate.pos[1]).all()
+
+
+def test_a_box_under_another_of_its_footprint_is_missing_not_misplaced(sim, rollout_cfg):
+    # Two sugar boxes, one exactly on the other: the lower one's top face is wholly hidden and
+    # the camera sees only its front side, whose upper edge is no top face (it lies 44.5 mm,
+    # half the box's depth, in front of the footprint centre).
+    sugar = [0.038, 0.089, 0.175]
+    scene = scene_of([sugar, sugar], [[0.4, 0.083, 0.0], [0.4, 0.083, 0.175]])
+    sim.load(scene)
+    camera = Camera(rollout_cfg.sim.camera)
+    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes, scene.pos)
+    assert estimate.seen.tolist() == [False, True]
+    assert np.linalg.norm(estimate.pos[1] - scene.pos[1]) < 4e-3
