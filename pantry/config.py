@@ -227,10 +227,11 @@ class ModelConfig:
     residual: bool = False  # relational: residual node updates from the second round on
     norm: bool = False  # relational: LayerNorm on the node states after every round
     heads: int = 4  # attention: heads per layer (must divide hidden)
+    clearance: float = 0.03  # geometric: the world's gripper_clearance, which its hemmed-in relation uses
 
     def __post_init__(self) -> None:
         _finite(self, "model.")
-        choices = ("gnn", "mlp", "baseline", "relational", "attention")
+        choices = ("gnn", "mlp", "baseline", "relational", "attention", "geometric")
         _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
         _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
@@ -243,9 +244,14 @@ class ModelConfig:
             f"model.aggr must be one of {aggrs} or several joined by '+', got {self.aggr!r}",
         )
         _require(
-            self.name == "relational" or self.aggr in ("add", "mean"),
+            self.name in ("relational", "geometric") or self.aggr in ("add", "mean"),
             f"model.aggr={self.aggr} needs model=relational; GraphConv ({self.name}) sums or averages",
         )
+        _require(
+            self.name != "geometric" or self.include_sizes,
+            "model=geometric needs model.include_sizes=true: its relations are between boxes",
+        )
+        _require(self.clearance > 0, f"model.clearance must be > 0, got {self.clearance!r}")
         _require(
             self.name != "attention" or (self.heads >= 1 and self.hidden % self.heads == 0),
             f"model.heads must be >= 1 and divide model.hidden={self.hidden}, got {self.heads!r}",

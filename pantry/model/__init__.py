@@ -10,6 +10,7 @@ from torch import nn
 
 from pantry.model.attention import Attention
 from pantry.model.baseline import Baseline
+from pantry.model.geometric import Geometric
 from pantry.model.gnn import GNN
 from pantry.model.graph_conv import GraphConv
 from pantry.model.mlp import MLP
@@ -21,6 +22,7 @@ MODELS: dict[str, type[nn.Module]] = {
     "baseline": Baseline,
     "relational": Relational,
     "attention": Attention,
+    "geometric": Geometric,
 }
 
 
@@ -31,4 +33,14 @@ def build_model(name: str, **kwargs: object) -> nn.Module:
     return MODELS[name](**kwargs)
 
 
-__all__ = ["MLP", "Attention", "GNN", "MODELS", "Baseline", "GraphConv", "Relational", "build_model"]
+__all__ = [
+    "MLP",
+    "Attention",
+    "GNN",
+    "MODELS",
+    "Geometric",
+    "Baseline",
+    "GraphConv",
+    "Relational",
+    "build_model",
+]

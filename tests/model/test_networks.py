@@ -61,8 +61,9 @@ def test_mlp_layers_are_the_papers() -> None:
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_output_shapes(name: str) -> None:
-    x, batch, n_graphs = scenes([5] * 4)
-    logits = build_model(name)(x, batch, n_graphs)
+    in_features = 9 if name == "geometric" else 6  # its relations need the box sizes
+    x, batch, n_graphs = scenes([5] * 4, in_features)
+    logits = build_model(name, in_features=in_features)(x, batch, n_graphs)
     assert logits.shape == (20, N_CLASSES) and logits.dtype == torch.float32
 
 
@@ -104,7 +105,7 @@ def test_build_model_passes_kwargs_and_refuses_unknown_names() -> None:
     assert isinstance(model, GNN) and len(model.convs) == 3 and model.convs[0].in_channels == 9
     assert isinstance(build_model("mlp", n_objects=7), MLP)
     with pytest.raises(
-        ValueError, match=r"\['attention', 'baseline', 'gnn', 'mlp', 'relational'\], got 'gcn'"
+        ValueError, match=r"\['attention', 'baseline', 'geometric', 'gnn', 'mlp', 'relational'\], got 'gcn'"
     ):
         build_model("gcn")
 
