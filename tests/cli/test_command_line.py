@@ -55,7 +55,7 @@ def test_cfg_job_resolve_prints_the_resolved_out() -> None:
 @pytest.mark.parametrize(
     ("line", "expected"),
     [("pantry tr", {"train"}), ("pantry re", {"replay", "report", "reproduce"}),
-     ("pantry train model=g", {"model=gnn"}), ("pantry generate expert=n", {"expert=nearest_free"})],
+     ("pantry train model=g", {"model=geometric", "model=gnn"}), ("pantry generate expert=n", {"expert=nearest_free"})],
 )  # fmt: skip
 def test_bash_completion_through_the_installed_script(line, expected) -> None:
     install = pantry("train", "-sc", "install=bash")
