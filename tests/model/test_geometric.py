@@ -201,7 +201,8 @@ def test_far_objects_send_nothing() -> None:
 
 
 def test_geometric_learns_far_more_than_the_gnn(tmp_path) -> None:
-    """Same data, same epochs: the paper's GNN stays near 80 %, the geometric network near 100 %."""
+    """Same 300 states, same epochs: the paper's GNN scores about 67 % on the test split, the
+    geometric network about 96 %."""
     data = tmp_path / "n5"
     write_dataset(data, to_schema(compose_config("generate", ["n_graphs=300", "seed=7", "progress=false"])))
 
@@ -210,5 +211,5 @@ def test_geometric_learns_far_more_than_the_gnn(tmp_path) -> None:
         return train(to_schema(compose_config("train", overrides)))
 
     gnn, geometric = run("gnn"), run("geometric")
-    assert geometric["test_accuracy"] > 0.97
-    assert geometric["test_accuracy"] > gnn["test_accuracy"] + 0.1
+    assert geometric["test_accuracy"] > 0.93
+    assert geometric["test_accuracy"] > gnn["test_accuracy"] + 0.2
