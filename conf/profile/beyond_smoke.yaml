@@ -8,7 +8,7 @@ train_objects: [1, 3, 5]
 train_graphs: 40
 eval_objects: [1, 5, 12]
 eval_graphs: 20
-models: [gnn, relational_plus, attention]
+models: [gnn, relational_plus, geometric]
 seeds: 1
 epochs: 2
 batch_size: 32
@@ -23,6 +23,6 @@ rollout_episodes: [2, 1]  # one number per rollout_objects entry
 optimal_objects: [3]
 strategy_objects: [5]
 optimal_scenes: 2
-curve_models: [gnn, relational_plus]
+curve_models: [gnn, geometric]
 curve_graphs: [10, 20]
 curve_objects: [5]

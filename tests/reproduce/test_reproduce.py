@@ -190,7 +190,7 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
         lines.append,
     )
     results = pq.read_table(out / "report" / keys.RESULTS_FILE).to_pylist()
-    assert {r["run"] for r in results} == {f"train/{m}_s0" for m in ("gnn", "relational_plus", "attention")}
+    assert {r["run"] for r in results} == {f"train/{m}_s0" for m in ("gnn", "relational_plus", "geometric")}
     assert {r["n_objects"] for r in results if r["source"] == "eval"} == {1, 5, 12}
     rollouts = pq.read_table(out / "report" / keys.ROLLOUTS_FILE).to_pylist()
     assert {(r["policy"], r["n_objects"]) for r in rollouts} == {
@@ -206,7 +206,7 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     # the learning curve: 10 and 20 states per count (3 counts) and the main runs' 40
     curve = pq.read_table(out / "curve" / "learning_curve.parquet").to_pylist()
     assert sorted((r["model"], r["train_states"]) for r in curve) == sorted(
-        (m, k) for m in ("gnn", "relational_plus") for k in (30, 60, 120)
+        (m, k) for m in ("gnn", "geometric") for k in (30, 60, 120)
     )
     assert {r["epochs"] for r in curve if r["train_states"] == 30} == {2 * 4}  # 40 / 10 = 4x, capped at 4
     report = (out / "report" / keys.REPORT_FILE).read_text()
