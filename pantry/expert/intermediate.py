@@ -133,14 +133,18 @@ def qualifying_batch(
 def _first_qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray | None:
     """The first of `centres` (in their order) that qualifies, checked a chunk at a time.
 
-    Usually one of the first candidates qualifies, so scanning in chunks costs a
-    fraction of checking the whole grid, with the same answer.
+    Usually one of the first candidates qualifies, so scanning in chunks (small
+    first, doubling up to SCAN_CHUNK, as `staging_poses` does) costs a fraction of
+    checking the whole grid, with the same answer.
     """
-    for start in range(0, len(centres), SCAN_CHUNK):
-        chunk = centres[start : start + SCAN_CHUNK]
+    start, width = 0, FIRST_CHUNK
+    while start < len(centres):
+        chunk = centres[start : start + width]
         ok = qualifying(scene, i, chunk)
         if ok.any():
             return np.array([*chunk[int(np.argmax(ok))], 0.0])
+        start += width
+        width = min(2 * width, SCAN_CHUNK)
     return None
 
 
