@@ -24,6 +24,7 @@ same bytes alone, first or last in a stack.
 from __future__ import annotations
 
 import copy
+import math
 
 import torch
 from torch import Tensor, nn
@@ -47,11 +48,14 @@ class StackedModel:
             owner, _, attr = name.rpartition(".")
             self._slots.append((self.template.get_submodule(owner), attr, name))
         self._meta = dict(self.template.named_parameters())
-        self.params = {
-            name: torch.stack([dict(m.named_parameters())[name].detach() for m in models]).requires_grad_()
-            for name in self.names
-        }  # name -> (S, *shape) leaf
         self.n_seeds = len(models)
+        # Every weight is a view into one flat buffer (its gradient too, see StackedAdam),
+        # so that Adam updates all of them with one call per op.
+        own = [dict(m.named_parameters()) for m in models]
+        self.flat = torch.cat([torch.stack([o[name].detach() for o in own]).flatten() for name in self.names])
+        self.params = dict(zip(self.names, self.views(self.flat), strict=True))  # name -> (S, *shape) leaf
+        for p in self.params.values():
+            p.requires_grad_()
         # vmap needs every op to batch; scenes of mixed sizes take index_add_ paths that
         # do not, so a stack of one may run the plain forward instead (see forward).
         self.vectorise = vectorise or self.n_seeds > 1
@@ -67,6 +71,16 @@ class StackedModel:
             return vmap(self._call, in_dims=(0, 0, None, None))(self.params, x, batch, n_graphs)
         finally:
             self._plug(self._meta)
+
+    def views(self, flat: Tensor) -> list[Tensor]:
+        """A buffer laid out as `self.flat` seen as one (S, *shape) tensor per weight, in order."""
+        out, start = [], 0
+        for name in self.names:
+            shape = (self.n_seeds, *self._meta[name].shape)
+            size = math.prod(shape)
+            out.append(flat[start : start + size].view(shape))
+            start += size
+        return out
 
     def _call(self, params: dict[str, Tensor], x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
         # torch.func.functional_call does this with swaps, tie checks and pytrees: a third
@@ -104,11 +118,20 @@ class StackedAdam:
     def __init__(self, model: StackedModel, lr: float, fused: bool = False) -> None:
         self.param_groups = [dict(lr=lr, betas=(0.9, 0.999), eps=1e-8, weight_decay=0)]
         self.model, self.fused = model, fused
-        self.exp_avg = {n: torch.zeros_like(p) for n, p in model.params.items()}
-        self.exp_avg_sq = {n: torch.zeros_like(p) for n, p in model.params.items()}
+        # Flat buffers laid out as model.flat, seen per weight through model.views: the
+        # gradients autograd accumulates into (in place: p.grad is never None), the moments.
+        self._flat = (
+            model.flat,
+            torch.zeros_like(model.flat),
+            torch.zeros_like(model.flat),
+            torch.zeros_like(model.flat),
+        )
+        _, grad, exp_avg, exp_avg_sq = self._flat
+        for p, g in zip(model.params.values(), model.views(grad), strict=True):
+            p.grad = g  # kept for the whole run, so the views below stay valid
+        self.exp_avg = dict(zip(model.names, model.views(exp_avg), strict=True))
+        self.exp_avg_sq = dict(zip(model.names, model.views(exp_avg_sq), strict=True))
         self.count = 0  # Adam steps taken; the seeds of a stack always step together
-        for p in model.params.values():
-            p.grad = torch.zeros_like(p)  # kept for the whole run, so the views below stay valid
 
         def views(tensors: dict[str, Tensor]) -> list[Tensor]:  # seed-major, one per (seed, weight)
             return [tensors[n][s] for s in range(model.n_seeds) for n in model.names]
@@ -117,17 +140,9 @@ class StackedAdam:
         self._grads = views({n: p.grad for n, p in model.params.items()})
         self._exp_avg, self._exp_avg_sq = views(self.exp_avg), views(self.exp_avg_sq)
         self._steps: list[Tensor] = []  # the fused kernel reads a step tensor per weight
-        # The foreach step's lists: one stacked (S, ...) tensor per weight.
-        self._whole = (
-            [p.detach() for p in model.params.values()],
-            [p.grad for p in model.params.values()],
-            [self.exp_avg[n] for n in model.names],
-            [self.exp_avg_sq[n] for n in model.names],
-        )
 
     def zero_grad(self) -> None:
-        for p in self.model.params.values():
-            p.grad.zero_()  # in place, never None: the per-seed views point into it
+        self._flat[1].zero_()  # in place, never None: the weights' gradients are views of it
 
     @torch.no_grad()
     def step(self) -> None:
@@ -136,19 +151,21 @@ class StackedAdam:
             self._fused_step()
             return
         # torch.optim.Adam's foreach path (torch/optim/adam.py, _multi_tensor_adam) op for
-        # op, so the numbers are torch's; the bias corrections are worked out once, not
-        # per tensor, since every tensor has taken the same number of steps.
+        # op, so the numbers are torch's: on the CPU a `_foreach_` op is the plain op on
+        # each tensor in turn, and here it runs once over the flat buffer that holds them
+        # all. The bias corrections are worked out once, not per tensor, since every
+        # tensor has taken the same number of steps.
         group = self.param_groups[0]
         beta1, beta2 = group["betas"]
-        params, grads, exp_avg, exp_avg_sq = self._whole
-        torch._foreach_lerp_(exp_avg, grads, 1 - beta1)
-        torch._foreach_mul_(exp_avg_sq, beta2)
-        torch._foreach_addcmul_(exp_avg_sq, grads, grads, 1 - beta2)
+        params, grads, exp_avg, exp_avg_sq = self._flat
+        exp_avg.lerp_(grads, 1 - beta1)
+        exp_avg_sq.mul_(beta2)
+        exp_avg_sq.addcmul_(grads, grads, value=1 - beta2)
         step_size = (group["lr"] / (1 - beta1 ** float(self.count))) * -1
-        denom = torch._foreach_sqrt(exp_avg_sq)
-        torch._foreach_div_(denom, (1 - beta2 ** float(self.count)) ** 0.5)
-        torch._foreach_add_(denom, group["eps"])
-        torch._foreach_addcdiv_(params, exp_avg, denom, step_size)
+        denom = exp_avg_sq.sqrt()
+        denom.div_((1 - beta2 ** float(self.count)) ** 0.5)
+        denom.add_(group["eps"])
+        params.addcdiv_(exp_avg, denom, value=step_size)
 
     def _fused_step(self) -> None:
         group = self.param_groups[0]
