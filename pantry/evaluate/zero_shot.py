@@ -13,6 +13,7 @@ import torch
 from pantry import keys
 from pantry.config import EvaluateConfig, ModelConfig
 from pantry.dataset import fingerprint
+from pantry.dataset.reader import dataset_file, dataset_folder
 from pantry.dataset.tensors import GraphDataset, load_dataset
 from pantry.errors import PantryError
 from pantry.evaluate.datasets import (  # noqa: F401 (re-exported: callers import them from here)
@@ -50,6 +51,29 @@ def predict_in_chunks(model: torch.nn.Module, data: GraphDataset, include_sizes:
     return torch.cat(parts)  # subsets in order: the nodes in the dataset's order
 
 
+_LOADED: dict[tuple, GraphDataset] = {}
+LOADED_MAX = 64  # datasets kept per process: the protocol's 15 evaluation sets, with room
+
+
+def _loaded(path: str) -> GraphDataset:
+    """`load_dataset(path)`, read once per process per state of its files: a worker scores
+    every run of the protocol on the same evaluation datasets. Keyed as `fingerprint`
+    keys its cache (inode, size, modification and change times of each file), so a
+    dataset written anew is read anew; the scoring never modifies the tensors."""
+    folder = dataset_folder(path)
+    files = [dataset_file(folder, name) for name in (keys.INFO_FILE, keys.NODES_FILE, keys.GRAPHS_FILE)]
+    try:
+        stats = tuple((s.st_ino, s.st_size, s.st_mtime_ns, s.st_ctime_ns) for s in map(Path.stat, files))
+    except OSError:
+        return load_dataset(path)  # the reader names what is missing
+    key = (str(folder.resolve()), stats)
+    if key not in _LOADED:
+        if len(_LOADED) >= LOADED_MAX:
+            _LOADED.clear()
+        _LOADED[key] = load_dataset(path)
+    return _LOADED[key]
+
+
 def score_dataset(
     model: torch.nn.Module, model_cfg: ModelConfig, path: str, graph_ids: np.ndarray | None = None
 ) -> dict:
@@ -57,7 +81,7 @@ def score_dataset(
 
     `graph_ids` scores only those states (a run's split) instead of the whole dataset.
     """
-    data = load_dataset(path)
+    data = _loaded(path)
     if graph_ids is not None:
         data = data.subset(torch.from_numpy(np.asarray(graph_ids, dtype=np.int64)))
     sizes = sorted(set(data.n_objects.tolist()))
