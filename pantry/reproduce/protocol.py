@@ -13,7 +13,9 @@ import hashlib
 import json
 import multiprocessing
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 from omegaconf import OmegaConf
@@ -33,10 +35,23 @@ from pantry.errors import PantryError
 from pantry.evaluate.datasets import evaluation_datasets, generator_config, previous_evaluation
 from pantry.outputs import claim_folder
 from pantry.provenance import read_provenance
-from pantry.train.state import checkpoint_sha256, finished, identity
+from pantry.train.state import checkpoint_sha256, finished, identity, untouched
 
 Log = Callable[[str], None]
 STAGE_SECONDS = "stage_seconds.json"  # wall time per stage, read by the report's beyond section
+
+
+@dataclass(eq=False)
+class Task:
+    """One job of a stage, sent to a worker once every task it comes `after` is done."""
+
+    stage: str
+    function: Callable
+    job: Callable[[], object]  # builds the job's argument, once the tasks before it are done
+    after: tuple[Task, ...] = ()
+    current: Callable | None = None  # the result of the job when it is already done, else None
+    result: object = None
+    done: bool = False
 
 
 class Workers:
@@ -59,12 +74,56 @@ class Workers:
             for i in todo:
                 results[i] = function(jobs[i])
             return results
+        for i, result in zip(todo, self._executor().map(function, [jobs[i] for i in todo]), strict=True):
+            results[i] = result
+        return results
+
+    def run(self, tasks: list[Task], log: Log) -> None:
+        """Every task, each as soon as the tasks it comes after are done.
+
+        The stages overlap: a worker that is free takes the first ready task in the
+        order of `tasks` (their priority), whatever its stage, so no core waits at a
+        stage's end while another stage has work. A task whose `current` says it is
+        done never goes to a worker. Each stage logs its `[stage] 12.3 s` line, from
+        its first task's start to its last task's end, when its last task is done.
+        """
+        left = Counter(task.stage for task in tasks)
+        began: dict[str, float] = {}
+        waiting, running = list(tasks), {}
+
+        def finish(task: Task, result: object) -> None:
+            task.result, task.done = result, True
+            left[task.stage] -= 1
+            if not left[task.stage]:
+                log(f"[{task.stage}] {time.perf_counter() - began[task.stage]:.1f} s")
+
+        while waiting or running:
+            ready = [task for task in waiting if all(before.done for before in task.after)]
+            if not ready and not running:
+                raise RuntimeError("tasks wait for tasks that are not among them")
+            for task in ready:
+                if len(running) >= self.workers:
+                    break  # the rest wait for a free worker, so a task ready later can go first
+                waiting.remove(task)
+                began.setdefault(task.stage, time.perf_counter())
+                job = task.job()
+                result = task.current(job) if task.current else None
+                if result is not None:
+                    finish(task, result)
+                elif self.workers <= 1:
+                    finish(task, task.function(job))
+                else:
+                    running[self._executor().submit(task.function, job)] = task
+            if running:
+                finished, _ = futures.wait(running, return_when=futures.FIRST_COMPLETED)
+                for future in finished:
+                    finish(running.pop(future), future.result())
+
+    def _executor(self) -> futures.ProcessPoolExecutor:
         if self._pool is None:
             context = multiprocessing.get_context("spawn")
             self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
-        for i, result in zip(todo, self._pool.map(function, [jobs[i] for i in todo]), strict=True):
-            results[i] = result
-        return results
+        return self._pool
 
     def close(self) -> None:
         if self._pool is not None:
@@ -159,10 +218,14 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
 
 
 def _solve_scenes(job: RolloutConfig):
-    """The SceneMemo of `job`'s scenes: the expert solves them once for every policy's rollout."""
+    """The SceneMemo of `job`'s scenes: the expert solves them once for every policy's rollout.
+
+    With the protocol's world and expert, which its runs were trained in: so it needs no
+    run and can go before the training ends (a memo of another world would only miss)."""
     from pantry.rollout.runner import SceneMemo
 
-    return SceneMemo().fill(job)
+    alone = dataclasses.replace(job, run="", world_from_run=False, policy=PolicyConfig(name="expert"))
+    return SceneMemo().fill(alone)
 
 
 def _rollout(job_and_scenes: tuple) -> dict:
@@ -199,6 +262,8 @@ def _trained(runs: list[TrainConfig]) -> list[dict] | None:
 
     The manifest says so without torch for a run plainly up to date; any other run is
     decided by run_state, which reads its checkpoint."""
+    if any(untouched(run) for run in runs):
+        return None  # a new run: no need to ask run_state (and import torch) about the rest
     finals = []
     for run in runs:
         if not finished(run):
@@ -403,6 +468,99 @@ def runs_by_model(runs: list[TrainConfig]) -> list[list[TrainConfig]]:
     return list(groups.values())
 
 
+ROLLOUT_ORDER = {"random": 0, "masked": 1}  # the longest rollouts of a count first (the rest after)
+
+
+class _Plan:
+    """The protocol's jobs up to the report as tasks for `Workers.run`, in priority order.
+
+    Generating the evaluation data, training and solving the rollout scenes depend
+    on nothing; an evaluation waits for its run and the evaluation data, a rollout
+    for the run it rolls out and its count's solved scenes. First in the order: the
+    training of the rolled-out run and the scenes, so that the rollouts (the
+    protocol's longest single jobs) start early; the evaluations last.
+    """
+
+    def __init__(
+        self,
+        cfg: ReproduceConfig,
+        evaluation: EvaluateConfig,
+        train_data: list[str],
+        groups: list[list[TrainConfig]],
+        rollouts: list[RolloutConfig],
+    ) -> None:
+        self.evaluation, self.train_data = evaluation, train_data
+        self._eval_data: list[str] | None = None
+        runs = sum(groups, [])
+        stage = f"train {len(runs)} runs"
+        self.train = [Task(stage, _train_many, _constant(group), current=_trained) for group in groups]
+        # One job per dataset: evaluation_datasets would generate them one after another.
+        self.generate = [
+            Task(
+                "generate evaluation data",
+                _eval_datasets_job,
+                _constant((dataclasses.replace(evaluation, n_objects=[n]), train_data)),
+                current=_eval_datasets_there,
+            )
+            for n in sorted(cfg.eval_objects, reverse=True)
+        ]
+        self.evaluate = [
+            Task(
+                f"evaluate {len(runs)} runs",
+                evaluate_run,
+                self._evaluation(run),
+                (task, *self.generate),
+                current=previous_evaluation,
+            )  # fmt: skip
+            for task, group in zip(self.train, groups, strict=True)
+            for run in group
+        ]
+        self.first: list[Task] = []  # the training of each rolled-out run, the scenes
+        self.rollout: list[Task] = []
+        stage = f"rollout {len(rollouts)} configs"
+        solves: dict[int, Task] = {}
+        # The expert solves each object count's scenes once (a job per count), for every
+        # policy's rollout at that count; a count whose rollouts are all done needs none.
+        for job in sorted(rollouts, key=lambda j: -j.n_objects):
+            if job.n_objects not in solves and _rollout_done(job) is None:
+                solves[job.n_objects] = Task(stage, _solve_scenes, _constant(job))
+        order = sorted(rollouts, key=lambda j: (-j.n_objects, ROLLOUT_ORDER.get(j.policy.name, 2)))
+        for job in order:
+            trains = [t for t, g in zip(self.train, groups, strict=True) if any(r.out == job.run for r in g)]
+            solve = solves.get(job.n_objects)
+            after = (*trains, *([solve] if solve else []))
+            scenes = _result_of(solve)
+            self.rollout.append(Task(stage, _rollout, lambda job=job, scenes=scenes: (job, scenes()), after,
+                                     current=_rollout_there))  # fmt: skip
+            for task in trains:
+                if task not in self.first:
+                    self.first.append(task)
+        self.first += list(solves.values())
+
+    def _evaluation(self, run: TrainConfig) -> Callable[[], EvaluateConfig]:
+        return lambda: dataclasses.replace(
+            self.evaluation, run=run.out, out=f"{run.out}/eval", data=list(self.eval_data())
+        )
+
+    def eval_data(self) -> list[str]:
+        """The evaluation datasets' paths (once they are generated)."""
+        if self._eval_data is None:
+            self._eval_data = evaluation_datasets(self.evaluation, self.train_data)
+        return self._eval_data
+
+    def tasks(self) -> list[Task]:
+        rest = [t for t in self.train if t not in self.first]
+        return [*self.first, *self.rollout, *rest, *self.generate, *self.evaluate]
+
+
+def _constant(value: object) -> Callable[[], object]:
+    return lambda: value
+
+
+def _result_of(task: Task | None) -> Callable[[], object]:
+    return lambda: None if task is None else task.result
+
+
 def _run_stages(
     cfg: ReproduceConfig,
     log: Log,
@@ -411,22 +569,15 @@ def _run_stages(
     train_data: list[str],
     stage_seconds: dict[str, float],
 ) -> tuple[list[str], list[TrainConfig], list[tuple[TrainConfig, dict]]]:
-    def generate_eval() -> list[str]:
-        # One job per dataset: evaluation_datasets would generate them one after another.
-        jobs = [
-            (dataclasses.replace(evaluation, n_objects=[n]), train_data)
-            for n in sorted(cfg.eval_objects, reverse=True)
-        ]
-        workers.map(_eval_datasets_job, jobs, _eval_datasets_there)
-        return evaluation_datasets(evaluation, train_data)
-
-    eval_data = _timed("generate evaluation data", log, generate_eval)
-
     runs = train_configs(cfg, train_data)
     # Seeds of one model stack in one job; mixed object counts train alone anyway, so there
     # each run is a job of its own and the workers share them out evenly.
     groups = [[r] for r in runs] if len(cfg.train_objects) > 1 else runs_by_model(runs)
-    trained = _timed(f"train {len(runs)} runs", log, lambda: workers.map(_train_many, groups, _trained))
+    rollouts = rollout_configs(cfg)
+    plan = _Plan(cfg, evaluation, train_data, groups, rollouts)
+    workers.run(plan.tasks(), log)
+    eval_data = plan.eval_data()
+    trained = [task.result for task in plan.train]
     per_model: dict[str, list[float]] = {}  # s per epoch of the runs trained now
     for group, finals in zip(groups, trained, strict=True):
         for run, final in zip(group, finals, strict=True):
@@ -434,32 +585,6 @@ def _run_stages(
                 per_model.setdefault(_variant(run.out), []).append(final["seconds_per_epoch"])
     for model, seconds in per_model.items():
         log(f"[train {model}, per epoch] {sum(seconds) / len(seconds):.1f} s")
-
-    eval_jobs = [
-        dataclasses.replace(evaluation, run=run.out, out=f"{run.out}/eval", data=list(eval_data))
-        for run in runs
-    ]
-    _timed(
-        f"evaluate {len(eval_jobs)} runs",
-        log,
-        lambda: workers.map(evaluate_run, eval_jobs, previous_evaluation),
-    )
-
-    rollouts = rollout_configs(cfg)
-
-    # One job per object count: its policies meet the same scenes, solved once for all of them.
-    def roll_out() -> None:
-        # The expert solves each object count's scenes once (a job per count, in the workers);
-        # then every (count, policy) rollout is a job of its own, carrying its count's solved
-        # scenes, so the workers share the policies out evenly.
-        todo = [job for job in rollouts if _rollout_done(job) is None]
-        counts = sorted({job.n_objects for job in todo}, reverse=True)
-        firsts = [next(job for job in todo if job.n_objects == n) for n in counts]
-        memos = dict(zip(counts, workers.map(_solve_scenes, firsts), strict=True))
-        jobs = [(job, memos.get(job.n_objects)) for job in rollouts]
-        workers.map(_rollout, jobs, _rollout_there)
-
-    _timed(f"rollout {len(rollouts)} configs", log, roll_out)
 
     if cfg.sim_objects:  # profile=sim: the loop with camera, perception and the arm in PyBullet
         from pantry.reproduce.sim import sim_configs, sim_done, sim_rollout

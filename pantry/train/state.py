@@ -47,6 +47,13 @@ def checkpoint_sha256(run: str | Path) -> str:
     return hashlib.sha256((Path(run) / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
 
 
+def untouched(cfg: TrainConfig) -> bool:
+    """True when nothing of the run exists yet (no folder, no staging folder, no swap left
+    over): plainly a new run, which `pantry reproduce` can tell without importing torch."""
+    out = Path(cfg.out)
+    return not (out.exists() or staging_path(out).exists() or out.with_name(f".{out.name}{OLD_TAG}").exists())
+
+
 def finished(cfg: TrainConfig) -> bool:
     """True only when `cfg.out` plainly holds this very run, finished, on the data as it is now.
 
