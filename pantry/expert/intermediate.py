@@ -17,6 +17,7 @@ from pantry.world.geometry import (
     box_corners,
     footprint_gap,
     intersects,
+    off_diagonal,
     side_cover,
     surrounded,
 )
@@ -122,7 +123,7 @@ def qualifying_batch(
     # Nobody else may become surrounded: their sides blocked by the rest, or by i's new box.
     before = surrounded(lo, hi, clearance)  # (B, n)
     rest_cover = side_cover(lo, hi, lo, hi, clearance)  # (B, m, j, 4)
-    rest_cover &= (~np.eye(n, dtype=bool))[None, :, :, None] & others[:, None, :, None]
+    rest_cover &= off_diagonal(n)[None, :, :, None] & others[:, None, :, None]
     base = rest_cover.any(axis=2)  # (B, m, 4)
     by_new = side_cover(lo, hi, cand_lo, cand_hi, clearance)  # (B, m, C, 4)
     after = np.all(base[:, :, None] | by_new, axis=-1)  # (B, m, C)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pantry.keys import INTERMEDIATE, LEAVE, TARGET
-from pantry.world.geometry import GOAL_TOL, rests_on, side_cover
+from pantry.world.geometry import GOAL_TOL, off_diagonal, rests_on, side_cover
 from pantry.world.scene import Scene, Table
 from pantry.world.transition import goal_moves_legal_arrays, pairwise_hits
 
@@ -64,7 +64,7 @@ def analyse_arrays(
     is_open = ~np.all(np.abs(pos - goal) <= GOAL_TOL, axis=-1)  # (..., n)
     on = rests_on(lo, hi)  # (..., n, n): [j, i] says j rests on i
     # which objects block which sides of which now: shared by `free` and `surrounds`
-    now = side_cover(lo, hi, lo, hi, clearance) & ~np.eye(n, dtype=bool)[:, :, None]  # (..., m, j, 4)
+    now = side_cover(lo, hi, lo, hi, clearance) & off_diagonal(n)[:, :, None]  # (..., m, j, 4)
     free = ~on.any(axis=-2) & ~np.all(now.any(axis=-2), axis=-1)
 
     both_open = is_open[..., :, None] & is_open[..., None, :]
@@ -115,13 +115,13 @@ def surrounds_matrix(
     `now` is the side cover among the current boxes (diagonal False), if known.
     """
     n = lo.shape[-2]
-    off_diagonal = ~np.eye(n, dtype=bool)
+    others = off_diagonal(n)
     if now is None:
-        now = side_cover(lo, hi, lo, hi, clearance) & off_diagonal[:, :, None]  # (..., m, j, 4)
+        now = side_cover(lo, hi, lo, hi, clearance) & others[:, :, None]  # (..., m, j, 4)
     blockers = now.sum(axis=-2)  # (..., m, 4) how many objects block each side now
     without_k = blockers[..., None, :, :] - now.swapaxes(-3, -2)  # (..., k, m, 4) once k has left
     by_goal = side_cover(lo, hi, goal_lo, goal_hi, clearance).swapaxes(-3, -2)  # (..., k, m, 4)
-    return np.all((without_k > 0) | by_goal, axis=-1) & off_diagonal  # (..., k, m)
+    return np.all((without_k > 0) | by_goal, axis=-1) & others  # (..., k, m)
 
 
 def label_state(scene: Scene) -> np.ndarray:

@@ -8,6 +8,8 @@ leading axes (a batch of scenes, shape (B, n, 3)) broadcast through.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 TOL = 1e-9  # touching faces are not intersecting; equal heights are equal within this
@@ -20,6 +22,15 @@ SIDES = ("+x", "-x", "+y", "-y")
 # Multiplying a size by these gives the offsets from a pose to its lower and upper corner.
 _LO_OFFSET = np.array([0.5, 0.5, 0.0])
 _HI_OFFSET = np.array([0.5, 0.5, 1.0])
+
+
+@functools.cache
+def off_diagonal(n: int) -> np.ndarray:
+    """(n, n) True except on the diagonal: "another object". Read-only, built once per n
+    (numpy builds an n x n identity in microseconds, called tens of thousands of times a rollout)."""
+    mask = ~np.eye(n, dtype=bool)
+    mask.flags.writeable = False
+    return mask
 
 
 def box_corners(pose: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -41,7 +52,7 @@ def intersects(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.nd
 def pairwise_intersects(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(..., n, n) matrix of box intersections, False on the diagonal."""
     hit = intersects(lo[..., :, None, :], hi[..., :, None, :], lo[..., None, :, :], hi[..., None, :, :])
-    return hit & ~np.eye(lo.shape[-2], dtype=bool)
+    return hit & off_diagonal(lo.shape[-2])
 
 
 def side_cover(
@@ -58,29 +69,20 @@ def side_cover(
     """
     lo_s, hi_s = lo_s[..., :, None, :], hi_s[..., :, None, :]  # (..., m, 1, 3)
     lo_n, hi_n = lo_n[..., None, :, :], hi_n[..., None, :, :]  # (..., 1, k, 3)
-    over = overlap(lo_s, hi_s, lo_n, hi_n)  # (..., m, k, 3)
-    height = over[..., 2] > TOL
-    along_y = height & (over[..., 1] > TOL)  # faces the subject's x sides
-    along_x = height & (over[..., 0] > TOL)  # faces the subject's y sides
-
-    def near(gap: np.ndarray) -> np.ndarray:
-        return (gap >= -TOL) & (gap < clearance)
-
-    return np.stack(
-        [
-            along_y & near(lo_n[..., 0] - hi_s[..., 0]),
-            along_y & near(lo_s[..., 0] - hi_n[..., 0]),
-            along_x & near(lo_n[..., 1] - hi_s[..., 1]),
-            along_x & near(lo_s[..., 1] - hi_n[..., 1]),
-        ],
-        axis=-1,
-    )
+    over = overlap(lo_s, hi_s, lo_n, hi_n) > TOL  # (..., m, k, 3)
+    # per axis a of the sides (x, y): the other horizontal extent and the heights overlap
+    facing = over[..., 1::-1] & over[..., 2:3]  # (..., m, k, 2): [along y, along x]
+    # gaps beyond the subject's + faces and its - faces, per axis: (..., m, k, 2, 2)
+    gaps = np.stack([lo_n[..., :2] - hi_s[..., :2], lo_s[..., :2] - hi_n[..., :2]], axis=-1)
+    near = (gaps >= -TOL) & (gaps < clearance)
+    near &= facing[..., None]
+    return near.reshape(*near.shape[:-2], 4)  # [+x, -x, +y, -y]: SIDES
 
 
 def surrounded(lo: np.ndarray, hi: np.ndarray, clearance: float) -> np.ndarray:
     """(..., n) whether every side of each box is blocked by some other box."""
     cover = side_cover(lo, hi, lo, hi, clearance)  # (..., n, n, 4)
-    cover &= ~np.eye(lo.shape[-2], dtype=bool)[:, :, None]
+    cover &= off_diagonal(lo.shape[-2])[:, :, None]
     return np.all(np.any(cover, axis=-2), axis=-1)
 
 
@@ -97,7 +99,7 @@ def rests_on(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
         & (centre[..., :, None, :] <= hi[..., None, :, :2] + TOL),
         axis=-1,
     )
-    return level & inside & ~np.eye(lo.shape[-2], dtype=bool)
+    return level & inside & off_diagonal(lo.shape[-2])
 
 
 def supporters(pose: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ from pantry.world.geometry import (
     TOL,
     box_corners,
     intersects,
+    off_diagonal,
     pairwise_intersects,
     rests_on,
     supporters,
@@ -101,7 +102,7 @@ def goal_moves_legal_arrays(
     A caller that has `free` (..., n) and `goal_hits` (..., i, j: i's goal box
     intersects j's box now, False on the diagonal) at hand passes them in.
     """
-    others = ~np.eye(lo.shape[-2], dtype=bool)
+    others = off_diagonal(lo.shape[-2])
     if free is None:
         free = ~rests_on(lo, hi).any(axis=-2) & ~surrounded(lo, hi, table.gripper_clearance)
     hits = pairwise_hits(goal_lo, goal_hi, lo, hi) if goal_hits is None else goal_hits
@@ -123,7 +124,7 @@ def pairwise_hits(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np
     hit = intersects(
         lo_a[..., :, None, :], hi_a[..., :, None, :], lo_b[..., None, :, :], hi_b[..., None, :, :]
     )
-    return hit & ~np.eye(lo_a.shape[-2], dtype=bool)
+    return hit & off_diagonal(lo_a.shape[-2])
 
 
 def _inside_table(lo: np.ndarray, hi: np.ndarray, table: Table) -> np.ndarray:
