@@ -10,8 +10,10 @@ from __future__ import annotations
 import concurrent.futures as futures
 import dataclasses
 import hashlib
+import importlib
 import json
 import multiprocessing
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -61,8 +63,9 @@ class Workers:
     many stages it serves. A stage whose jobs are all up to date never starts it.
     """
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, on_start: Callable[[], None] | None = None) -> None:
         self.workers = workers
+        self.on_start = on_start  # called once, when the pool starts (there is work to do)
         self._pool: futures.ProcessPoolExecutor | None = None
 
     def map(self, function: Callable, jobs: list, current: Callable | None = None) -> list:
@@ -123,6 +126,8 @@ class Workers:
         if self._pool is None:
             context = multiprocessing.get_context("spawn")
             self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+            if self.on_start is not None:
+                self.on_start()
         return self._pool
 
     def close(self) -> None:
@@ -136,6 +141,13 @@ def _timed(name: str, log: Log, work: Callable[[], object]) -> object:
     result = work()
     log(f"[{name}] {time.perf_counter() - start:.1f} s")
     return result
+
+
+def _warm_report() -> None:
+    """Import the report's modules (matplotlib: about a second) in a thread of this otherwise
+    idle process while the workers run, so that the report, the protocol's one serial stage
+    at the end, does not wait for them."""
+    threading.Thread(target=importlib.import_module, args=("pantry.report.write",), daemon=True).start()
 
 
 def train_configs(
@@ -442,7 +454,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         progress=False,
     )
 
-    workers = Workers(cfg.jobs)
+    workers = Workers(cfg.jobs, on_start=_warm_report)
     try:
         eval_data, runs, trained = _run_stages(cfg, log, workers, evaluation, train_data, stage_seconds)
     finally:
