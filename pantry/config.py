@@ -499,15 +499,21 @@ PERCEPTIONS = ("truth", "camera")  # what the policy sees: the simulator's poses
 EXECUTORS = ("teleport", "arm")  # how a move happens: the world's transition, or a simulated pick-and-place
 
 
-POLICIES = ("expert", "model", "masked", "random", "verified")
-MODEL_POLICIES = ("model", "masked", "verified")  # the policies that need a trained run
+POLICIES = ("expert", "model", "masked", "ordered", "random", "verified", "lookahead")
+MODEL_POLICIES = (
+    "model",
+    "masked",
+    "ordered",
+    "verified",
+    "lookahead",
+)  # the policies that need a trained run
 
 
 @dataclass
 class PolicyConfig:
     """Who picks the moves (conf/policy/): the expert, a trained run, or chance."""
 
-    name: str = "expert"  # expert | model | masked | random | verified
+    name: str = "expert"  # expert | model | masked | ordered | random | verified | lookahead
 
     def __post_init__(self) -> None:
         _require(self.name in POLICIES, f"policy.name must be one of {POLICIES}, got {self.name!r}")

@@ -47,7 +47,7 @@ def plan_length_rows(
     n_objects: list[int],
     scenes: int,
     seed: int,
-    policies: tuple[str, ...] = ("masked", "verified"),
+    policies: tuple[str, ...] = ("masked", "ordered", "verified", "lookahead"),
     max_expansions: int = 20000,
 ) -> list[dict]:
     """One row per scene: plan lengths of the expert, the optimal planner and each policy

@@ -10,9 +10,13 @@ that applies decisions and ends episodes is `pantry.rollout.runner`.
   the world may refuse it, which ends the episode.
 - `masked`: the same probabilities, but only among the moves the world allows
   now (`pantry.rollout.legal`), best first: a learned heuristic inside a symbolic check.
+- `ordered`: the masked ranking in the expert's order: a legal target move the model
+  gives some probability of `target` before any parking (`ordered_moves`).
 - `random`: a uniformly random move among the same candidates (seeded): the floor.
 - `verified` (`pantry.rollout.verified`): the masked ranking, each move checked by the
   transition function and refused if it returns to a state of the episode.
+- `lookahead` (`pantry.rollout.lookahead`): the verified rule's best few moves, each judged
+  by playing the episode on in the world; the one whose continuation is shortest.
 """
 
 from __future__ import annotations
@@ -30,6 +34,11 @@ from pantry.rollout.legal import LegalMoves
 from pantry.world import Scene
 
 KINDS = (TARGET, INTERMEDIATE)  # the move kinds, in the column order of a (n, 2) move array
+# `ordered`: a legal target move goes first from this probability of `target` on. Lower lets a
+# move the model calls `leave` (it would surround a neighbour) jump the queue; higher parks
+# objects whose goal a target move would free (n = 15: 1.003x the expert's steps at argmax,
+# 0.999x at 0.2; n = 50: 1.05x and 1.03x).
+TARGET_FIRST = 0.2
 
 
 @dataclass
@@ -149,6 +158,17 @@ class MaskedPolicy(ModelPolicy):
         return first_feasible(scene, expert, ranked_moves(probs, candidates), probs)
 
 
+class OrderedPolicy(ModelPolicy):
+    """The masked policy in the expert's order: a legal move to the goal before any parking."""
+
+    name = "ordered"
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
+        probs = self.scorer.probabilities(scene.pos)
+        candidates = self.legal.candidates(scene.pos)
+        return first_feasible(scene, expert, ordered_moves(probs, candidates), probs)
+
+
 class RandomPolicy(Policy):
     """A uniformly random move among the legal candidates, from the episode's own stream."""
 
@@ -177,6 +197,20 @@ def ranked_moves(probs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
     return order[: int(np.count_nonzero(candidates))]
 
 
+def ordered_moves(probs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
+    """`ranked_moves` in the expert's order: the target moves of objects the model gives at
+    least `TARGET_FIRST` probability of `target` go before every other move, each part most
+    probable first.
+
+    The expert parks an object only when no object can go to its goal (DESIGN.md section 3):
+    a target move first often frees the goal of an object that would otherwise be parked.
+    """
+    order = ranked_moves(probs, candidates)
+    node, column = np.divmod(order, len(KINDS))
+    first = (column == 0) & (probs[node, TARGET] >= TARGET_FIRST)
+    return np.concatenate([order[first], order[~first]])
+
+
 def first_feasible(
     scene: Scene, expert: ExpertCache, order: np.ndarray, probs: np.ndarray | None
 ) -> Decision | None:
@@ -203,8 +237,14 @@ def make_policy(name: str, scorer: ModelScorer | None = None) -> Policy:
         return ModelPolicy(scorer)
     if name == "masked":
         return MaskedPolicy(scorer)
+    if name == "ordered":
+        return OrderedPolicy(scorer)
     if name == "verified":
         from pantry.rollout.verified import VerifiedPolicy  # it builds on this module
 
         return VerifiedPolicy(scorer)
+    if name == "lookahead":
+        from pantry.rollout.lookahead import LookaheadPolicy  # it builds on this module
+
+        return LookaheadPolicy(scorer)
     raise ValueError(f"unknown policy {name!r}")

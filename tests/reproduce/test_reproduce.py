@@ -182,7 +182,7 @@ def test_every_model_is_built_from_its_conf_model_file(tmp_path) -> None:
 
 
 def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
-    """profile=beyond on tiny sizes: mixed training counts, the new models, the verified planner."""
+    """profile=beyond on tiny sizes: mixed training counts, the new models, the verified and lookahead planners."""
     out = tmp_path / "beyond"
     lines: list[str] = []
     reproduce(
@@ -194,7 +194,7 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     assert {r["n_objects"] for r in results if r["source"] == "eval"} == {1, 5, 12}
     rollouts = pq.read_table(out / "report" / keys.ROLLOUTS_FILE).to_pylist()
     assert {(r["policy"], r["n_objects"]) for r in rollouts} == {
-        (p, n) for p in ("expert", "masked", "verified") for n in (5, 12)
+        (p, n) for p in ("expert", "masked", "ordered", "verified", "lookahead") for n in (5, 12)
     }
     # the 12-object scenes sampled on the grown table (world=table_large)
     from pantry.dataset import read_info

@@ -1,0 +1,180 @@
+"""The lookahead planner: the model proposes its best few moves, the world checks them, and each
+is judged by where it leads: the episode played on to the end in the world.
+
+The verified policy (`pantry.rollout.verified`) takes the first move of the model's ranking
+that the world accepts and that keeps its rules (no state twice, an object at its goal stays,
+nobody parked twice). Greedy choices of that kind waste moves: park an object now whose goal
+a move later would have freed. This planner is the rollout algorithm of dynamic programming
+(Bertsekas) with the verified rule as its base policy. In each state it takes the first
+`width` moves of the verified rule's order, and for each one plays the verified rule on from
+the state it leads to, inside the world's transition function (`LegalMoves`, the rollout's
+exact form of it), until the scene is solved, no move is left or the step budget is spent. It
+takes the move whose continuation solves the scene in the fewest moves; ties go to the
+model's ranking, and when no continuation solves it, to the verified rule's own choice.
+
+The verified rule here ranks in the expert's order (`policies.ordered_moves`: a legal move to
+the goal that the model backs before any parking), and alternatives are judged only where it
+would park an object: every move beyond one per object is a parking, so that is where moves
+are won or lost (at 15 objects judging every state gave the same plans at three times the
+cost).
+
+The continuation of the move taken is kept as the plan. In the next state the first of the
+verified rule's moves is that plan's next move, whose continuation is the rest of the plan:
+it is not played again, and a move is only taken instead when its continuation is strictly
+shorter. So the plan never gets longer, and an episode never takes more moves than the
+verified rule alone takes from its first state (tests check it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pantry.keys import INTERMEDIATE, TARGET
+from pantry.rollout.expert_cache import ExpertCache
+from pantry.rollout.policies import KINDS, Decision, ModelPolicy, ModelScorer, ordered_moves
+from pantry.rollout.verified import state_key
+from pantry.world import Scene
+from pantry.world.geometry import GOAL_TOL
+
+WIDTH = 3  # moves judged per state: the model's best three cover nearly every better move
+BUDGET_FACTOR = 3  # a continuation ends unsolved after this many moves per object, the rollout's budget
+
+
+@dataclass
+class Memory:
+    """What the verified rule remembers of an episode: the states seen, the objects parked."""
+
+    visited: set[bytes]
+    parked: np.ndarray  # (n,) bool
+
+    def copy(self) -> Memory:
+        return Memory(set(self.visited), self.parked.copy())
+
+    def take(self, node: int, kind: int, after: np.ndarray) -> None:
+        self.visited.add(state_key(after))
+        if kind == INTERMEDIATE:
+            self.parked[node] = True
+
+
+@dataclass
+class Option:
+    """A move of the verified rule's order and the state it leads to."""
+
+    node: int
+    kind: int
+    dest: np.ndarray
+    after: np.ndarray  # (n, 3) poses after the move
+
+
+class LookaheadPolicy(ModelPolicy):
+    """The best of the verified rule's first `width` moves, each judged by playing the episode on."""
+
+    name = "lookahead"
+
+    def __init__(self, scorer: ModelScorer, width: int = WIDTH) -> None:
+        super().__init__(scorer)
+        if width < 1:
+            raise ValueError(f"width must be >= 1, got {width!r}")
+        self.width = width
+
+    def reset(self, scene: Scene, rng: np.random.Generator) -> None:
+        super().reset(scene, rng)
+        self.scene = scene
+        self.memory = Memory({state_key(scene.pos)}, np.zeros(scene.n, dtype=bool))
+        self.budget = BUDGET_FACTOR * scene.n
+        self.steps = 0
+        self.plan: list[Option] = []  # the moves after the one just taken, as last judged
+        self.plan_solves = False
+        self.continuations = 0  # continuations played (a cost figure for benchmarks)
+
+    def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
+        probs = self.scorer.probabilities(scene.pos)
+        options = self.options(scene.pos, probs, expert, self.memory, self.width)
+        if not options:
+            return None
+        # The plan held continues with the verified rule's first move here: its rest is known.
+        held = self.plan[1:] if self.plan and _same_move(self.plan[0], options[0]) else None
+        chosen, plan, solves = options[0], held or [], held is not None and self.plan_solves
+        if len(options) > 1 and options[0].kind == INTERMEDIATE:
+            best: tuple[int, int, list[Option]] | None = None  # (moves after it, rank, those moves)
+            for rank, option in enumerate(options):
+                if rank == 0 and held is not None:
+                    ok, rest = self.plan_solves, held
+                else:
+                    memory = self.memory.copy()
+                    memory.take(option.node, option.kind, option.after)
+                    ok, rest = self.continue_from(option.after, expert, memory, self.steps + 1)
+                if ok and (best is None or len(rest) < best[0]):
+                    best = (len(rest), rank, rest)
+            if best is None:  # no continuation solves the scene: the verified rule's choice
+                plan, solves = [], False
+            else:
+                chosen, plan, solves = options[best[1]], best[2], True
+        self.plan, self.plan_solves = plan, solves
+        self.memory.take(chosen.node, chosen.kind, chosen.after)
+        self.steps += 1
+        return Decision(chosen.node, chosen.kind, chosen.dest, True, probs)
+
+    def continue_from(
+        self, pos: np.ndarray, expert: ExpertCache, memory: Memory, steps: int
+    ) -> tuple[bool, list[Option]]:
+        """Play the verified rule from `pos` (after `steps` moves): (solved, its moves)."""
+        moves: list[Option] = []
+        self.continuations += 1
+        while True:
+            if np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL):
+                return True, moves
+            if steps >= self.budget:
+                return False, moves
+            probs = self.scorer.probabilities(pos)
+            options = self.options(pos, probs, expert, memory, 1)
+            if not options:
+                return False, moves
+            option = options[0]
+            memory.take(option.node, option.kind, option.after)
+            moves.append(option)
+            pos = option.after
+            steps += 1
+
+    def options(
+        self, pos: np.ndarray, probs: np.ndarray, expert: ExpertCache, memory: Memory, width: int
+    ) -> list[Option]:
+        """The first `width` moves of the verified rule's order at `pos`.
+
+        The order of `VerifiedPolicy`: down the model's ranking of the legal moves, first
+        those that keep every rule, then those that lead to a new state against an expert
+        rule, then one back to a visited state. Legality is `LegalMoves`' (a target move
+        among the candidates is legal; an intermediate one is, with a qualifying pose).
+        """
+        state = Scene(self.scene.object_types, self.scene.sizes, pos, self.scene.goal, self.scene.table)
+        at_goal = np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL, axis=1)
+        kept: list[Option] = []
+        against: list[Option] = []
+        revisit: Option | None = None
+        for flat in ordered_moves(probs, self.legal.candidates(pos)):
+            node, column = divmod(int(flat), len(KINDS))
+            kind = KINDS[column]
+            dest = self.scene.goal[node] if kind == TARGET else expert.intermediate(state, node)
+            if dest is None:
+                continue
+            after = pos.copy()
+            after[node] = dest
+            option = Option(node, kind, dest, after)
+            if state_key(after) in memory.visited:
+                revisit = revisit or option
+            elif at_goal[node] or (kind == INTERMEDIATE and memory.parked[node]):
+                against.append(option)
+            else:
+                kept.append(option)
+                if len(kept) == width:
+                    break
+        ordered = kept + against
+        if not ordered and revisit is not None:
+            ordered = [revisit]
+        return ordered[:width]
+
+
+def _same_move(a: Option, b: Option) -> bool:
+    return a.node == b.node and a.kind == b.kind and np.array_equal(a.dest, b.dest)
