@@ -39,6 +39,7 @@ from pantry.world import Scene
 from pantry.world.geometry import GOAL_TOL
 
 WIDTH = 3  # moves judged per state: the model's best three cover nearly every better move
+HORIZON = 15  # moves a continuation plays before what is left is estimated (n = 50: 1.000x at 15, 1.002x played to the end, 4x slower)
 BUDGET_FACTOR = 3  # a continuation ends unsolved after this many moves per object, the rollout's budget
 
 
@@ -73,11 +74,12 @@ class LookaheadPolicy(ModelPolicy):
 
     name = "lookahead"
 
-    def __init__(self, scorer: ModelScorer, width: int = WIDTH) -> None:
+    def __init__(self, scorer: ModelScorer, width: int = WIDTH, horizon: int = HORIZON) -> None:
         super().__init__(scorer)
-        if width < 1:
-            raise ValueError(f"width must be >= 1, got {width!r}")
+        if width < 1 or horizon < 1:
+            raise ValueError(f"width and horizon must be >= 1, got {width!r} and {horizon!r}")
         self.width = width
+        self.horizon = horizon
 
     def reset(self, scene: Scene, rng: np.random.Generator) -> None:
         super().reset(scene, rng)
@@ -98,20 +100,20 @@ class LookaheadPolicy(ModelPolicy):
         held = self.plan[1:] if self.plan and _same_move(self.plan[0], options[0]) else None
         chosen, plan, solves = options[0], held or [], held is not None and self.plan_solves
         if len(options) > 1 and options[0].kind == INTERMEDIATE:
-            best: tuple[int, int, list[Option]] | None = None  # (moves after it, rank, those moves)
+            best: tuple[int, int, list[Option], bool] | None = None  # (moves to solve, rank, plan, solves)
             for rank, option in enumerate(options):
-                if rank == 0 and held is not None:
-                    ok, rest = self.plan_solves, held
+                if rank == 0 and held is not None and self.plan_solves:
+                    judged: tuple[int, list[Option], bool] | None = (len(held), held, True)
                 else:
                     memory = self.memory.copy()
                     memory.take(option.node, option.kind, option.after)
-                    ok, rest = self.continue_from(option.after, expert, memory, self.steps + 1)
-                if ok and (best is None or len(rest) < best[0]):
-                    best = (len(rest), rank, rest)
-            if best is None:  # no continuation solves the scene: the verified rule's choice
+                    judged = self.continue_from(option.after, expert, memory, self.steps + 1)
+                if judged is not None and (best is None or judged[0] < best[0]):
+                    best = (judged[0], rank, judged[1], judged[2])
+            if best is None:  # no continuation gets anywhere: the verified rule's choice
                 plan, solves = [], False
             else:
-                chosen, plan, solves = options[best[1]], best[2], True
+                chosen, plan, solves = options[best[1]], best[2], best[3]
         self.plan, self.plan_solves = plan, solves
         self.memory.take(chosen.node, chosen.kind, chosen.after)
         self.steps += 1
@@ -119,19 +121,28 @@ class LookaheadPolicy(ModelPolicy):
 
     def continue_from(
         self, pos: np.ndarray, expert: ExpertCache, memory: Memory, steps: int
-    ) -> tuple[bool, list[Option]]:
-        """Play the verified rule from `pos` (after `steps` moves): (solved, its moves)."""
+    ) -> tuple[int, list[Option], bool] | None:
+        """Play the verified rule from `pos` (after `steps` moves of the episode).
+
+        (moves to solve the scene from `pos`, the moves played, whether they solve it): exact
+        when they do; past `horizon` moves, those played plus one per object not at its goal
+        then (each needs at least one more move). None when the rule gets stuck or runs out
+        of the step budget.
+        """
         moves: list[Option] = []
         self.continuations += 1
         while True:
-            if np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL):
-                return True, moves
+            at_goal = np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL, axis=1)
+            if at_goal.all():
+                return len(moves), moves, True
             if steps >= self.budget:
-                return False, moves
+                return None
+            if len(moves) >= self.horizon:
+                return len(moves) + int(np.count_nonzero(~at_goal)), moves, False
             probs = self.scorer.probabilities(pos)
             options = self.options(pos, probs, expert, memory, 1)
             if not options:
-                return False, moves
+                return None
             option = options[0]
             memory.take(option.node, option.kind, option.after)
             moves.append(option)

@@ -145,11 +145,12 @@ def test_a_wide_lookahead_with_a_perfect_model_is_optimal_on_tiny_scenes(n: int)
 @settings(max_examples=12, deadline=None)
 @given(n=st.integers(2, 6), k=st.integers(0, 10_000), seed=st.integers(0, 2**16))
 def test_lookahead_never_moves_illegally_nor_takes_longer_than_its_base(n: int, k: int, seed: int) -> None:
-    """Any ranking: every move is legal (`play` applies it), and the plan is never longer than
-    the verified rule's in the same order (width 1, the base policy)."""
+    """Any ranking: every move is legal (`play` applies it), and with continuations played to
+    the end (horizon = the step budget) the plan is never longer than the verified rule's in
+    the same order (width 1, the base policy)."""
     scene = sample_scene(np.random.default_rng([seed, k]), n, world_config())
     base_ok, base = play(LookaheadPolicy(RandomScorer(seed), width=1), scene, budget=3 * n)
-    ok, moves = play(LookaheadPolicy(RandomScorer(seed)), scene, budget=3 * n)
+    ok, moves = play(LookaheadPolicy(RandomScorer(seed), horizon=3 * n), scene, budget=3 * n)
     if base_ok:
         assert ok and len(moves) <= len(base)
 
