@@ -26,8 +26,8 @@ train_options:
   # from epoch 1 or 2 on, and best_val keeps that tie's first epoch, which extrapolates worse
   # (99.0 against 99.5 % at n = 100 from 10k states)
   select: last
-rollout_model: relational_plus
-rollout_policies: [model, masked, verified]  # the expert's own steps are every rollout's yardstick
+rollout_model: geometric  # the best model (README: the per-model sweep); its sparse planning form runs 100 objects at ~30 ms a step
+rollout_policies: [model, masked, ordered, verified, lookahead]  # the expert's own steps are every rollout's yardstick
 rollout_objects: [5, 15, 30, 50, 100]
 rollout_episodes: [200, 200, 60, 20, 6]  # what fits in the 30 minutes beside the rest (n = 100: ~10 s an episode)
 optimal_objects: [2, 3, 4, 5, 6]

@@ -16,7 +16,7 @@ split: episode
 jobs: 1
 train_options:
   lr_schedule: cosine
-rollout_model: relational_plus
+rollout_model: geometric
 rollout_policies: [expert, masked, ordered, verified, lookahead]
 rollout_objects: [5, 12]
 rollout_episodes: [2, 1]  # one number per rollout_objects entry

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor, nn
 
@@ -84,6 +86,43 @@ def pair_relations(pos: Tensor, goal: Tensor, size: Tensor, clearance: float) ->
     gap = -torch.minimum(over[..., 0], over[..., 1])  # (G, n, n, 2, 2) footprint gap
     close = (gap < 2 * clearance).flatten(-2).any(dim=-1)  # (G, n, n)
     return relations.flatten(-3), close
+
+
+def _edge_relations(lo_i: Tensor, hi_i: Tensor, lo_j: Tensor, hi_j: Tensor, clearance: float) -> Tensor:
+    """:func:`pair_relations`' (E, 40) relations of E pairs of objects given by their boxes'
+    corners (E, 2, 3) each (now, goal): the same expressions, for the listed pairs only."""
+    lo_i, hi_i = lo_i[:, :, None], hi_i[:, :, None]  # (E, 2, 1, 3)
+    lo_j, hi_j = lo_j[:, None], hi_j[:, None]  # (E, 1, 2, 3)
+    over = torch.minimum(hi_i, hi_j) - torch.maximum(lo_i, lo_j)  # (E, 2, 2, 3)
+    shared = over > EPS
+    hits = shared.all(dim=-1)
+    height = shared[..., 2]
+    along_y, along_x = height & shared[..., 1], height & shared[..., 0]
+
+    def near(gap: Tensor) -> Tensor:
+        return (gap >= -EPS) & (gap < clearance)
+
+    sides = torch.stack(
+        [
+            along_y & near(lo_j[..., 0] - hi_i[..., 0]),
+            along_y & near(lo_i[..., 0] - hi_j[..., 0]),
+            along_x & near(lo_j[..., 1] - hi_i[..., 1]),
+            along_x & near(lo_i[..., 1] - hi_j[..., 1]),
+        ],
+        dim=-1,
+    )
+
+    def on_top(lo_a: Tensor, hi_a: Tensor, lo_b: Tensor, hi_b: Tensor) -> Tensor:
+        centre = (lo_a[..., :2] + hi_a[..., :2]) / 2
+        level = (lo_a[..., 2] - hi_b[..., 2]).abs() <= EPS
+        inside = ((centre >= lo_b[..., :2] - EPS) & (centre <= hi_b[..., :2] + EPS)).all(dim=-1)
+        return level & inside
+
+    rests_on = on_top(lo_i, hi_i, lo_j, hi_j)
+    carries = on_top(lo_j, hi_j, lo_i, hi_i)
+    scaled = (over / OVERLAP_SCALE).clamp(-1.0, 2.0)
+    flags = torch.cat([hits.unsqueeze(-1), sides, rests_on.unsqueeze(-1), carries.unsqueeze(-1)], dim=-1)
+    return torch.cat([scaled, flags.to(scaled.dtype)], dim=-1).flatten(-3)  # (E, 40)
 
 
 class Geometric(nn.Module):
@@ -218,6 +257,59 @@ class Geometric(nn.Module):
                 pooled = [p / degree if a == "mean" else p for p, a in zip(pooled, self.aggregations)]
             h = norm(h + update(torch.cat([h, *pooled], dim=-1)))  # (G, n, H)
         return self.head(h)  # (G, n, C)
+
+    def frozen(self, n: int) -> Callable[[Tensor], Tensor]:
+        """Logits (G n, n_classes) of G scenes of n objects, x (G n, 9) scene after scene, with
+        the weights as they are now: the planning loop's sparse form of `forward`.
+
+        `forward` computes every pair's relations and messages and masks all but the close
+        pairs away; here only the close pairs (a few per object, about 7 % of them at 100
+        objects) are gathered, their relations computed by the same expressions and their
+        messages max-pooled per receiver into zeros, which is the dense masked max (messages
+        are >= 0). Elementwise the same operations on the same values; the two pair-wise
+        Linears run on (E, F) rows instead of (n, n, F) ones, which may round the last bit
+        differently, so the logits equal `forward`'s to float precision (tests compare
+        them). About 9x faster at 100 objects. Only the max aggregation has this form; any
+        other runs `forward`.
+        """
+        if self.aggregations != ("max",):
+            batch = torch.zeros(n, dtype=torch.int64)
+            return lambda x: torch.cat([self(one, batch, 1) for one in x.reshape(-1, n, x.shape[1])])
+        layers = list(
+            zip(self.lin_receiver, self.lin_sender, self.lin_pair, self.lin_message, self.update, self.norms)
+        )
+        off_diagonal = ~torch.eye(n, dtype=torch.bool)
+
+        def logits(x: Tensor) -> Tensor:
+            dense = x.reshape(-1, n, x.shape[1])  # (G, n, 9)
+            g_count = dense.shape[0]
+            pos, goal, size = dense[..., 0:3], dense[..., 3:6], dense[..., 6:9]
+            lo_pos, hi_pos = corners(pos, size)
+            lo_goal, hi_goal = corners(goal, size)
+            lo = torch.stack([lo_pos, lo_goal], dim=2)  # (G, n, 2, 3)
+            hi = torch.stack([hi_pos, hi_goal], dim=2)
+            # pair_relations' `close`, from the footprints alone: over x and y of every box pair
+            over_xy = torch.minimum(hi[:, :, None, :, None, :2], hi[:, None, :, None, :, :2]) - torch.maximum(
+                lo[:, :, None, :, None, :2], lo[:, None, :, None, :, :2]
+            )  # (G, n, n, 2, 2, 2)
+            gap = -torch.minimum(over_xy[..., 0], over_xy[..., 1])
+            close = (gap < 2 * self.clearance).flatten(-2).any(dim=-1) & off_diagonal  # (G, n, n)
+            g, i, j = close.nonzero(as_tuple=True)  # (E,) each: scene, receiver, sender
+            relations = _edge_relations(lo[g, i], hi[g, i], lo[g, j], hi[g, j], self.clearance)  # (E, 40)
+            receivers = g * n + i  # (E,) rows of the flat (G n, H) node states
+            h = self.embed(self.node_features(pos, goal, size)).relu()  # (G, n, H)
+            for receiver, sender, pair, message, update, norm in layers:
+                flat = h.reshape(g_count * n, -1)
+                r, s = receiver(h).reshape(g_count * n, -1), sender(h).reshape(g_count * n, -1)
+                hidden_ij = (r[receivers] + s[g * n + j] + pair(relations)).relu()  # (E, H)
+                messages = message(hidden_ij).relu()  # (E, H), >= 0
+                index = receivers[:, None].expand_as(messages)
+                pooled = torch.zeros_like(flat).scatter_reduce_(0, index, messages, "amax")  # (G n, H)
+                pooled = pooled.reshape(g_count, n, -1)
+                h = norm(h + update(torch.cat([h, pooled], dim=-1)))  # (G, n, H)
+            return self.head(h).reshape(g_count * n, -1)  # (G n, C)
+
+        return logits
 
     def extra_repr(self) -> str:
         return f"in_features={self.in_features}, hidden={self.hidden}, aggr={self.aggr!r}, clearance={self.clearance}"

@@ -213,3 +213,19 @@ def test_geometric_learns_far_more_than_the_gnn(tmp_path) -> None:
     gnn, geometric = run("gnn"), run("geometric")
     assert geometric["test_accuracy"] > 0.93
     assert geometric["test_accuracy"] > gnn["test_accuracy"] + 0.2
+
+
+@pytest.mark.parametrize("aggr", ["max", "max+add"])
+@pytest.mark.parametrize("n", [1, 2, 9])
+def test_the_frozen_sparse_planning_form_equals_forward(n: int, aggr: str) -> None:
+    """Close pairs only, several scenes per call: forward's logits (to float precision) and its
+    argmax, on crowded scenes where many pairs are close and many are not."""
+    net = network(aggr=aggr)
+    graphs = 3
+    x, batch, _ = scenes([n] * graphs, seed=n)
+    x[:n, [0, 3]] *= 4.0  # the first scene spread out: few close pairs
+    with torch.inference_mode():
+        frozen = net.frozen(n)(x)  # (graphs n, C)
+        alone = torch.cat([net(x[batch == g], torch.zeros(n, dtype=torch.int64), 1) for g in range(graphs)])
+    torch.testing.assert_close(frozen, alone, **TOL)
+    assert torch.equal(frozen.argmax(dim=1), alone.argmax(dim=1))
