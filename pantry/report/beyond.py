@@ -54,7 +54,7 @@ def accuracy_lines(results: list[dict]) -> list[str]:
     ]
 
 
-def rollout_lines(sweep: Path) -> list[str]:
+def rollout_lines(sweep: Path, figure: str | None = None) -> list[str]:
     found = []
     for path in sorted(sweep.glob("train/*/rollout_*/" + keys.METRICS_JSON)):
         # metrics.json holds the numbers; what was rolled out (policy, objects) is in provenance.json
@@ -84,8 +84,10 @@ def rollout_lines(sweep: Path) -> list[str]:
         "",
         "*failures*: episodes per outcome other than solved (loop: the step budget ran out after "
         "a state came back; step_budget: without one; illegal_move: the world refused a move; "
-        "no_move: no legal move left).",
+        "no_move: no legal move left). *steps / expert*: over solved episodes, on the same "
+        "scenes as the expert's.",
         "",
+        *([f"![steps against the expert]({figure})", ""] if figure else []),
         *table(header, body),
     ]
 
@@ -198,12 +200,14 @@ def timing_lines(sweep: Path) -> list[str]:
     ]
 
 
-def beyond_section(sweep: Path, results: list[dict], curve_figure: str | None = None) -> list[str]:
+def beyond_section(
+    sweep: Path, results: list[dict], curve_figure: str | None = None, steps_figure: str | None = None
+) -> list[str]:
     """The section's lines, or none when the sweep holds nothing beyond the paper's protocol."""
     parts = [optimal_lines(sweep), strategy_lines(sweep), curve_lines(sweep, curve_figure)]
     if not any(parts) and not (sweep / "stage_seconds.json").is_file():
         return []
-    parts = [accuracy_lines(results), rollout_lines(sweep), *parts, timing_lines(sweep)]
+    parts = [accuracy_lines(results), rollout_lines(sweep, steps_figure), *parts, timing_lines(sweep)]
     lines = ["## Beyond the paper", ""]
     for part in parts:
         lines += part

@@ -281,6 +281,33 @@ def rollout_success(rollouts: list[dict]) -> Figure | None:
     return fig
 
 
+def rollout_steps(rollouts: list[dict]) -> Figure | None:
+    """Steps per solved episode over the expert's steps on the same scenes, per object count,
+    one colour per model and policy (mean over rollout folders); 1 is the expert."""
+    rows = [r for r in rollouts if r.get("mean_steps_ratio") is not None and r["policy"] != "expert"]
+    if not rows:
+        return None
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    series = sorted({(r["model"] or "", r["policy"]) for r in rows})
+    styles = series_styles([f"{m} / {p}" if m else p for m, p in series])
+    for (model, policy), (colour, marker) in zip(series, styles.values()):
+        groups: dict[int, list[float]] = {}
+        for r in rows:
+            if (r["model"] or "", r["policy"]) == (model, policy):
+                groups.setdefault(r["n_objects"], []).append(r["mean_steps_ratio"])
+        xs = sorted(groups)
+        label = f"{model_label(model)} / {policy}" if model else policy
+        ax.plot(xs, [float(np.mean(groups[x])) for x in xs], color=colour, marker=marker, label=label)
+    ax.axhline(1.0, color="black", linewidth=0.8, linestyle="--")
+    ax.set_xlabel("objects per scene")
+    ax.set_xticks(sorted({r["n_objects"] for r in rows}))
+    ax.set_ylabel("steps / expert's steps (solved episodes)")
+    ax.set_title("Closed-loop rollouts: plan length against the expert", fontsize="medium")
+    _legend_outside(fig, ax)
+    return fig
+
+
 def learning_curve(rows: list[dict]) -> Figure | None:
     """Fresh-state accuracy against the number of training states, per model and object count
     (profile=beyond's learning curve; rows of OUT/curve/learning_curve.parquet)."""

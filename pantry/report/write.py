@@ -31,6 +31,7 @@ FIGURE_FILES = {
     "confusion": "confusion.png",
     "rollout": "rollout_success.png",
     "curve": "learning_curve.png",
+    "steps": "rollout_steps.png",
 }
 
 
@@ -90,6 +91,7 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
         "confusion": draw.confusion_figure(results),
         "rollout": draw.rollout_success(rollouts),
         "curve": draw.learning_curve(learning_curve_rows(found.root)),  # profile=beyond's
+        "steps": draw.rollout_steps(rollouts),  # the beyond section's, beside its closed-loop table
     }
     # Each figure twice: PNG for REPORT.md, SVG for papers and slides (same name, .svg).
     pngs = {k: None if fig is None else draw.png_bytes(fig) for k, fig in drawn.items()}
@@ -100,12 +102,13 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
         "confusion": "no model has an evaluation at its training object count",
         "rollout": "no rollouts (episodes.parquet) under the sweep",
         "curve": "no learning curve (profile=beyond's curve/learning_curve.parquet)",
+        "steps": "no solved rollout episodes",
     }
     linked = {k: f"{FIGURES_DIR}/{FIGURE_FILES[k]}" for k, png in pngs.items() if png is not None}
     # the learning curve is profile=beyond's alone: no note in other reports that it is missing
-    skipped = {k: reasons[k] for k, png in pngs.items() if png is None and k != "curve"}
+    skipped = {k: reasons[k] for k, png in pngs.items() if png is None and k not in ("curve", "steps")}
     report = render(found, results, rollouts, linked, skipped)
-    beyond = beyond_section(found.root, results, linked.get("curve"))  # profile=beyond's tables
+    beyond = beyond_section(found.root, results, linked.get("curve"), linked.get("steps"))  # profile=beyond's
     report = report.rstrip("\n") + "\n\n" + "\n".join(beyond) if beyond else report
     simulated = sim_section(found.root)  # profile=sim's rollouts under OUT/sim, when it wrote them
     report = report.rstrip("\n") + "\n\n" + "\n".join(simulated) if simulated else report

@@ -211,3 +211,6 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     assert {r["epochs"] for r in curve if r["train_states"] == 30} == {2 * 4}  # 40 / 10 = 4x, capped at 4
     report = (out / "report" / keys.REPORT_FILE).read_text()
     assert "### Learning curve" in report and "figures/learning_curve.png" in report
+    assert (
+        "figures/rollout_steps.png" in report and (out / "report" / "figures" / "rollout_steps.png").is_file()
+    )
