@@ -2,8 +2,10 @@
 # Beyond the paper (issue 9): models trained on scenes of every count 1..10 on the growing table
 # (world=table_large), scored on fresh states of 1..15, 20, 30, 50 and 100 objects, run in the
 # closed loop at 5..100 objects, a learning curve, plans against the shortest (n <= 6).
-# `pantry reproduce profile=beyond`; sized for 30 min on this 2-core machine, measured at 44 min
-# while other jobs held the load at 6-9 (README: the wall time per stage).
+# `pantry reproduce profile=beyond`; sized for 30 min on this 2-core machine (README: the wall
+# time per stage). Its accuracy part alone (no rollouts) took 33.7 min at a load average of 8-10
+# (train 9 runs 21 min, evaluate 5.3, learning curve 6.9); before, with attention and 40k
+# states, training alone took 42 min under the same load.
 defaults:
   - override /world: table_large
 out: runs/beyond
