@@ -31,7 +31,7 @@ train_options:
 rollout_model: geometric  # the best model (README: the per-model sweep); its sparse planning form runs 100 objects at ~30 ms a step
 rollout_policies: [model, masked, ordered, verified, lookahead]  # the expert's own steps are every rollout's yardstick
 rollout_objects: [5, 15, 30, 50, 100]
-rollout_episodes: [200, 200, 60, 20, 6]  # what fits in the 30 minutes beside the rest (n = 100: ~10 s an episode)
+rollout_episodes: [200, 200, 60, 20, 6]  # what fits beside the rest; the issue's counts (1000 at 15, 200 elsewhere): scripts/closed_loop.py (README)
 optimal_objects: [2, 3, 4, 5, 6]
 strategy_objects: [5, 15, 30]
 optimal_scenes: 20
