@@ -448,7 +448,7 @@ class SimConfig:
     # stroke lets more boxes be taken across either side, away from a tall neighbour
     # A hardware choice (docs/sim.md): each finger on a slim rod this long, so the palm and the
     # wrist ride this much higher above what the fingertips hold; the rail is raised by as much.
-    finger_extension: float = 0.15
+    finger_extension: float = 0.3
     grasp_depth: float = 0.02  # how far below an object's top the fingertips close
     clearance: float = 0.04  # transport height above everything under the path
     approach: float = 0.08  # pre-grasp / pre-place height above the grasp pose

@@ -11,7 +11,7 @@ settle_steps: 240
 rail_y: 0.45
 mount_height: 1.1
 finger_stroke: 0.06
-finger_extension: 0.15  # a hardware choice: slim rods between hand and fingers (docs/sim.md)
+finger_extension: 0.3  # a hardware choice: slim rods between hand and fingers (docs/sim.md)
 grasp_depth: 0.02
 clearance: 0.04
 approach: 0.08

@@ -207,13 +207,15 @@ def run_episode(
             result.reason = "illegal_move"
             break
         if world is not None:
-            failed = world.execute(decision.node, decision.dest, planning)
+            parking = state if decision.kind == keys.INTERMEDIATE else None  # the arm may park elsewhere
+            failed = world.execute(decision.node, decision.dest, planning, parking)
             if log is not None:
                 log.write_gripper(episode, result.steps - 1, *world.path)
             if failed:
                 result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
                 break
-        state = apply_move(state, decision.node, decision.dest)  # a refusal here is a bug: it raises
+        dest = decision.dest if world is None else world.placed
+        state = apply_move(state, decision.node, dest)  # a refusal here is a bug: it raises
         key = state.pos.round(6).tobytes()
         looped = looped or key in seen
         seen.add(key)

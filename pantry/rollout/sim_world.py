@@ -24,6 +24,7 @@ import numpy as np
 
 from pantry import keys
 from pantry.config import RolloutConfig
+from pantry.expert.intermediate import qualifying, staging_grid, table_grid
 from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.arm import Arm, judge
 from pantry.sim.camera import Camera
@@ -33,6 +34,8 @@ from pantry.sim.stability import stands
 from pantry.world import Scene
 
 SNAP_TOL = 0.01  # metres: a measurement this close to the goal or the belief is taken as it
+PARK_TRIES = 8  # other qualifying intermediate poses the arm tries when it cannot make the chosen one
+PARK_SPACING = 0.03  # metres between the intermediate poses tried (the grid's neighbours fail alike)
 STABLE_MARGIN = 0.003  # metres: scenes whose stacks' centres of mass come closer to an edge are skipped
 
 
@@ -88,6 +91,7 @@ class SimWorld:
         self.observations = 0  # observe() calls this episode: observation k is of step k
         self.last: SimObservation | None = None  # the latest, for the log
         self.path = (np.zeros((0, 3)), np.zeros((0, 4)))  # the hand's path in the latest move
+        self.placed: np.ndarray | None = None  # where the latest move put its object
 
     def close(self) -> None:
         self.sim.close()
@@ -161,13 +165,26 @@ class SimWorld:
         self.last.episode = episode
         return self.last
 
-    def execute(self, i: int, dest: np.ndarray, planning: float) -> str:
-        """Move object i to `dest` with the arm (or teleport it), settle; "" or the failure reason."""
+    def execute(self, i: int, dest: np.ndarray, planning: float, parking: Scene | None = None) -> str:
+        """Move object i to `dest` with the arm (or teleport it), settle; "" or the failure reason.
+
+        `parking` (the believed scene) marks an intermediate move: where the arm cannot make it
+        (refused before anything moved), it tries up to PARK_TRIES other poses that qualify as
+        the expert's intermediate poses, in the expert's scan order (`self.placed` says which
+        one it used). The labels and the goals stay the expert's; only the parking spot moves.
+        """
         cost = self.stats.cost[-1]
         cost.planning = planning
         clock = time.perf_counter()
+        self.placed = np.asarray(dest, float).copy()
         if self.arm is not None:
             result = self.arm.move(i, self.belief, dest)
+            if result.reason in REFUSED and parking is not None:
+                for other in self._parking(parking, i, self.placed):
+                    retry = self.arm.move(i, self.belief, other)
+                    if retry.reason not in REFUSED:
+                        result, self.placed = retry, other
+                        break
             self.path = (result.hand_path, result.hand_orientation)
             self.stats.path_length += result.path_length
             self.stats.duration += result.duration
@@ -182,10 +199,27 @@ class SimWorld:
             )
         cost.arm = time.perf_counter() - clock
         if not reason:
-            self.belief[i] = dest
+            self.belief[i] = self.placed
         elif not self.stats.failure:
             self.stats.failure = reason
         return reason
+
+    def _parking(self, scene: Scene, i: int, chosen: np.ndarray) -> list[np.ndarray]:
+        """Other intermediate poses of object i, in the expert's scan order, PARK_SPACING apart."""
+        step = self.cfg.expert.grid_step
+        grids = [staging_grid(scene, i, step)]
+        if self.cfg.expert.intermediate == "nearest_free":
+            near = table_grid(scene, i, step)
+            grids.insert(0, near[np.argsort(np.linalg.norm(near - scene.pos[i, :2], axis=1), kind="stable")])
+        out: list[np.ndarray] = []
+        for grid in grids:
+            for centre in grid[qualifying(scene, i, grid)]:
+                tried = [chosen[:2], *(pose[:2] for pose in out)]
+                if min(np.abs(centre - t).max() for t in tried) >= PARK_SPACING:
+                    out.append(np.array([centre[0], centre[1], 0.0]))
+                if len(out) == PARK_TRIES:
+                    return out
+        return out
 
 
 def _on_supports(pos: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -205,3 +239,4 @@ def _on_supports(pos: np.ndarray, sizes: np.ndarray) -> np.ndarray:
 
 
 FAILURES = keys.SIM_FAILURES
+REFUSED = (keys.SIM_COLLISION, keys.SIM_UNREACHABLE)  # planned and refused: nothing moved

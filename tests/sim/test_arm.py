@@ -118,7 +118,8 @@ def test_a_short_box_beside_tall_ones_is_picked_and_put_back_with_the_rods(sim, 
     # A tuna can (33 mm) with a 190 mm mustard bottle 4 cm away on +x and on +y: the fingers
     # (8 mm margin + 26 mm thick) fit the gaps, but a palm 0.039 m above the grasp point (13 mm
     # up the can) passes 52 mm over the table, far under the bottles' tops, on either closing
-    # axis. With 0.15 m rods it passes at 0.202 m, over them. The stock fingers are refused.
+    # axis. With rods of 0.15 m or more it passes at 0.202 m or higher, over them. The stock
+    # fingers are refused.
     tuna, mustard, gap = [0.085, 0.085, 0.033], [0.058, 0.095, 0.190], 0.04
     pos = [[0.3, 0.3, 0.0], [0.3 + 0.0425 + gap + 0.029, 0.3, 0.0], [0.3, 0.3 + 0.0425 + gap + 0.0475, 0.0]]
     scene = scene_of([tuna, mustard, mustard], pos)
@@ -128,7 +129,7 @@ def test_a_short_box_beside_tall_ones_is_picked_and_put_back_with_the_rods(sim, 
         stock.load(scene)
         stock.settle()
         assert stock_arm.move(0, stock.poses(), away).reason == keys.SIM_COLLISION
-    assert rollout_cfg.sim.finger_extension == 0.15
+    assert rollout_cfg.sim.finger_extension >= 0.15
     sim.load(scene)
     sim.arm.go_home()
     sim.settle()

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pyarrow.parquet as pq
+import pytest
 
 from pantry import keys
 from pantry.cli.app import compose_config, to_schema
@@ -94,3 +95,34 @@ def test_simulated_rollouts_sample_stacks_inside_their_carrier():
     assert np.array_equal(
         scene.pos, sample_scene(np.random.default_rng([plain.seed, 0]), 15, plain.world).pos
     )
+
+
+def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_against_a_tall_box():
+    # Two cracker boxes (60 x 158 mm, 210 mm tall; too deep to take across y): one stands at the
+    # far left of the staging strip, and the expert's first intermediate pose for the other is
+    # flush against it (x = 0.03 + 0.03 + 0.03 = 0.09), where a finger cannot go down between them.
+    from pantry.expert import intermediate_pose
+    from pantry.rollout.sim_world import SimWorld
+    from pantry.world import Scene, Table, apply_move
+
+    cfg = to_schema(compose_config("rollout", ["perception=truth", "executor=arm"]))
+    cracker = [0.060, 0.158, 0.210]
+    pos = np.array([[0.4, 0.3, 0.0], [0.03, 0.9 - 0.079, 0.0]])
+    scene = Scene(["a", "b"], np.array([cracker, cracker]), pos, pos.copy(), Table())
+    chosen = intermediate_pose(scene, 0, cfg.expert.intermediate, cfg.expert.grid_step)
+    assert chosen[0] == pytest.approx(0.09) and chosen[1] == pytest.approx(0.819)
+    world = SimWorld(cfg)
+    try:
+        world.reset(scene, [0, 0, 0])
+        state = world.observe(scene)
+        assert world.execute(0, chosen, 0.0) == keys.SIM_COLLISION  # as an expert's move: refused
+        world.reset(scene, [0, 0, 0])
+        state = world.observe(scene)
+        assert world.execute(0, chosen, 0.0, parking=state) == ""  # as a parking move: elsewhere
+        placed = world.placed
+        assert placed[0] >= 0.09 + 0.03 - 1e-9 and placed[1] >= scene.table.depth  # on the strip, apart
+        apply_move(scene, 0, placed)  # a legal move of the world (raises otherwise)
+        assert np.abs(world.sim.poses()[0] - placed).max() < 3e-3
+        assert np.array_equal(world.belief[0], placed)
+    finally:
+        world.close()
