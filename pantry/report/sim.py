@@ -100,8 +100,9 @@ def sim_section(root: Path) -> list[str]:
         "table, perception estimates the poses, the policy chooses a move on that belief, the "
         "rail-mounted Panda picks and places it, physics settles, and the next step starts from what "
         "the simulator shows. `truth` feeds the simulator's poses; `camera` the noise-free depth "
-        "camera's estimate; `camera_noisy` adds depth noise and dropout. Every row uses the arm, "
-        "`world=sim` and the same scenes.",
+        "camera's estimate; `camera_noisy` adds depth noise and dropout. Every row uses the arm "
+        "(on 0.30 m finger rods, a stated hardware choice), `world=sim` with the simulator's "
+        "stacking rules (no overhang) and the same scenes.",
         "",
         "### Success and why episodes fail",
         "",
