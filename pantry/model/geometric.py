@@ -53,36 +53,7 @@ def pair_relations(pos: Tensor, goal: Tensor, size: Tensor, clearance: float) ->
     hi = torch.stack([hi_pos, hi_goal], dim=2)
     lo_i, hi_i = lo[:, :, None, :, None], hi[:, :, None, :, None]  # (G, n, 1, 2, 1, 3)
     lo_j, hi_j = lo[:, None, :, None], hi[:, None, :, None]  # (G, 1, n, 1, 2, 3)
-    over = torch.minimum(hi_i, hi_j) - torch.maximum(lo_i, lo_j)  # (G, n, n, 2, 2, 3)
-    shared = over > EPS
-    hits = shared.all(dim=-1)
-    height = shared[..., 2]
-    along_y, along_x = height & shared[..., 1], height & shared[..., 0]
-
-    def near(gap: Tensor) -> Tensor:
-        return (gap >= -EPS) & (gap < clearance)
-
-    sides = torch.stack(
-        [
-            along_y & near(lo_j[..., 0] - hi_i[..., 0]),
-            along_y & near(lo_i[..., 0] - hi_j[..., 0]),
-            along_x & near(lo_j[..., 1] - hi_i[..., 1]),
-            along_x & near(lo_i[..., 1] - hi_j[..., 1]),
-        ],
-        dim=-1,
-    )  # (G, n, n, 2, 2, 4)
-
-    def on_top(lo_a: Tensor, hi_a: Tensor, lo_b: Tensor, hi_b: Tensor) -> Tensor:
-        centre = (lo_a[..., :2] + hi_a[..., :2]) / 2
-        level = (lo_a[..., 2] - hi_b[..., 2]).abs() <= EPS
-        inside = ((centre >= lo_b[..., :2] - EPS) & (centre <= hi_b[..., :2] + EPS)).all(dim=-1)
-        return level & inside
-
-    rests_on = on_top(lo_i, hi_i, lo_j, hi_j)
-    carries = on_top(lo_j, hi_j, lo_i, hi_i)
-    scaled = (over / OVERLAP_SCALE).clamp(-1.0, 2.0)
-    flags = torch.cat([hits.unsqueeze(-1), sides, rests_on.unsqueeze(-1), carries.unsqueeze(-1)], dim=-1)
-    relations = torch.cat([scaled, flags.to(scaled.dtype)], dim=-1)  # (G, n, n, 2, 2, 10)
+    relations, over = _box_relations(lo_i, hi_i, lo_j, hi_j, clearance)  # (G, n, n, 2, 2, 10)
     gap = -torch.minimum(over[..., 0], over[..., 1])  # (G, n, n, 2, 2) footprint gap
     close = (gap < 2 * clearance).flatten(-2).any(dim=-1)  # (G, n, n)
     return relations.flatten(-3), close
@@ -91,9 +62,17 @@ def pair_relations(pos: Tensor, goal: Tensor, size: Tensor, clearance: float) ->
 def _edge_relations(lo_i: Tensor, hi_i: Tensor, lo_j: Tensor, hi_j: Tensor, clearance: float) -> Tensor:
     """:func:`pair_relations`' (E, 40) relations of E pairs of objects given by their boxes'
     corners (E, 2, 3) each (now, goal): the same expressions, for the listed pairs only."""
-    lo_i, hi_i = lo_i[:, :, None], hi_i[:, :, None]  # (E, 2, 1, 3)
-    lo_j, hi_j = lo_j[:, None], hi_j[:, None]  # (E, 1, 2, 3)
-    over = torch.minimum(hi_i, hi_j) - torch.maximum(lo_i, lo_j)  # (E, 2, 2, 3)
+    relations, _ = _box_relations(lo_i[:, :, None], hi_i[:, :, None], lo_j[:, None], hi_j[:, None], clearance)
+    return relations.flatten(-3)  # (E, 40)
+
+
+def _box_relations(
+    lo_i: Tensor, hi_i: Tensor, lo_j: Tensor, hi_j: Tensor, clearance: float
+) -> tuple[Tensor, Tensor]:
+    """The :data:`RELATIONS` of boxes i against boxes j, given by corners that broadcast
+    against each other (last axis x, y, z): relations (..., 10) and the overlap per axis
+    (..., 3). One set of expressions for the dense and the listed-pairs forms."""
+    over = torch.minimum(hi_i, hi_j) - torch.maximum(lo_i, lo_j)
     shared = over > EPS
     hits = shared.all(dim=-1)
     height = shared[..., 2]
@@ -122,7 +101,7 @@ def _edge_relations(lo_i: Tensor, hi_i: Tensor, lo_j: Tensor, hi_j: Tensor, clea
     carries = on_top(lo_j, hi_j, lo_i, hi_i)
     scaled = (over / OVERLAP_SCALE).clamp(-1.0, 2.0)
     flags = torch.cat([hits.unsqueeze(-1), sides, rests_on.unsqueeze(-1), carries.unsqueeze(-1)], dim=-1)
-    return torch.cat([scaled, flags.to(scaled.dtype)], dim=-1).flatten(-3)  # (E, 40)
+    return torch.cat([scaled, flags.to(scaled.dtype)], dim=-1), over
 
 
 class Geometric(nn.Module):
