@@ -7,12 +7,15 @@
 
 The policy plans on the robot's belief, a pantry Scene. Each step perception (or
 the simulator's own poses, with perception=truth) measures where the objects are;
-a measured pose within `SNAP_TOL` of the object's goal or of where the robot last
-believed it is taken to be that pose (data association: the world's rules compare
-poses to 1e-6, no sensor does), else the measurement itself is believed, its
-height put on the support under it. An object perception missed keeps its last
-belief. The belief at an episode's start is the scene's start state: the robot is
-told the layout it starts from, as pantry's scene says, and the camera checks it.
+each measured height is first put on the support under it (the table, or the
+believed top of the box under its footprint centre); then a measured pose within
+`SNAP_TOL` of the object's goal or of where the robot last believed it is taken to
+be that pose (data association: the world's rules compare poses to 1e-6, no sensor
+does), else the measurement itself is believed. An object perception missed (its
+top hidden under the box it carries, or behind another) keeps its last belief: a
+remembered pose, not a measured one. The belief at an episode's start is the
+scene's start state: the robot is told the layout it starts from, as pantry's
+scene says, and the camera checks it.
 """
 
 from __future__ import annotations
@@ -130,12 +133,17 @@ class SimWorld:
             hidden = np.zeros((state.n, 2))
         self._record(state.n, truth, measured, seen)
         tol = np.concatenate([hidden, np.zeros((state.n, 1))], axis=1) + SNAP_TOL  # (n, 3)
+        # Boxes rest on the table or on a box: each measured height goes onto the support under
+        # it before it is compared, so a height error alone never moves a box off its goal.
+        proposed = self.belief.copy()
+        proposed[seen] = measured[seen]
+        proposed = _on_supports(proposed, state.sizes)
         belief = self.belief.copy()
         for i in np.flatnonzero(seen):
-            if (np.abs(measured[i] - state.goal[i]) <= tol[i]).all():
+            if (np.abs(proposed[i] - state.goal[i]) <= tol[i]).all():
                 belief[i] = state.goal[i]
-            elif (np.abs(measured[i] - self.belief[i]) > tol[i]).any():
-                belief[i] = measured[i]
+            elif (np.abs(proposed[i] - self.belief[i]) > tol[i]).any():
+                belief[i] = proposed[i]
         belief = _on_supports(belief, state.sizes)
         self.belief = belief
         out = state.copy()

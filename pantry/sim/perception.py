@@ -14,7 +14,8 @@ matched to objects greedily by distance to the robot's belief (where it last
 knew them) with a top-height check; an object that matches nothing, or shows
 fewer than `MIN_PIXELS` top-face pixels, or whose "top face" is a sliver
 (`MIN_FACE_EXTENT`: the upper edge of a side, its top hidden under a box of the
-same footprint), is reported missing, never invented.
+same footprint) or is not level (`LEVEL_SHARE`: the upper edges of two sides, the
+same hidden top seen from a corner), is reported missing, never invented.
 With two views the per-object estimates of both are averaged.
 """
 
@@ -34,6 +35,12 @@ HEIGHT_TOL = 0.02  # metres between a detection's top and an object's believed t
 # A "top face" narrower than this in x or y is the upper edge of a side face: the top is hidden
 # (a box under another of its own footprint), so the object is not seen rather than misplaced.
 MIN_FACE_EXTENT = 0.01
+# A top face is level: at least LEVEL_SHARE of its band lies within LEVEL_TOL (plus twice the
+# configured depth noise) of its height. Where the top is wholly hidden under the box it carries,
+# the band holds only the upper parts of two side faces, spread evenly over it (an L of two
+# edges, so MIN_FACE_EXTENT does not catch it): its "top" was 10-25 mm low and the belief looped.
+LEVEL_TOL = 0.0015
+LEVEL_SHARE = 0.5
 
 
 @dataclass
@@ -71,6 +78,9 @@ def detect(frame: Frame, camera: Camera, background: set[int]) -> list[Detection
         if len(face) < MIN_PIXELS:
             continue
         top = float(np.median(face[:, 2]))
+        noise = camera.cfg.depth_noise * float(np.median(np.linalg.norm(face - camera.eye, axis=1)))
+        if np.mean(np.abs(face[:, 2] - top) <= LEVEL_TOL + 2 * noise) < LEVEL_SHARE:
+            continue  # no level face: side faces only, the top is hidden
         lo, hi = np.quantile(face[:, :2], 0.02, axis=0), np.quantile(face[:, :2], 0.98, axis=0)
         if np.any(hi - lo < MIN_FACE_EXTENT):
             continue
