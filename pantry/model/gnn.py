@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch.nn.functional as F
 from torch import Tensor, nn
 
@@ -66,3 +67,38 @@ class GNN(nn.Module):
             return F.linear(h, head_weight, head_bias).reshape(n, -1)  # (n, n_classes)
 
         return logits
+
+    def frozen_numpy(self, n: int) -> Callable[[np.ndarray], np.ndarray]:
+        """`frozen(n)` in numpy: float32 features (n, F) in, float32 logits (n, n_classes) out.
+
+        The planning loop's fastest form: at n = 15 each of forward's dozen tensor
+        operations costs torch a few microseconds of dispatch, numpy about one. The
+        same algebra with the same float32 weights, but numpy's matrix products sum in
+        another order than torch's, so the logits agree within float32 rounding, not
+        bit for bit (tests bound the difference and compare the argmax).
+        """
+        layers = []
+        for conv in self.convs:
+            w_self, w_graph, bias = conv.dense_weights(n)
+            layers.append((_matrix(w_self), _matrix(w_graph), 0.0 if bias is None else _vector(bias)))
+        head_weight, head_bias = _matrix(self.head.weight), _vector(self.head.bias)
+
+        def logits(x: np.ndarray) -> np.ndarray:
+            h = x  # (n, F)
+            for w_self, w_graph, bias in layers:
+                graph_term = h.sum(axis=0, keepdims=True) @ w_graph + bias  # (1, hidden)
+                h = h @ w_self  # (n, hidden)
+                h += graph_term
+                np.maximum(h, 0.0, out=h)  # ReLU
+            return h @ head_weight + head_bias  # (n, n_classes)
+
+        return logits
+
+
+def _matrix(weight) -> np.ndarray:
+    """A linear layer's (out, in) weight as the contiguous (in, out) float32 array `x @ w` wants."""
+    return np.ascontiguousarray(weight.detach().numpy().T)
+
+
+def _vector(bias) -> np.ndarray:
+    return bias.detach().numpy().copy()

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import numpy as np
 import torch
 from torch import Tensor, nn
 
@@ -44,6 +47,30 @@ class MLP(nn.Module):
         flat = x.reshape(n_graphs, self.n_objects * self.in_features)  # (G, n*F)
         logits = self.net(flat)  # (G, n*C)
         return logits.view(n_graphs * self.n_objects, self.n_classes)  # (N, C)
+
+    def frozen_numpy(self, n: int) -> Callable[[np.ndarray], np.ndarray]:
+        """Logits (n, n_classes) float32 of one scene, float32 features x (n, F) in, numpy throughout.
+
+        The planning loop's form of `forward` (see `GNN.frozen_numpy`): the same float32
+        weights and algebra, equal to forward within float32 rounding, not bit for bit.
+        """
+        if n != self.n_objects:
+            raise ValueError(f"mlp is built for exactly {self.n_objects} objects per scene, got {n}")
+        layers = [
+            (np.ascontiguousarray(m.weight.detach().numpy().T), m.bias.detach().numpy().copy())
+            for m in self.net
+            if isinstance(m, nn.Linear)
+        ]
+
+        def logits(x: np.ndarray) -> np.ndarray:
+            h = x.reshape(1, n * self.in_features)  # (1, n*F)
+            for k, (weight, bias) in enumerate(layers):
+                h = h @ weight + bias
+                if k < len(layers) - 1:
+                    np.maximum(h, 0.0, out=h)  # ReLU
+            return h.reshape(n, self.n_classes)  # (n, C)
+
+        return logits
 
     def _check_sizes(self, batch: Tensor, n_graphs: int) -> None:
         sizes = torch.bincount(batch, minlength=n_graphs)  # (G,)

@@ -4,20 +4,89 @@
 answer for one object or for all of them in every step of their hot path.
 `LegalMoves` evaluates the same conditions (DESIGN.md section 2, "A move", as
 `pantry.world.transition` and `pantry.world.geometry` implement them, with the same
-tolerances and the same floating-point expressions) for a set of subject objects
-at once, one (subjects, n) array per coordinate, and keeps what is fixed for an
-episode (sizes, goal boxes). "Surrounded" is not re-derived here: it calls the
-world's `geometry.side_cover`, so the world and the rollout cannot disagree on it.
-Tests check the rest against `move_violation`, `Scene.free` and the independent
-reference (tests/reference) on random play and on touching boxes.
+tolerances) for a set of subject objects at once, and keeps what is fixed for an
+episode (sizes, goal boxes). Tests check it against `move_violation`, `Scene.free`
+and the independent reference (tests/reference) on random play and on touching boxes.
+
+Every pairwise condition the world tests has the form `d > c` for a difference
+`d = fl(a_k - b_s)` of a number of object k and a number of subject s, once it is
+rewritten with three exact identities of floating point:
+
+- `min(a1, a2) - max(b1, b2) > c` (an overlap) holds if and only if every
+  `fl(ai - bj) > c`: rounding is monotone and min / max pick one of their inputs;
+- `a >= b` holds if and only if `fl(a - b) >= 0`, and `fl(b - a)` is `-fl(a - b)`
+  (so `|d| <= c` and `d < c` become comparisons of negated columns);
+- `x >= c` holds if and only if `x > nextafter(c, -inf)`.
+
+So a state costs one (m, n, COLUMNS) subtraction of per-object columns, one
+comparison with a row of thresholds and a few reductions over groups of six
+columns, instead of a few dozen small array operations per condition: the answers
+are the world's exactly, not within a tolerance.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from pantry.world import Scene, geometry
+from pantry.world import Scene
 from pantry.world.geometry import GOAL_TOL, TOL
+
+# Per-object numbers a state is described by, each also negated (offset +12):
+# lo (0-2), hi (3-5), footprint centre cx, cy (6, 7), lo_x - TOL, lo_y - TOL (8, 9),
+# hi_x + TOL, hi_y + TOL (10, 11); then, fixed for an episode, the goal box's
+# lo (24-26), hi (27-29), its pose (30-32), each negated (+9: 33-41).
+_LO, _HI, _C, _LT, _HT, _NEG = 0, 3, 6, 8, 10, 12
+_GLO, _GHI, _GOAL, _GNEG = 24, 27, 30, 9
+_STATE_COLUMNS, _ALL_COLUMNS = 24, 42
+_X, _Y, _Z = 0, 1, 2
+
+
+def _neg(column: int) -> int:
+    return column + (_NEG if column < _STATE_COLUMNS else _GNEG)
+
+
+_AT_LEAST = np.nextafter(-TOL, -np.inf)  # d >= -TOL as d > _AT_LEAST
+_NON_NEGATIVE = np.nextafter(0.0, -1.0)  # d >= 0 as d > _NON_NEGATIVE
+
+
+def _conditions(clearance: float) -> list[tuple[int, int, float]]:
+    """(column of k, column of s, threshold c): `fl(k - s) > c`, in 7 groups of 6 that all must hold.
+
+    Group 0: k rests on s (geometry.rests_on); 1-4: k blocks side +x, -x, +y, -y of s
+    (geometry.side_cover); 5: k intersects s's goal box (geometry.intersects);
+    6: k carries s at its goal (geometry.supporters).
+    """
+    neg = _neg
+    lo, hi = (lambda a: _LO + a), (lambda a: _HI + a)
+
+    def level(k: int, s: int) -> list[tuple[int, int, float]]:  # |fl(k - s)| <= TOL
+        return [(k, s, _AT_LEAST), (neg(k), neg(s), _AT_LEAST)]
+
+    def within(k: int, s_low: int, s_high: int) -> list[tuple[int, int, float]]:  # s_low <= k <= s_high
+        return [(k, s_low, _NON_NEGATIVE), (neg(k), neg(s_high), _NON_NEGATIVE)]
+
+    def overlap(a: int) -> list[tuple[int, int, float]]:  # the boxes of k and s share axis a by > TOL
+        return [(hi(a), lo(a), TOL), (neg(lo(a)), neg(hi(a)), TOL)]
+
+    def near(a: int, plus: bool) -> list[tuple[int, int, float]]:  # the gap past a face: [-TOL, clearance)
+        if plus:  # gap lo_k - hi_s
+            return [(lo(a), hi(a), _AT_LEAST), (neg(lo(a)), neg(hi(a)), -clearance)]
+        return [(neg(hi(a)), neg(lo(a)), _AT_LEAST), (hi(a), lo(a), -clearance)]  # gap lo_s - hi_k
+
+    rests = level(_LO + _Z, _HI + _Z) + within(_C, _LT, _HT) + within(_C + 1, _LT + 1, _HT + 1)
+    sides = []
+    for a, other in ((_X, _Y), (_Y, _X)):  # a side along x needs overlapping y and z extents
+        for plus in (True, False):
+            sides += near(a, plus) + overlap(other) + overlap(_Z)
+    goal = []
+    for a in (_X, _Y, _Z):
+        goal += [(hi(a), _GLO + a, TOL), (neg(lo(a)), neg(_GHI + a), TOL)]
+    # geometry.supporters: |hi_z - goal_z| <= TOL, lo - TOL <= goal <= hi + TOL in x and y,
+    # written as goal - (lo - TOL) >= 0 and (hi + TOL) - goal >= 0.
+    carry = level(_HI + _Z, _GOAL + _Z)
+    for a in (_X, _Y):
+        carry += [(neg(_LT + a), neg(_GOAL + a), _NON_NEGATIVE), (_HT + a, _GOAL + a, _NON_NEGATIVE)]
+    return rests + sides + goal + carry
 
 
 class LegalMoves:
@@ -26,63 +95,64 @@ class LegalMoves:
     def __init__(self, scene: Scene) -> None:
         n = scene.n
         self.goal = scene.goal.copy()
-        self.clearance = scene.table.gripper_clearance
         half = scene.sizes[:, :2] / 2
         # lo = pos - below, hi = pos + above: the very expressions of geometry.box_corners.
         self.below = np.concatenate([half, np.zeros((n, 1))], axis=1)  # (n, 3)
         self.above = np.concatenate([half, scene.sizes[:, 2:]], axis=1)  # (n, 3)
-        self.goal_lo, self.goal_hi = self.goal - self.below, self.goal + self.above
+        goal_lo, goal_hi = self.goal - self.below, self.goal + self.above
         t = scene.table
         self.goal_inside = (  # transition.on_table of the goal boxes: fixed for the episode
-            (self.goal_lo[:, 0] >= -TOL)
-            & (self.goal_lo[:, 1] >= -TOL)
-            & (self.goal_hi[:, 0] <= t.width + TOL)
-            & (self.goal_hi[:, 1] <= t.total_depth + TOL)
+            (goal_lo[:, 0] >= -TOL)
+            & (goal_lo[:, 1] >= -TOL)
+            & (goal_hi[:, 0] <= t.width + TOL)
+            & (goal_hi[:, 1] <= t.total_depth + TOL)
         )
         self.on_floor = np.abs(self.goal[:, 2]) <= TOL
         self.others = ~np.eye(n, dtype=bool)  # [s, k]: k is not s
         self.all = np.arange(n)
+        self._others = self.others[:, :, None]  # (n, n, 1): against every condition group
+        self._goal_extent = (goal_hi - goal_lo > TOL).all(axis=1)  # overlap's own-extent terms
+        self._numbers = np.empty((n, _ALL_COLUMNS))  # (n, 42): state columns per step, goal ones now
+        fixed = np.concatenate([goal_lo, goal_hi, self.goal], axis=1)  # (n, 9)
+        self._numbers[:, _GLO:] = np.concatenate([fixed, -fixed], axis=1)
+        k_cols, s_cols, limits = zip(*_conditions(scene.table.gripper_clearance), strict=True)
+        self._k, self._s = np.array(k_cols), np.array(s_cols)
+        self._limits = np.array(limits)  # (42,)
+        self._fixed = ON_FLOOR * self.on_floor + GOAL_INSIDE * self.goal_inside  # (n,) offsets into _ANSWERS
 
-    def free(self, lo: np.ndarray, hi: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """(m,) whether objects `rows` are graspable: nothing rests on them, not surrounded."""
-        (lx, ly, lz), (hx, hy, hz) = lo.T, hi.T  # (n,) each; subjects s are rows, others k columns
-        others = self.others[rows]  # (m, n)
-        lx_s, ly_s = lx[rows, None], ly[rows, None]
-        hx_s, hy_s, hz_s = hx[rows, None], hy[rows, None], hz[rows, None]
-        # geometry.rests_on: k covers s when k's bottom is at s's top and k's footprint centre on it.
-        cx, cy = (lx + hx) / 2, (ly + hy) / 2
-        on = (np.abs(lz - hz_s) <= TOL) & others
-        on &= (cx >= lx_s - TOL) & (cx <= hx_s + TOL) & (cy >= ly_s - TOL) & (cy <= hy_s + TOL)
-        covered = on.any(axis=1)
-        # "Surrounded" is the world's own predicate (geometry.side_cover), not a copy:
-        # every side of subject s is blocked by some object other than s.
-        cover = geometry.side_cover(lo[rows], hi[rows], lo, hi, self.clearance)  # (m, n, 4)
-        surrounded = (cover & others[:, :, None]).any(axis=1).all(axis=-1)
-        return ~covered & ~surrounded
+    def _relations(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
+        """(m, n, 7) which other objects k meet each condition group of `_conditions` for the
+        subjects s in `rows` (None: every object)."""
+        numbers = self._numbers
+        lo, hi = numbers[:, _LO:_HI], numbers[:, _HI:_C]
+        np.subtract(pos, self.below, out=lo)
+        np.add(pos, self.above, out=hi)
+        centre = np.add(lo[:, :2], hi[:, :2], out=numbers[:, _C:_LT])
+        centre /= 2  # (lo + hi) / 2, geometry.rests_on's centre
+        np.subtract(lo[:, :2], TOL, out=numbers[:, _LT:_HT])
+        np.add(hi[:, :2], TOL, out=numbers[:, _HT:_NEG])
+        np.negative(numbers[:, :_NEG], out=numbers[:, _NEG:_STATE_COLUMNS])
+        k = numbers[:, self._k]  # (n, 42)
+        s = numbers[:, self._s] if rows is None else numbers[rows][:, self._s]  # (m, 42)
+        holds = np.subtract(k, s[:, None]) > self._limits  # (m, n, 42)
+        groups = holds.reshape(len(s), len(k), 7, 6).all(axis=-1)  # (m, n, 7)
+        groups &= self._others if rows is None else self._others[rows]
+        # The own-extent terms of the overlaps: true for any box thicker than TOL.
+        if (hi - lo).min() <= TOL or not self._goal_extent.all():
+            groups &= _extent_mask(hi - lo > TOL, self._goal_extent, self.all if rows is None else rows)
+        return groups
+
+    def free(self, pos: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """(m,) whether objects `rows` (default all) are graspable: nothing rests on them, not surrounded."""
+        return self.targets(pos, rows)[1]
 
     def targets(self, pos: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """((m,) `move(i, goal_i)` is legal with objects at `pos`, (m,) i is free) for i in `rows`.
 
         `rows` default to every object.
         """
-        rows = self.all if rows is None else rows
-        lo, hi = pos - self.below, pos + self.above
-        free = self.free(lo, hi, rows)
-        others = self.others[rows]
-        # geometry.intersects of i's goal box (row) with every other current box j (column).
-        goal_lo, goal_hi = self.goal_lo[rows], self.goal_hi[rows]
-        hit = others.copy()
-        for a in range(3):
-            hit &= np.minimum(goal_hi[:, a, None], hi[:, a]) - np.maximum(goal_lo[:, a, None], lo[:, a]) > TOL
-        clear = ~hit.any(axis=1)
-        # geometry.supporters, per goal: exactly one object other than i carries it.
-        goal = self.goal[rows]
-        gx, gy, gz = goal[:, 0, None], goal[:, 1, None], goal[:, 2, None]
-        carry = (np.abs(hi[:, 2] - gz) <= TOL) & others
-        carry &= (gx >= lo[:, 0] - TOL) & (gx <= hi[:, 0] + TOL)
-        carry &= (gy >= lo[:, 1] - TOL) & (gy <= hi[:, 1] + TOL)
-        supported = self.on_floor[rows] | (np.count_nonzero(carry, axis=1) == 1)
-        return free & self.goal_inside[rows] & clear & supported, free
+        answer = _ANSWERS[self._code(pos, rows)]  # (m, 2)
+        return answer[:, 0], answer[:, 1]
 
     def candidates(self, pos: np.ndarray) -> np.ndarray:
         """(n, 2) moves worth considering at `pos`: column 0 target, column 1 intermediate.
@@ -92,6 +162,51 @@ class LegalMoves:
         object is free (whether a pose exists is decided for the chosen candidate
         only: the pose scan is the expensive part).
         """
-        target, free = self.targets(pos)
+        code = self._code(pos, None)
         at_goal = np.abs(pos - self.goal).max(axis=1) <= GOAL_TOL
-        return np.stack([target & ~at_goal, free], axis=1)
+        return _ANSWERS[code + AT_GOAL * at_goal]
+
+    def _code(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
+        """(m,) the index into `_ANSWERS` of each subject in `rows` (None: all): its condition
+        counts and its fixed facts."""
+        counts = np.minimum(np.count_nonzero(self._relations(pos, rows), axis=1), _CLIP)  # (m, 7)
+        return counts @ _WEIGHTS + (self._fixed if rows is None else self._fixed[rows])
+
+
+# A subject's answers depend on the state only through how many other objects meet
+# each condition group (whether any for groups 0-5, whether exactly one carries its
+# goal for group 6), and on facts fixed for an episode (its goal is on the floor,
+# inside the table) or cheap per state (it is at its goal). `_ANSWERS` holds
+# (target move is legal [and not at the goal], free) for every combination, built
+# once from the rule written plainly; a state's answers are one look-up.
+_CLIP = np.array([1, 1, 1, 1, 1, 1, 2])  # group 6: none, one, more than one carrier
+_WEIGHTS = np.array([1, 2, 4, 8, 16, 32, 64])
+ON_FLOOR, GOAL_INSIDE, AT_GOAL = 256, 512, 1024  # bits above the counts (group 6 takes two)
+
+
+def _answer(code: int) -> tuple[bool, bool]:
+    some = [bool(code >> g & 1) for g in range(6)]  # some other object meets group g
+    carriers = code >> 6 & 3
+    on_floor, inside, at_goal = bool(code & ON_FLOOR), bool(code & GOAL_INSIDE), bool(code & AT_GOAL)
+    free = not some[0] and not all(some[1:5])  # nothing on it and some side open
+    supported = on_floor or carriers == 1
+    return free and inside and not some[5] and supported and not at_goal, free
+
+
+_ANSWERS = np.array([_answer(code) for code in range(2 * AT_GOAL)], dtype=bool)  # (2048, 2)
+
+
+def _extent_mask(extent: np.ndarray, goal_extent: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(m, n, 7) the own-extent terms of the overlaps, for boxes thinner than TOL on some axis.
+
+    A side along x needs k and s to have y and z extents, along y x and z extents;
+    the goal test needs k's every extent and the goal box's.
+    """
+    m, n = len(rows), len(extent)
+    goal_extent = goal_extent[rows]
+    yz, xz = extent[:, 1] & extent[:, 2], extent[:, 0] & extent[:, 2]
+    mask = np.ones((m, n, 7), dtype=bool)
+    for g, both in ((1, yz), (2, yz), (3, xz), (4, xz)):
+        mask[:, :, g] = both[rows][:, None] & both[None, :]
+    mask[:, :, 5] = goal_extent[:, None] & extent.all(axis=1)[None, :]
+    return mask

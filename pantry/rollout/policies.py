@@ -82,41 +82,64 @@ class ExpertPolicy(Policy):
 class ModelScorer:
     """A trained network as a per-step function: poses in, class probabilities (n, C) out.
 
-    The feature buffer (pos, goal[, sizes]) and the one-graph batch vector are built
-    once per episode; a step copies the poses into the buffer and runs the network
-    under `torch.inference_mode` (no autograd bookkeeping at all: about half the
-    time of `no_grad` for a network this small).
+    The feature buffer (pos, goal[, sizes]) is built once per episode; a step copies
+    the poses into it and runs the network's planning form for the episode's object
+    count: `frozen_numpy(n)` where the network has one (gnn, mlp, baseline: numpy
+    float32 and a numpy softmax, no torch call in a step at all), else `frozen(n)` or
+    `forward` under `torch.inference_mode` (no autograd bookkeeping) and torch's softmax.
     """
 
     def __init__(self, model: torch.nn.Module, include_sizes: bool) -> None:
         self.model = model.eval()
         self.include_sizes = include_sizes
+        self._features = np.empty((0, 6), dtype=np.float32)
         self._x = torch.empty(0)
-        self._pos = np.empty((0, 3), dtype=np.float32)
         self._batch = torch.empty(0, dtype=torch.int64)
-        self._frozen: dict[int, Callable[[torch.Tensor], torch.Tensor]] = {}  # per object count
-        self._logits: Callable[[torch.Tensor], torch.Tensor] = self._forward
+        self._planners: dict[int, Callable[[], np.ndarray]] = {}  # per object count
+        self._probabilities: Callable[[], np.ndarray] = self._not_reset
 
     def reset(self, scene: Scene) -> None:
         parts = [scene.pos, scene.goal] + ([scene.sizes] if self.include_sizes else [])
-        features = np.concatenate(parts, axis=1).astype(np.float32)  # (n, 6) or (n, 9)
-        self._x = torch.from_numpy(features)
-        self._pos = features[:, :3]  # a view: writing it updates the tensor the model reads
+        self._features = np.concatenate(parts, axis=1).astype(np.float32)  # (n, 6) or (n, 9)
+        self._x = torch.from_numpy(self._features)  # shares the buffer
         self._batch = torch.zeros(scene.n, dtype=torch.int64)  # one complete graph
-        if scene.n not in self._frozen:
-            frozen = getattr(self.model, "frozen", None)  # the GNN's one-graph form: same logits, less work
+        if scene.n not in self._planners:
+            self._planners[scene.n] = self._planner(scene.n)
+        self._probabilities = self._planners[scene.n]
+
+    def _planner(self, n: int) -> Callable[[], np.ndarray]:
+        """The (n, C) float32 probabilities of the features in the buffer, by the fastest form."""
+        with torch.inference_mode():
+            numpy_form = getattr(self.model, "frozen_numpy", None)
+            if numpy_form is not None:
+                logits = numpy_form(n)
+                return lambda: softmax(logits(self._features))
+            frozen = getattr(self.model, "frozen", None)  # one-graph torch forms: same logits, less work
+            torch_form = frozen(n) if frozen is not None else self._forward
+
+        def probabilities() -> np.ndarray:
             with torch.inference_mode():
-                self._frozen[scene.n] = frozen(scene.n) if frozen is not None else self._forward
-        self._logits = self._frozen[scene.n]
+                return torch.softmax(torch_form(self._x), dim=1).numpy()
+
+        return probabilities
 
     def _forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.model(x, self._batch, 1)  # (n, C)
 
+    def _not_reset(self) -> np.ndarray:
+        raise RuntimeError("ModelScorer.reset(scene) must come before probabilities")
+
     def probabilities(self, pos: np.ndarray) -> np.ndarray:
         """(n, C) float32 softmax of the model's logits with the objects at `pos`."""
-        self._pos[:] = pos  # float64 -> float32, as the datasets are read for training
-        with torch.inference_mode():
-            return torch.softmax(self._logits(self._x), dim=1).numpy()
+        self._features[:, :3] = pos  # float64 -> float32, as the datasets are read for training
+        return self._probabilities()
+
+
+def softmax(logits: np.ndarray) -> np.ndarray:
+    """Row-wise softmax of float32 logits (n, C), shifted by the row maximum as torch's is."""
+    exp = np.exp(logits - logits.max(axis=1, keepdims=True))
+    exp /= exp.sum(axis=1, keepdims=True)
+    return exp
 
 
 class ModelPolicy(Policy):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 import torch_geometric.nn as pyg_nn
@@ -11,6 +12,8 @@ from torch import Tensor, nn
 
 from pantry.keys import N_CLASSES
 from pantry.model import GNN, MLP, MODELS, Baseline, GraphConv, build_model
+from pantry.world import sample_scene
+from tests.conftest import world_config
 
 TOL = {"rtol": 2e-5, "atol": 2e-5}
 
@@ -165,3 +168,49 @@ def test_the_frozen_one_graph_gnn_matches_pyg_and_forward_bit_for_bit(aggr: str,
     for conv in convs:
         h = conv(h, edge_index).relu()
     torch.testing.assert_close(frozen, gnn.head(h).detach(), **TOL)
+
+
+def scene_features(n: int, count: int, seed: int) -> list[np.ndarray]:
+    """(n, 6) float32 features (start, goal) of `count` sampled scenes, as the planner builds them."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        scene = sample_scene(rng, n, world_config())
+        out.append(np.concatenate([scene.pos, scene.goal], axis=1).astype(np.float32))
+    return out
+
+
+PLANNING_TOL = 1e-5  # |numpy planning logits - forward's|: float32 sums in another order
+
+
+@pytest.mark.parametrize(
+    ("name", "kwargs", "n"),
+    [
+        ("gnn", {}, 15),
+        ("gnn", {"aggr": "mean", "layers": 3}, 15),
+        ("gnn", {}, 1),
+        ("gnn", {}, 40),
+        ("mlp", {"n_objects": 15}, 15),
+        ("baseline", {}, 15),
+    ],
+)
+def test_the_numpy_planning_form_gives_forwards_logits_and_argmax(name: str, kwargs: dict, n: int) -> None:
+    """The rollout's step (`ModelScorer`) runs `frozen_numpy`; its moves must be forward's."""
+    torch.manual_seed(n)
+    net = build_model(name, **kwargs).eval()
+    planner = net.frozen_numpy(n)
+    batch = torch.zeros(n, dtype=torch.int64)
+    for x in scene_features(n, 20, seed=n):
+        ours = planner(x)
+        with torch.inference_mode():
+            theirs = net(torch.from_numpy(x), batch, 1).numpy()
+        assert ours.dtype == np.float32 and ours.shape == (n, N_CLASSES)
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=PLANNING_TOL * max(1.0, np.abs(theirs).max()))
+        assert ours.argmax(axis=1).tolist() == theirs.argmax(axis=1).tolist()
+        if name == "baseline":  # computed by forward itself, once
+            assert np.array_equal(ours, theirs)
+
+
+def test_the_mlp_planning_form_refuses_another_object_count() -> None:
+    with pytest.raises(ValueError, match="exactly 5 objects"):
+        MLP(n_objects=5).frozen_numpy(6)

@@ -10,7 +10,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 
 from pantry.rollout.legal import LegalMoves
-from pantry.world import Scene, Table
+from pantry.world import Scene, Table, move_violation
 from tests import reference as ref
 from tests.conftest import examples
 from tests.strategies import edge_states
@@ -43,3 +43,23 @@ def test_touching_neighbour_walls_an_object_in_for_the_rollout_too() -> None:
     pos[1, 0] += 0.031
     scene = Scene(["cube"] * 5, [[c, c, c]] * 5, pos, goal, Table())
     assert LegalMoves(scene).targets(scene.pos)[1][0]
+
+
+def test_a_box_without_thickness_walls_nothing_in() -> None:
+    """Hand-derived: a wall of zero height beside a cube's side overlaps none of its height.
+
+    The overlap of two extents needs each extent itself to be longer than TOL; the
+    rollout's pairwise differences alone would call this wall a neighbour.
+    """
+    c = 0.05
+    pos = np.array(
+        [[0.4, 0.3, 0.0], [0.4 + c, 0.3, 0.02], [0.4 - c, 0.3, 0.0], [0.4, 0.3 + c, 0.0], [0.4, 0.3 - c, 0.0]]
+    )
+    sizes = np.array([[c, c, c], [c, c, 0.0], [c, c, c], [c, c, c], [c, c, c]])
+    goal = pos.copy()
+    goal[0] = [0.1, 0.1, 0.0]
+    scene = Scene(["cube"] * 5, sizes, pos, goal, Table())
+    target, free = LegalMoves(scene).targets(scene.pos)
+    assert free.tolist() == scene.free().tolist() == [True] * 5
+    assert target.tolist() == [move_violation(scene, i, scene.goal[i]) is None for i in range(5)]
+    assert target[0]

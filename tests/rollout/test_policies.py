@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pantry.expert import NoIntermediatePose, intermediate_pose
 from pantry.keys import INTERMEDIATE, LEAVE, TARGET
+from pantry.model import GNN
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.legal import LegalMoves
-from pantry.rollout.policies import RandomPolicy, best_move, first_feasible, ranked_moves
+from pantry.rollout.policies import ModelScorer, RandomPolicy, best_move, first_feasible, ranked_moves
 from pantry.world import apply_move, move_violation, sample_scene
 from tests.conftest import world_config
 
@@ -104,3 +106,21 @@ def test_random_policy_is_uniform_over_feasible_moves() -> None:
     assert set(picks) == feasible
     counts = np.array([picks.count(m) for m in sorted(feasible)])
     assert counts.min() > 0.5 * 600 / len(feasible)  # roughly flat (each > half its fair share)
+
+
+def test_the_scorers_probabilities_are_the_networks_softmax_and_rank_moves_alike() -> None:
+    """The planner's numpy step against torch's softmax of `forward` on the same float32 features."""
+    torch.manual_seed(0)
+    gnn = GNN().eval()
+    scorer = ModelScorer(gnn, include_sizes=False)
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        scene = sample_scene(rng, 15, world_config())
+        scorer.reset(scene)
+        ours = scorer.probabilities(scene.pos)
+        x = torch.from_numpy(np.concatenate([scene.pos, scene.goal], axis=1).astype(np.float32))
+        with torch.inference_mode():
+            theirs = torch.softmax(gnn(x, torch.zeros(15, dtype=torch.int64), 1), dim=1).numpy()
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-6)
+        candidates = LegalMoves(scene).candidates(scene.pos)
+        assert ranked_moves(ours, candidates).tolist() == ranked_moves(theirs, candidates).tolist()
