@@ -21,8 +21,13 @@ points), and the box is then held rigidly (a fixed grasp once both fingers touch
 a finger that finds nothing is `slipped`. The fingers close across the narrower
 side first; each closing axis is tried at both wrist turns (the Franka's wrist is
 lopsided), then with a shallow grasp (`SHALLOW_GRASP` below the top) that lifts
-the wrist over a tall neighbour. Release opens the fingers 0.5 mm above the
-destination (a 2 mm drop tips a box 3 mm inside its carrier's edge).
+the wrist over a tall neighbour. Where all of these are refused, all of them once
+more "tight": the fingers open only `TIGHT_MARGIN` wider than the box (not
+`FINGER_MARGIN`), for a neighbour a finger's thickness away, and the descents to
+the grasp and the release are planned from the bottom up, so that a switch of
+IK branch happens above everything rather than beside a neighbour. Release opens
+the fingers 0.5 mm above the destination (a 2 mm drop tips a box 3 mm inside its
+carrier's edge).
 
 The arm works from what the robot believes (`believed`: perceived poses), so a
 perception error becomes an off-centre grasp and a misplaced box; the outcome is
@@ -52,6 +57,10 @@ from pantry.sim.scene import SimScene
 HOME_Z = 0.9  # hand height at home and the highest safe height the arm reaches everywhere
 RELEASE_DROP = 0.0005  # metres above its destination where the box is let go
 FINGER_MARGIN = 0.008  # open each finger this much wider than the box's half-width
+# The fallback (see Arm.plan) for a neighbour closer than the finger (about 18 mm thick at the pad,
+# 28 mm at its root) plus FINGER_MARGIN, e.g. a goal beside a box that has not moved yet: each
+# finger opens only this much wider than the box, on the way down to it and to let go of it.
+TIGHT_MARGIN = 0.001
 SHALLOW_GRASP = 0.008  # metres below the top: the fallback grasp (the finger pads are about 18 mm tall)
 FINGER_HALF_WIDTH = 0.012  # metres: half the finger pad's width along the box's face
 SHIFT_MIN = 0.01  # a face shorter than the pad plus twice this is gripped at its middle only
@@ -65,6 +74,7 @@ FINGERTIP_BELOW_HAND = 0.012  # the fingertips reach this far below the hand's g
 IK_MISS = 0.003  # metres: a waypoint missed by more is unreachable
 BRANCH_JUMP = 0.5  # radians in one waypoint: the IK switched to another branch
 BRIDGE_STEP = 0.1  # radians per step of the joint-space move across a branch switch
+DESCENTS = (2, 5)  # the legs of a move (Arm._waypoints) that go down to the grasp and to the release
 
 
 @dataclass
@@ -87,6 +97,7 @@ class Waypoint:
     hand: np.ndarray  # (3,) hand target
     fingers: float  # per-finger opening
     carrying: bool
+    leg: int = -1  # which leg of the move (Arm._waypoints) it is on; -1: a bridge between IK branches
 
 
 class Arm:
@@ -122,10 +133,13 @@ class Arm:
         safe: float,
         depth: float,
         shift: np.ndarray,
+        margin: float = FINGER_MARGIN,
     ) -> list[Waypoint]:
+        """The hand's path, leg by leg: home, the grasp, the release, home; the fingers open
+        `margin` wider than the box on either side of the grasp and the release."""
         size = self.sim.sizes[i]
         width = size[int(quarter % 2 == 0)]  # even quarters close along y: across the y extent
-        open_ = min(self.cfg.finger_stroke, width / 2 + FINGER_MARGIN)
+        open_ = min(self.cfg.finger_stroke, width / 2 + margin)
         hold = width / 2
         pick = np.array([*(start[:2] + shift), self._grasp_height(i, start, depth)])
         place = np.array([*(dest[:2] + shift), self._grasp_height(i, dest, depth) + RELEASE_DROP])
@@ -142,11 +156,11 @@ class Arm:
             ([home[0], home[1], safe], home, open_, False),
         ]
         out: list[Waypoint] = []
-        for a, b, fingers, carrying in legs:
+        for leg, (a, b, fingers, carrying) in enumerate(legs):
             a, b = np.asarray(a, float), np.asarray(b, float)
             count = max(1, int(np.ceil(np.linalg.norm(b - a) / self.cfg.waypoint_spacing)))
             for t in np.arange(1, count + 1) / count:
-                out.append(Waypoint(a + t * (b - a), fingers, carrying))
+                out.append(Waypoint(a + t * (b - a), fingers, carrying, leg))
         return out
 
     def _collides(self, bodies: list[int], others: list[int]) -> int | None:
@@ -183,20 +197,23 @@ class Arm:
             # Across the narrower side first; each closing axis at both wrist turns (the hand
             # and wrist are lopsided: the mirrored wrist often clears a tall neighbour).
             quarters = (1, 3, 0, 2) if size[0] < size[1] else (0, 2, 1, 3)
-            # Then the same with a shallow grasp: the wrist rides higher over a tall neighbour.
-            reasons = []
             # Each with the fingers at the middle of the box's faces, then slid along them to
-            # either end: the hand and wrist move away from a neighbour on that side.
+            # either end: the hand and wrist move away from a neighbour on that side. Then the
+            # same with a shallow grasp: the wrist rides higher over a tall neighbour. Where
+            # none of these passes, all of them once more `tight` (see _check).
             reasons = []
-            for depth in dict.fromkeys(depths):
-                for quarter in quarters:
-                    if size[int(quarter % 2 == 0)] / 2 + 1e-3 > cfg.finger_stroke:
-                        continue
-                    for shift in self._shifts(size, quarter):
-                        plan, reason = self._check(i, start, dest, quarter, safe, others, depth, shift)
-                        if not reason:
-                            return plan[0], plan[1], ""
-                        reasons.append(reason)
+            for tight in (False, True):
+                for depth in dict.fromkeys(depths):
+                    for quarter in quarters:
+                        if size[int(quarter % 2 == 0)] / 2 + 1e-3 > cfg.finger_stroke:
+                            continue
+                        for shift in self._shifts(size, quarter):
+                            plan, reason = self._check(
+                                i, start, dest, quarter, safe, others, depth, shift, tight
+                            )
+                            if not reason:
+                                return plan[0], plan[1], ""
+                            reasons.append(reason)
             reason = keys.SIM_COLLISION if keys.SIM_COLLISION in reasons else keys.SIM_UNREACHABLE
             return [], [], reason
         finally:
@@ -251,13 +268,53 @@ class Arm:
             out.append((q, Waypoint(self.panda.hand_pose()[0], w.fingers, w.carrying)))
         return out
 
-    def _check(self, i, start, dest, quarter, safe, others, depth, shift):
+    def _descent(
+        self, leg: list[Waypoint], i, grip, obstacles, low, quarter, near: np.ndarray
+    ) -> list[np.ndarray] | None:
+        """Joints down a vertical leg, planned from its bottom up; None if no IK branch has a free one.
+
+        Each collision-free IK branch at the bottom (grasp or release), nearest to `near`
+        (the joints at the top) first, is followed upward continuously (the rail stays
+        put); the first whose every waypoint is free wins. A switch between branches then
+        happens at the top, above everything, not beside a neighbour on the way down, where
+        the swinging hand or the held box meets it.
+        """
+        bottom = leg[-1]
+        branches = self.panda.branches(bottom.hand, bottom.fingers, quarter)
+        for q in sorted(branches, key=lambda b: float(np.abs(b[:8] - near[:8]).max())):
+            if self._config_collides(q, bottom, i, grip, obstacles, low):
+                continue
+            chain = [q]
+            for w in reversed(leg[:-1]):
+                up = self._continue(chain[-1], w, i, grip, obstacles, low, quarter)
+                if up is None:
+                    break
+                chain.append(up)
+            else:
+                return chain[::-1]
+        return None
+
+    def _continue(self, q, w: Waypoint, i, grip, obstacles, low, quarter) -> np.ndarray | None:
+        """Joints for waypoint w on q's IK branch (the rail stays put), or None if off it or colliding."""
+        nxt, miss = self.panda.solve(w.hand, q, w.fingers, quarter, 6)
+        if miss > IK_MISS or np.abs(nxt[:8] - q[:8]).max() > BRANCH_JUMP:
+            return None
+        return None if self._config_collides(nxt, w, i, grip, obstacles, low) else nxt
+
+    def _check(self, i, start, dest, quarter, safe, others, depth, shift, tight=False):
+        """(joints, waypoints) of the move with this grasp, and "", or (None, the reason it is refused).
+
+        `tight`: the fallback. The fingers open only TIGHT_MARGIN wider than the box (for a
+        neighbour closer than the finger plus FINGER_MARGIN), and both descents are planned
+        from their bottom up (_descent).
+        """
         sim = self.sim
         # The box upright in the hand, gripped at the grasp height (the planned grasp).
         pick = [*(start[:2] + shift).tolist(), self._grasp_height(i, start, depth)]
         inv_pos, inv_orn = p.invertTransform(pick, self.panda.down[quarter])
         grip = p.multiplyTransforms(inv_pos, inv_orn, sim._centre(i, start).tolist(), [0, 0, 0, 1])
-        points = self._waypoints(i, start, dest, quarter, safe, depth, shift)
+        margin = TIGHT_MARGIN if tight else FINGER_MARGIN
+        points = self._waypoints(i, start, dest, quarter, safe, depth, shift, margin)
         obstacles = [sim.body_ids[k] for k in others] + sim.table_ids
         low_tops = sim.poses()[:, 2] + sim.sizes[:, 2]
         low = max([0.0, *low_tops[others]]) + 0.01
@@ -272,7 +329,33 @@ class Arm:
         q, previous = self.home.copy(), self.home_hand
         qs, planned = [], []
         reason = ""
-        for w in points:
+        for index, w in enumerate(points):
+            if tight and w.leg in DESCENTS:  # planned bottom up: cross to its branch at the top, go down
+                if points[index - 1].leg == w.leg:
+                    continue
+                leg = [v for v in points if v.leg == w.leg]
+                chain = self._descent(leg, i, grip, obstacles, low, quarter, q)
+                if chain is None:
+                    return None, keys.SIM_COLLISION
+                if np.abs(chain[0][:8] - q[:8]).max() > BRANCH_JUMP:
+                    bridge = self._bridge(q, chain[0], w, i, grip, obstacles, low)
+                    if bridge is None:
+                        return None, keys.SIM_COLLISION
+                    for bq, bw in bridge:
+                        qs.append(bq)
+                        planned.append(bw)
+                qs += [c.copy() for c in chain]
+                planned += leg
+                q, previous = chain[-1].copy(), leg[-1].hand
+                continue
+            if tight and w.leg - 1 in DESCENTS:  # back up the way it came down, on the same branch
+                up = self._continue(q, w, i, grip, obstacles, low, quarter)
+                if up is None:
+                    return None, keys.SIM_COLLISION
+                q, previous = up, w.hand
+                qs.append(q.copy())
+                planned.append(w)
+                continue
             # The rail follows the hand: it keeps the seed's offset between rail and hand.
             rail = q[0] + w.hand[0] - previous[0]
             seeded, miss = self.panda.reach(w.hand, q, w.fingers, quarter, rail)

@@ -138,3 +138,36 @@ def test_a_short_box_beside_tall_ones_is_picked_and_put_back_with_the_rods(sim, 
     back = sim.arm.move(0, sim.poses(), scene.pos[0])
     assert back.ok, back.reason
     assert np.abs(sim.poses() - scene.pos).max() < 3e-3
+
+
+def test_a_box_is_put_down_beside_a_neighbour_closer_than_finger_and_margin(sim):
+    # A cracker box (60 x 158 mm: too long for the stroke across y, so the fingers close across
+    # x) goes to a spot 23 mm from another cracker box on +x, as tall as it. At the pads the
+    # finger is about 18 mm thick (measured: refused at 24 mm gap, passed at 26 mm, with the
+    # usual FINGER_MARGIN of 8 mm): every grasp of the usual search is refused. Opened only
+    # TIGHT_MARGIN (1 mm) wider than the box, the finger fits: the fallback places the box and
+    # leaves the neighbour where it stood.
+    cracker = [0.06, 0.158, 0.21]
+    gap = 0.023
+    start, neighbour = [0.2, 0.25, 0.0], [0.6, 0.3, 0.0]
+    dest = np.array([neighbour[0] - 0.06 - gap, 0.3, 0.0])
+    scene = scene_of([cracker, cracker], [start, neighbour])
+    sim.load(scene)
+    arm = sim.arm
+    arm.go_home()
+    sim.settle()
+    before = sim.poses()
+    safe = 0.21 + 0.21 - 0.02 + sim.cfg.clearance  # as Arm.plan sets it: over the other box, carrying one
+    state = p.saveState(physicsClientId=sim.client)  # checking a path carries the box along it
+    for depth in (sim.cfg.grasp_depth, 0.008):
+        for quarter in (1, 3):  # across x, both wrist turns
+            for shift in arm._shifts(sim.sizes[0], quarter):
+                _, reason = arm._check(0, before[0], dest, quarter, safe, [1], depth, shift)
+                assert reason == keys.SIM_COLLISION, (depth, quarter, shift)
+    p.restoreState(state, physicsClientId=sim.client)
+    p.removeState(state, physicsClientId=sim.client)
+    result = arm.move(0, before, dest)
+    assert result.ok, result.reason
+    after = sim.poses()
+    assert np.abs(after[0] - dest).max() < 2e-3
+    assert np.abs(after[1] - before[1]).max() < 1e-3
