@@ -71,6 +71,10 @@ def _vec(v: np.ndarray) -> dict[str, float]:
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
 
 
+def _xyz(x: float, y: float, z: float) -> dict[str, float]:
+    return {"x": x, "y": y, "z": z}
+
+
 def _rgba(c: tuple) -> dict[str, float]:
     return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
 
@@ -99,13 +103,45 @@ def _arrow(tail: Sequence[float], head: Sequence[float], color: tuple) -> dict[s
     length = math.sqrt(dx * dx + dy * dy + dz * dz)
     head_length = min(0.03, 0.5 * length)
     direction = (dx / length, dy / length, dz / length) if length > 0 else (1.0, 0.0, 0.0)
+    return _arrow_message(
+        [tx, ty, tz, *_x_to(direction).values(), length - head_length, head_length], _rgba(color)
+    )
+
+
+def _arrow_numbers(tail: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """(m, 9) `_arrow`'s numbers for m arrows at once, tails and heads (m, 3): the same
+    float64 operations in the same order, so the same values bit for bit.
+
+    Columns: tail x, y, z, orientation x, y, z, w, shaft length, head length.
+    """
+    d = head - tail  # (m, 3)
+    dx, dy, dz = d.T
+    length = np.sqrt(dx * dx + dy * dy + dz * dz)
+    head_length = np.minimum(0.03, 0.5 * length)
+    some = length > 0
+    safe = np.where(some, length, 1.0)
+    x, y, z = np.where(some, dx / safe, 1.0), np.where(some, dy / safe, 0.0), np.where(some, dz / safe, 0.0)
+    w = 1.0 + x
+    opposite = x < -1.0 + 1e-12  # to -x: a half turn, and a norm that may be 0
+    norm = np.where(opposite, 1.0, np.sqrt(z * z + y * y + w * w))
+    quaternion = np.stack([0.0 / norm, -z / norm, y / norm, w / norm], axis=1)  # (m, 4)
+    quaternion[opposite] = (0.0, 0.0, 1.0, 0.0)
+    return np.concatenate([tail, quaternion, (length - head_length)[:, None], head_length[:, None]], axis=1)
+
+
+def _arrow_message(numbers: Sequence[Any], color: Any) -> dict[str, Any]:
+    """The arrow primitive of `_arrow`'s numbers (or of placeholders: `SceneEncoder`'s template)."""
+    tx, ty, tz, qx, qy, qz, qw, shaft_length, head_length = numbers
     return {
-        "pose": {"position": {"x": tx, "y": ty, "z": tz}, "orientation": _x_to(direction)},
-        "shaft_length": length - head_length,
+        "pose": {
+            "position": {"x": tx, "y": ty, "z": tz},
+            "orientation": {"x": qx, "y": qy, "z": qz, "w": qw},
+        },
+        "shaft_length": shaft_length,
         "shaft_diameter": 0.006,
         "head_length": head_length,
         "head_diameter": 0.015,
-        "color": _rgba(color),
+        "color": color,
     }
 
 
@@ -230,8 +266,13 @@ def json_text(obj: Any) -> str:
 
 
 def json_bytes(obj: Any) -> bytes:
-    """`json_text(obj)` as UTF-8, what the log stores (orjson writes bytes: no round trip through str)."""
-    data = orjson.dumps(obj)
+    """`json_text(obj)` as UTF-8, what the log stores (orjson writes bytes: no round trip through str).
+
+    numpy arrays in `obj` are written as the nested lists `tolist()` would give, the
+    same bytes (orjson formats float64 array items as it formats floats; tests check
+    it), without building those lists.
+    """
+    data = orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
     if b"null" in data and _has_non_finite(obj):
         raise ValueError("log message holds NaN or infinity, which JSON cannot carry")
     return data
@@ -240,6 +281,8 @@ def json_bytes(obj: Any) -> bytes:
 def _has_non_finite(obj: Any) -> bool:
     if isinstance(obj, float):
         return not math.isfinite(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.dtype.kind == "f" and not bool(np.isfinite(obj).all())
     if isinstance(obj, dict):
         return any(_has_non_finite(v) for v in obj.values())
     if isinstance(obj, (list, tuple)):
@@ -266,6 +309,35 @@ _OBJECTS_TEMPLATE = _entity_template(OBJECTS, cubes="@list@")
 _LABELS_TEMPLATE = _entity_template(LABELS, texts="@list@")
 _MOVE_TEMPLATE = _entity_template(MOVE, arrows="@list@")
 _LABEL_TEMPLATE = _split(_label("@list@", "@list@"), "@list@")  # around the position and the text
+# An arrow's text as a format string: its nine numbers, then its colour's text.
+_ARROW_FORMAT = "{}".join(
+    part.replace("{", "{{").replace("}", "}}")
+    for part in _split(_arrow_message(["@list@"] * 9, "@list@"), "@list@")
+)
+_ARROW_COLORS = [json_text(_rgba(c)) for c in LABEL_COLORS]  # by move kind; illegal: ILLEGAL_COLOR
+_ILLEGAL_ARROW_COLOR = json_text(_rgba(ILLEGAL_COLOR))
+# A cube's text as a format string: its centre's three numbers, its size's text, its colour's text.
+_CUBE_FORMAT = "{}".join(
+    part.replace("{", "{{").replace("}", "}}")
+    for part in _split(
+        {
+            "pose": {
+                "position": {"x": "@list@", "y": "@list@", "z": "@list@"},
+                "orientation": dict(_IDENTITY),
+            },
+            "size": "@list@",
+            "color": "@list@",
+        },
+        "@list@",
+    )
+)
+_VEC_FORMAT = "{}".join(
+    part.replace("{", "{{").replace("}", "}}")
+    for part in _split(_xyz("@list@", "@list@", "@list@"), "@list@")
+)
+_NO_CLASS = -1  # the code of an object with neither probabilities nor labels
+_CLASS_COLORS = [json_text(_rgba(class_color(code))) for code in (0, 1, 2, None)]  # by code; [-1]: no class
+_NOT_SHOWN = -2  # a code no object has: every cube is built at an episode's first step
 
 
 @functools.cache
@@ -302,9 +374,12 @@ class SceneEncoder:
     The log stores JSON as compact `json_text(msg)`, which is compositional: a
     list's text is its items' texts joined by commas. So the objects entity is its
     fixed text around the joined cubes, and a cube's text is kept per object, pose
-    and class: in a step one object moves and a few change class, so most cubes
-    are dictionary look-ups. The bytes equal those of serialising `scene_update`'s
-    message (tests compare them); a step costs a fraction of building and encoding it.
+    and class. `encode_steps` takes the consecutive steps of an episode at once: in
+    a step one object moves and a few change class, so numpy finds those cubes over
+    all the steps in a few array operations and only theirs are looked up (or
+    built); the arrows' numbers are computed for all steps together as well. The
+    bytes equal those of serialising `scene_update`'s message (tests compare them);
+    a step costs a fraction of building and encoding it.
     """
 
     def __init__(self, text: bool = False) -> None:
@@ -314,8 +389,11 @@ class SceneEncoder:
         self._ids_with_move: frozenset[str] = frozenset()
         self._half: list[float] = []  # half of each object's height
         self._lift: list[float] = []  # from the centre to the label: half the height + TEXT_LIFT
-        self._cubes: list[dict[tuple[bytes, int | None], str]] = []  # per object: (pose, class) -> cube
+        self._sizes: list[str] = []  # per object: its size's text
         self._tops: list[dict[bytes, str]] = []  # per object: pose -> label position
+        self._shown_cubes: list[str] = []  # per object: its cube in the last step encoded
+        self._shown_bits = np.empty((0, 3), dtype=np.int64)  # that step's poses, bit for bit
+        self._shown_codes = np.empty(0, dtype=np.int64)  # and classes
         self._probs_format = " ".join(f"{name[0]} {{:.2f}}" for name in keys.LABEL_NAMES)
         self._initials = tuple(f"{name[0]} " for name in keys.LABEL_NAMES)
         # Label texts are ASCII without quotes or backslashes, so quoting them is their JSON.
@@ -324,21 +402,18 @@ class SceneEncoder:
     def _start(self, header: EpisodeHeader) -> None:
         self._header = header
         n = header.n_objects
-        self._cubes = [{} for _ in range(n)]
+        rows = json_text(header.sizes)[2:-2].split("],[")  # (n, 3)
+        self._sizes = [_VEC_FORMAT.format(*row.split(",")) for row in rows]
+        self._half_array = header.sizes[:, 2] / 2.0
         self._tops = [{} for _ in range(n)]
+        self._shown_cubes = [""] * n
+        self._shown_bits = np.zeros((n, 3), dtype=np.int64)
+        self._shown_codes = np.full(n, _NOT_SHOWN)
         self._ids = frozenset([OBJECTS, LABELS] if self.text else [OBJECTS])
         self._ids_with_move = self._ids | {MOVE}
         heights = header.sizes[:, 2].tolist()
         self._half = [h / 2.0 for h in heights]
         self._lift = [h / 2.0 + TEXT_LIFT for h in heights]
-
-    def _cube(self, i: int, pose: list[float], raw: bytes, code: int | None) -> str:
-        """The text of object i's cube at `pose` in the colour of class `code` (as scene_update)."""
-        x, y, z = pose
-        size = self._header.sizes[i]
-        center = np.array([x, y, z + self._half[i]])  # box_center's arithmetic
-        text = self._cubes[i][raw, code] = json_text(_cube(center, size, class_color(code)))
-        return text
 
     def _top(self, i: int, pose: list[float], raw: bytes) -> str:
         x, y, z = pose
@@ -370,51 +445,109 @@ class SceneEncoder:
         self, header: EpisodeHeader, step: StepRecord, time_ns: int, shown: AbstractSet[str]
     ) -> tuple[bytes, frozenset[str]]:
         """The serialised SceneUpdate of one step (as `scene_update`), and the ids it shows."""
+        (data,), ids = self.encode_steps(header, [step], [time_ns], shown)
+        return data, ids
+
+    def encode_steps(
+        self,
+        header: EpisodeHeader,
+        steps: Sequence[StepRecord],
+        times_ns: Sequence[int],
+        shown: AbstractSet[str],
+    ) -> tuple[list[bytes], frozenset[str]]:
+        """The serialised SceneUpdates of consecutive steps of one episode (each as
+        `scene_update` with the ids the one before showed), and the ids the last shows."""
         if header is not self._header:
             self._start(header)
-        stamp = _stamp(time_ns)
-        head = f'{{"timestamp":{{"sec":{stamp["sec"]},"nsec":{stamp["nsec"]}}}'  # = json_text(stamp)
-        classes = step.classes
+        if not steps:
+            return [], frozenset(shown)
         n = header.n_objects
-        codes = [None] * n if classes is None else classes.tolist()
-        raw, width = step.poses.tobytes(), step.poses.itemsize * 3  # one row's bytes: the cache key
-        rows = [raw[i * width : (i + 1) * width] for i in range(n)]
-        known = self._cubes
+        poses = np.stack([step.poses for step in steps])  # (T, n, 3)
+        bits = np.concatenate([self._shown_bits[None], poses.view(np.int64)])  # (T + 1, n, 3)
+        codes = np.stack([self._shown_codes, *(_classes(step, n) for step in steps)])  # (T + 1, n)
+        changed = (bits[1:] != bits[:-1]).any(axis=2) | (codes[1:] != codes[:-1])  # (T, n)
+        at_step, objects = np.nonzero(changed)
+        new_cubes = self._cube_texts(poses[at_step, objects], objects, codes[1:][at_step, objects])
+        bounds = np.searchsorted(
+            at_step, np.arange(len(steps) + 1)
+        ).tolist()  # step t: bounds[t]:bounds[t + 1]
+        objects = objects.tolist()
+        arrows = iter(self._arrows(steps, poses))
+        cubes = self._shown_cubes
+        out_bytes = []
+        for t, (step, time_ns) in enumerate(zip(steps, times_ns, strict=True)):
+            for k in range(bounds[t], bounds[t + 1]):  # the cubes that differ from the step before
+                cubes[objects[k]] = new_cubes[k]
+            sec, nsec = divmod(time_ns, 1_000_000_000)
+            head = f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}}'  # = json_text(_stamp(time_ns))
+            before, after = _OBJECTS_TEMPLATE
+            out = [head, before, ",".join(cubes), after]
+            if self.text:
+                step_codes = [None if c == _NO_CLASS else c for c in codes[t + 1].tolist()]
+                out += [",", head, *_LABELS_TEMPLATE[:1], self._labels(step, bits[t + 1], step_codes)]
+                out.append(_LABELS_TEMPLATE[1])
+            ids = self._ids
+            if step.move is not None:
+                before, after = _MOVE_TEMPLATE
+                out += [",", head, before, next(arrows), after]
+                ids = self._ids_with_move
+            gone = shown - ids
+            deletions = [{"timestamp": _stamp(time_ns), "type": 0, "id": name} for name in sorted(gone)]
+            text = '{"deletions":' + (json_text(deletions) if gone else "[]") + ',"entities":['
+            out_bytes.append((text + "".join(out) + "]}").encode())
+            shown = ids
+        self._shown_bits[:] = bits[-1]
+        self._shown_codes[:] = codes[-1]
+        return out_bytes, frozenset(shown)
+
+    def _cube_texts(self, poses: np.ndarray, objects: np.ndarray, codes: np.ndarray) -> list[str]:
+        """The cube texts of `objects` (k,) at `poses` (k, 3) in the colours of `codes` (k,) (as `_cube`)."""
+        if not len(objects):
+            return []
+        centres = poses.copy()
+        centres[:, 2] += self._half_array[objects]  # box_center's arithmetic; x and y untouched (-0.0 stays)
+        rows = json_text(centres)[2:-2].split("],[")  # (k, 3) numbers
+        sizes = self._sizes
+        return [
+            _CUBE_FORMAT.format(*row.split(","), sizes[i], _CLASS_COLORS[code])
+            for row, i, code in zip(rows, objects.tolist(), codes.tolist(), strict=True)
+        ]
+
+    def _arrows(self, steps: Sequence[StepRecord], poses: np.ndarray) -> list[str]:
+        """The arrow texts of the steps that have a move, in step order (as `_arrow`)."""
+        moving = [(t, step.move, step.legal) for t, step in enumerate(steps) if step.move is not None]
+        if not moving:
+            return []
+        nodes = np.array([m.node for _, m, _ in moving])
+        half = self._half_array[nodes]  # box_center: half the height above the pose
+        tails = poses[[t for t, _, _ in moving], nodes]  # a copy: fancy indexing
+        heads = np.stack([m.dest for _, m, _ in moving])
+        tails[:, 2] += half
+        heads[:, 2] += half
+        rows = json_text(_arrow_numbers(tails, heads))[2:-2].split("],[")  # (m, 9) floats
+        colors = [_ARROW_COLORS[m.kind] if legal else _ILLEGAL_ARROW_COLOR for _, m, legal in moving]
+        return [_ARROW_FORMAT.format(*row.split(","), color) for row, color in zip(rows, colors, strict=True)]
+
+    def _labels(self, step: StepRecord, bits: np.ndarray, codes: list) -> str:
+        """The joined text primitives of the `labels` entity of one step."""
+        n = len(codes)
+        rows = [bits[i].tobytes() for i in range(n)]
         poses = None
-        cubes = []
-        for i, (row, code) in enumerate(zip(rows, codes, strict=True)):
-            found = known[i].get((row, code))
-            if found is None:
+        tops = []
+        for i, r in enumerate(rows):
+            top = self._tops[i].get(r)
+            if top is None:
                 poses = poses or step.poses.tolist()
-                found = self._cube(i, poses[i], row, code)
-            cubes.append(found)
-        before, after = _OBJECTS_TEMPLATE
-        out = [head, before, ",".join(cubes), after]
-        if self.text:
-            poses = poses or step.poses.tolist()
-            tops = [self._tops[i].get(r) or self._top(i, poses[i], r) for i, r in enumerate(rows)]
-            labels = [None] * n if step.labels is None else step.labels.tolist()
-            a, b, c = _LABEL_TEMPLATE
-            texts = self._texts(step, codes, labels)
-            before, after = _LABELS_TEMPLATE
-            joined = ",".join([f"{a}{top}{b}{text}{c}" for top, text in zip(tops, texts, strict=True)])
-            out += [",", head, before, joined, after]
-        ids = self._ids
-        if step.move is not None:
-            m = step.move
-            half = self._half[m.node]
-            x, y, z = step.poses[m.node].tolist()
-            tail = (x, y, z + half)  # box_center, in plain floats
-            x, y, z = m.dest.tolist()
-            color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
-            before, after = _MOVE_TEMPLATE
-            out += [",", head, before, json_text(_arrow(tail, (x, y, z + half), color)), after]
-            ids = self._ids_with_move
-        gone = shown - ids
-        deletions = [{"timestamp": stamp, "type": 0, "id": name} for name in sorted(gone)]
-        text = '{"deletions":' + (json_text(deletions) if gone else "[]") + ',"entities":['
-        return (text + "".join(out) + "]}").encode(), ids
+                top = self._top(i, poses[i], r)
+            tops.append(top)
+        labels = [None] * n if step.labels is None else step.labels.tolist()
+        a, b, c = _LABEL_TEMPLATE
+        texts = self._texts(step, codes, labels)
+        return ",".join([f"{a}{top}{b}{text}{c}" for top, text in zip(tops, texts, strict=True)])
 
 
-def _xyz(x: float, y: float, z: float) -> dict[str, float]:
-    return {"x": x, "y": y, "z": z}
+def _classes(step: StepRecord, n: int) -> np.ndarray:
+    """(n,) `step.classes`, with _NO_CLASS where there is none."""
+    if step.probs is not None:
+        return step.probs.argmax(axis=1)
+    return np.full(n, _NO_CLASS) if step.labels is None else step.labels

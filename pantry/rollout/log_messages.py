@@ -2,7 +2,8 @@
 
 Every pantry topic carries JSON (message encoding `json`) described by a JSON Schema
 (schema encoding `jsonschema`), so any MCAP tool can read the log without pantry.
-`to_*` turn records into plain dicts; `*_from` turn decoded dicts back into records
+`to_*` turn records into dicts for `json_bytes` (their arrays stay numpy arrays, which it
+writes as the lists they hold); `*_from` turn decoded dicts back into records
 and raise KeyError / TypeError / ValueError on a malformed message (the reader turns
 those into a PantryError naming the file).
 """
@@ -16,6 +17,7 @@ import numpy as np
 from pantry import keys
 from pantry.rollout.records import EpisodeHeader, Move, Outcome, StepRecord, Table
 
+_CLASSES = list(keys.LABEL_NAMES)
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
 _INT = {"type": "integer"}
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
@@ -131,9 +133,9 @@ def to_episode(header: EpisodeHeader) -> dict[str, Any]:
         "n_objects": header.n_objects,
         "policy": header.policy,
         "object_types": list(header.object_types),
-        "sizes": header.sizes.tolist(),
-        "start": header.start.tolist(),
-        "goals": header.goals.tolist(),
+        "sizes": header.sizes,
+        "start": header.start,
+        "goals": header.goals,
         "table": {"width": t.width, "depth": t.depth, "staging_depth": t.staging_depth},
     }
 
@@ -153,12 +155,11 @@ def episode_from(msg: dict[str, Any]) -> EpisodeHeader:
 
 
 def to_state(step: StepRecord) -> dict[str, Any]:
-    labels = None if step.labels is None else step.labels.tolist()
     return {
         "episode": step.episode,
         "step": step.step,
-        "poses": step.poses.tolist(),
-        "labels": labels,
+        "poses": step.poses,
+        "labels": step.labels,
         "legal": step.legal,
     }
 
@@ -168,8 +169,8 @@ def to_probs(step: StepRecord) -> dict[str, Any]:
     return {
         "episode": step.episode,
         "step": step.step,
-        "classes": list(keys.LABEL_NAMES),
-        "probs": step.probs.tolist(),
+        "classes": _CLASSES,
+        "probs": step.probs,
     }
 
 
@@ -181,7 +182,7 @@ def to_move(step: StepRecord) -> dict[str, Any]:
         "step": step.step,
         "node": m.node,
         "kind": m.kind,
-        "dest": m.dest.tolist(),
+        "dest": m.dest,
     }
 
 

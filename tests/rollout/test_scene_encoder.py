@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pantry.rollout.foxglove_scene import SceneEncoder, scene_update
+from pantry import keys
+from pantry.rollout.foxglove_scene import SceneEncoder, _arrow, _arrow_numbers, scene_update
 from pantry.rollout.log import _json_bytes
+from pantry.rollout.records import Move
 from tests.rollout.test_log import synthetic_episode
 
 
@@ -43,3 +45,64 @@ def test_an_object_that_moves_or_changes_class_is_encoded_afresh(text: bool) -> 
     second, _ = encoder.encode(episode.header, step, 0, set())
     assert second != first
     assert second == _json_bytes(scene_update(episode.header, step, 0, set(), text=text)[0])
+
+
+def _awkward_episode() -> object:
+    """Steps that stress the arithmetic of the batched encoder: signed zeros, a move of zero
+    length, a move straight down -x, an object without probabilities or labels, revisits."""
+    episode = synthetic_episode(4, n=4, steps=6)
+    steps = episode.steps
+    steps[0].poses[0] = [-0.0, 0.0, 0.0]
+    steps[1].poses[2] = [0.3, -0.0, -0.0]
+    steps[1].move = Move(2, keys.INTERMEDIATE, steps[1].poses[2])  # nowhere to go
+    steps[2].move = Move(1, keys.TARGET, steps[2].poses[1] - [0.2, 0.0, 0.0])  # towards -x
+    steps[3].probs, steps[3].labels = None, None
+    steps[4].poses = steps[0].poses.copy()  # back to the first state
+    return episode
+
+
+@pytest.mark.parametrize("text", [False, True])
+def test_a_batch_of_steps_encodes_as_each_step_alone(text: bool) -> None:
+    """`encode_steps`, as the log writes an episode, against `scene_update` step by step."""
+    episodes = [synthetic_episode(0, n=5), _awkward_episode(), synthetic_episode(2, n=7, with_probs=False)]
+    encoder = SceneEncoder(text=text)
+    shown_plain: set[str] = set()
+    shown: frozenset[str] = frozenset()
+    for e, episode in enumerate(episodes):
+        times = [(e * 100 + t) * 1_000_000_000 + 3 * t for t in range(len(episode.steps))]
+        split = len(episode.steps) // 2  # an episode may come in more than one batch
+        first, shown = encoder.encode_steps(episode.header, episode.steps[:split], times[:split], shown)
+        second, shown = encoder.encode_steps(episode.header, episode.steps[split:], times[split:], shown)
+        for step, time_ns, data in zip(episode.steps, times, first + second, strict=True):
+            plain, shown_plain = scene_update(episode.header, step, time_ns, shown_plain, text=text)
+            assert data == _json_bytes(plain)
+        assert shown == shown_plain
+
+
+def test_the_arrow_numbers_of_many_moves_are_those_of_one() -> None:
+    rng = np.random.default_rng(0)
+    tails = rng.uniform(-1, 1, (50, 3))
+    heads = rng.uniform(-1, 1, (50, 3))
+    heads[0] = tails[0]  # zero length
+    heads[1] = tails[1] - [0.5, 0.0, 0.0]  # straight down -x
+    heads[2] = tails[2] + [0.0, 1e-300, 0.0]  # a tiny length
+    numbers = _arrow_numbers(tails, heads)
+    for row, tail, head in zip(numbers, tails, heads, strict=True):
+        assert _json_bytes(row.tolist()) == _json_bytes(_arrow_row(tail, head))
+
+
+def _arrow_row(tail: np.ndarray, head: np.ndarray) -> list[float]:
+    arrow = _arrow(tail, head, (0.0, 0.0, 0.0, 1.0))
+    position, orientation = arrow["pose"]["position"], arrow["pose"]["orientation"]
+    return [*position.values(), *orientation.values(), arrow["shaft_length"], arrow["head_length"]]
+
+
+def test_arrays_are_written_as_their_lists_and_non_finite_values_refused() -> None:
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=(200, 3)) * 10.0 ** rng.integers(-12, 12, (200, 3))
+    values[0] = [-0.0, 5e-324, 1e-7]
+    assert _json_bytes({"a": values}) == _json_bytes({"a": values.tolist()})
+    assert _json_bytes(np.arange(3, dtype=np.int8)) == b"[0,1,2]"
+    values[5, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN or infinity"):
+        _json_bytes({"a": values})
