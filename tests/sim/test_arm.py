@@ -171,3 +171,39 @@ def test_a_box_is_put_down_beside_a_neighbour_closer_than_finger_and_margin(sim)
     after = sim.poses()
     assert np.abs(after[0] - dest).max() < 2e-3
     assert np.abs(after[1] - before[1]).max() < 1e-3
+
+
+def test_descents_planned_from_the_bottom_up_put_a_box_down_beside_a_tall_one(sim, monkeypatch):
+    # Rollout scene 25 at n = 15 (world=sim, seed 2000), reduced to the boxes that matter: a
+    # tuna can goes 8.5 mm from a mustard bottle on -x (no finger fits there: across y only),
+    # and a 0.289 m tower elsewhere sets the safe height. The usual planner follows the IK
+    # down from there and, where a waypoint collides, crosses to another branch on the spot:
+    # every usual choice is refused (in the whole scene, across y, the crossing swung the held
+    # can into the bottle). Planned from the free branches at the grasp and the release up,
+    # any crossing happens at the top, above everything.
+    from pantry.sim import arm as arm_module
+
+    sizes = [[0.085, 0.085, 0.033], [0.058, 0.095, 0.19], [0.038, 0.089, 0.175], [0.028, 0.085, 0.114]]
+    pos = [[0.178, 0.123, 0.0], [0.179, 0.439, 0.0], [0.493, 0.087, 0.0], [0.493, 0.087, 0.175]]
+    dest = np.array([0.259, 0.447, 0.0])
+    sim.load(scene_of(sizes, pos))
+    arm = sim.arm
+    arm.go_home()
+    sim.settle()
+    before = sim.poses()
+    safe = 0.175 + 0.114 + 0.033 - 0.008 + sim.cfg.clearance  # as Arm.plan sets it
+    state = p.saveState(physicsClientId=sim.client)  # checking a path carries the box along it
+    for depth in (sim.cfg.grasp_depth, 0.008):
+        for quarter in range(4):
+            for shift in arm._shifts(sim.sizes[0], quarter):
+                _, reason = arm._check(0, before[0], dest, quarter, safe, [1, 2, 3], depth, shift)
+                assert reason == keys.SIM_COLLISION, (depth, quarter, shift)
+    p.restoreState(state, physicsClientId=sim.client)
+    p.removeState(state, physicsClientId=sim.client)
+    # The descents alone do it: the fingers open as wide as usual.
+    monkeypatch.setattr(arm_module, "TIGHT_MARGIN", arm_module.FINGER_MARGIN)
+    result = arm.move(0, before, dest)
+    assert result.ok, result.reason
+    after = sim.poses()
+    assert np.abs(after[0] - dest).max() < 2e-3
+    assert np.abs(after[1:] - before[1:]).max() < 1e-3
