@@ -9,9 +9,10 @@ The policy plans on the robot's belief, a pantry Scene. Each step perception (or
 the simulator's own poses, with perception=truth) measures where the objects are;
 each measured height is first put on the support under it (the table, or the
 believed top of the box under its footprint centre); then a measured pose within
-`SNAP_TOL` of the object's goal or of where the robot last believed it is taken to
-be that pose (data association: the world's rules compare poses to 1e-6, no sensor
-does), else the measurement itself is believed. An object perception missed (its
+`SNAP_TOL` (widened under depth noise, `NOISE_GATE`) of the object's goal or of
+where the robot last believed it is taken to be that pose (data association: the
+world's rules compare poses to 1e-6, no sensor does), else the measurement itself
+is believed. An object perception missed (its
 top hidden under the box it carries, or behind another) keeps its last belief: a
 remembered pose, not a measured one. The belief at an episode's start is the
 scene's start state: the robot is told the layout it starts from, as pantry's
@@ -37,6 +38,10 @@ from pantry.sim.stability import stands
 from pantry.world import Scene
 
 SNAP_TOL = 0.01  # metres: a measurement this close to the goal or the belief is taken as it
+# Under depth noise the gate widens by this many of a pixel's depth std at the object's range: the
+# top face's band then takes in side-face pixels, and the estimate drifts by several mm toward the
+# camera (0.5 % noise: 10 mm off a staged cracker box made the belief jump, and the grasp slipped).
+NOISE_GATE = 2.0
 PARK_TRIES = 8  # other qualifying intermediate poses the arm tries when it cannot make the chosen one
 PARK_SPACING = 0.03  # metres between the intermediate poses tried (the grid's neighbours fail alike)
 STABLE_MARGIN = 0.003  # metres: scenes whose stacks' centres of mass come closer to an edge are skipped
@@ -128,11 +133,14 @@ class SimWorld:
             self.stats.missed += int((~seen).sum())
             # A partly hidden top face shifts the estimate by up to half the hidden part.
             hidden = np.clip(state.sizes[:, :2] - estimate.extent, 0.0, None) / 2
+            ranges = np.linalg.norm(np.where(seen[:, None], measured, 0.0) - self.cameras[0].eye, axis=1)
+            gate = SNAP_TOL + NOISE_GATE * self.cfg.sim.camera.depth_noise * ranges
         else:
             measured, seen = truth, np.ones(state.n, dtype=bool)
             hidden = np.zeros((state.n, 2))
+            gate = np.full(state.n, SNAP_TOL)
         self._record(state.n, truth, measured, seen)
-        tol = np.concatenate([hidden, np.zeros((state.n, 1))], axis=1) + SNAP_TOL  # (n, 3)
+        tol = np.concatenate([hidden, np.zeros((state.n, 1))], axis=1) + gate[:, None]  # (n, 3)
         # Boxes rest on the table or on a box: each measured height goes onto the support under
         # it before it is compared, so a height error alone never moves a box off its goal.
         proposed = self.belief.copy()

@@ -69,3 +69,25 @@ def test_a_height_error_alone_does_not_move_a_box_off_its_goal(world, monkeypatc
     belief = world.observe(scene)
     np.testing.assert_array_equal(belief.pos, scene.pos)  # the cans at their goals, as they are
     assert label_state(belief)[1] == keys.LEAVE
+
+
+@pytest.mark.parametrize("noise, moved", [(0.0, True), (0.005, False)])
+def test_under_depth_noise_a_reading_12_mm_off_is_not_taken_for_a_move(noise, moved, monkeypatch):
+    # Noise-free, a reading 12 mm off the belief is a move (the gate is 1 cm); at 0.5 % depth
+    # noise the gate widens by twice a pixel's depth std at the box's range (1.5 m: 15 mm).
+    overrides = ["perception=camera", "executor=teleport", "world=sim", f"sim.camera.depth_noise={noise}"]
+    world = SimWorld(to_schema(compose_config("rollout", overrides)))
+    try:
+        scene = corner_stack()
+        world.reset(scene, [0, 0, 0])
+        reading = scene.pos.copy()
+        reading[2, 1] -= 0.012
+
+        def perceive(*_args, **_kwargs):
+            return Estimate(reading, np.ones(3, dtype=bool), scene.sizes[:, :2].copy(), np.full(3, 100), 0.0)
+
+        monkeypatch.setattr(sim_world, "perceive", perceive)
+        belief = world.observe(scene)
+        assert belief.pos[2, 1] == pytest.approx(scene.pos[2, 1] - 0.012 if moved else scene.pos[2, 1])
+    finally:
+        world.close()
