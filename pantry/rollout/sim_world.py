@@ -44,6 +44,7 @@ SNAP_TOL = 0.01  # metres: a measurement this close to the goal or the belief is
 NOISE_GATE = 2.0
 PARK_TRIES = 8  # other qualifying intermediate poses the arm tries when it cannot make the chosen one
 PARK_SPACING = 0.03  # metres between the intermediate poses tried (the grid's neighbours fail alike)
+USUAL, TIGHT = (False,), (True,)  # Arm.move's grasp searches: the usual one, the tight fallback alone
 STABLE_MARGIN = 0.003  # metres: scenes whose stacks' centres of mass come closer to an edge are skipped
 
 
@@ -187,20 +188,27 @@ class SimWorld:
         `parking` (the believed scene) marks an intermediate move: where the arm cannot make it
         (refused before anything moved), it tries up to PARK_TRIES other poses that qualify as
         the expert's intermediate poses, in the expert's scan order (`self.placed` says which
-        one it used). The labels and the goals stay the expert's; only the parking spot moves.
+        one it used), and only then the arm's tight fallback (pantry.sim.arm), at the chosen
+        pose and then the others: it leaves a finger 1 mm for perception error. The labels and the
+        goals stay the expert's; only the parking spot moves.
         """
         cost = self.stats.cost[-1]
         cost.planning = planning
         clock = time.perf_counter()
         self.placed = np.asarray(dest, float).copy()
         if self.arm is not None:
-            result = self.arm.move(i, self.belief, dest)
-            if result.reason in REFUSED and parking is not None:
-                for other in self._parking(parking, i, self.placed):
-                    retry = self.arm.move(i, self.belief, other)
-                    if retry.reason not in REFUSED:
-                        result, self.placed = retry, other
-                        break
+            if parking is None:
+                result = self.arm.move(i, self.belief, dest)
+            else:  # other spots with the usual grasps first, then all of them with the tight ones
+                result = self.arm.move(i, self.belief, dest, USUAL)
+                if result.reason in REFUSED:
+                    others = self._parking(parking, i, self.placed)
+                    tries = [(o, USUAL) for o in others] + [(o, TIGHT) for o in [self.placed.copy(), *others]]
+                    for other, passes in tries:
+                        retry = self.arm.move(i, self.belief, other, passes)
+                        if retry.reason not in REFUSED:
+                            result, self.placed = retry, other
+                            break
             self.path = (result.hand_path, result.hand_orientation)
             self.stats.path_length += result.path_length
             self.stats.duration += result.duration

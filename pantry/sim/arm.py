@@ -178,9 +178,12 @@ class Arm:
         return None
 
     def plan(
-        self, i: int, believed: np.ndarray, dest: np.ndarray
+        self, i: int, believed: np.ndarray, dest: np.ndarray, passes: tuple[bool, ...] = (False, True)
     ) -> tuple[list[np.ndarray], list[Waypoint], str]:
-        """Joint targets for the move, its waypoints, and "" or the reason it is refused."""
+        """Joint targets for the move, its waypoints, and "" or the reason it is refused.
+
+        `passes`: the searches to make, in order: the usual one (False), the tight fallback (True).
+        """
         sim, cfg = self.sim, self.cfg
         tops = believed[:, 2] + sim.sizes[:, 2]
         others = [k for k in range(len(believed)) if k != i]
@@ -202,7 +205,7 @@ class Arm:
             # same with a shallow grasp: the wrist rides higher over a tall neighbour. Where
             # none of these passes, all of them once more `tight` (see _check).
             reasons = []
-            for tight in (False, True):
+            for tight in passes:
                 for depth in dict.fromkeys(depths):
                     for quarter in quarters:
                         if size[int(quarter % 2 == 0)] / 2 + 1e-3 > cfg.finger_stroke:
@@ -420,8 +423,12 @@ class Arm:
         p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.sim.client)
         p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.sim.client)
 
-    def move(self, i: int, believed: np.ndarray, dest: np.ndarray) -> MoveResult:
+    def move(
+        self, i: int, believed: np.ndarray, dest: np.ndarray, passes: tuple[bool, ...] = (False, True)
+    ) -> MoveResult:
         """Pick object i (where the robot believes it is) and place it at `dest`; settle; judge.
+
+        `passes`: which grasp searches the plan makes (see `plan`); all by default.
 
         The arm follows its checked path kinematically (joints set waypoint by waypoint,
         the held box carried rigidly with the hand): what was checked is what runs, and
@@ -434,7 +441,7 @@ class Arm:
         clock = time.perf_counter()
         steps0 = sim.steps
         before = sim.poses()
-        qs, points, reason = self.plan(i, np.asarray(believed, float), np.asarray(dest, float))
+        qs, points, reason = self.plan(i, np.asarray(believed, float), np.asarray(dest, float), passes)
         if reason:
             return MoveResult(False, reason, wall_time=time.perf_counter() - clock)
         hands = np.array([w.hand for w in points])

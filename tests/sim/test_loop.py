@@ -102,7 +102,7 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
     # far left of the staging strip, and the expert's first intermediate pose for the other is
     # flush against it (x = 0.03 + 0.03 + 0.03 = 0.09), where a finger cannot go down between them.
     from pantry.expert import intermediate_pose
-    from pantry.rollout.sim_world import SimWorld
+    from pantry.rollout.sim_world import TIGHT, USUAL, SimWorld
     from pantry.world import Scene, Table, apply_move
 
     cfg = to_schema(compose_config("rollout", ["perception=truth", "executor=arm"]))
@@ -118,7 +118,11 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
         assert world.execute(0, chosen, 0.0) == keys.SIM_COLLISION  # as an expert's move: refused
         world.reset(scene, [0, 0, 0])
         state = world.observe(scene)
+        searches = []  # the grasp searches of each move tried: another spot, usual grasps first
+        move = world.arm.move
+        world.arm.move = lambda *args: searches.append(args[3:]) or move(*args)
         assert world.execute(0, chosen, 0.0, parking=state) == ""  # as a parking move: elsewhere
+        assert searches[0] == searches[-1] == (USUAL,) and (TIGHT,) not in searches
         placed = world.placed
         assert placed[0] >= 0.09 + 0.03 - 1e-9 and placed[1] >= scene.table.depth  # on the strip, apart
         apply_move(scene, 0, placed)  # a legal move of the world (raises otherwise)
