@@ -96,22 +96,18 @@ OUTCOME_REASONS = ("solved", "illegal_move", "step_budget", "no_move", "loop")
 
 # MCAP: one file holds every episode; our own messages are JSON with JSON Schemas.
 TOPIC_EPISODE = "/pantry/episode"  # one EpisodeHeader per episode, first
-TOPIC_STATE = "/pantry/state"  # one per step: poses, expert labels, legality
-TOPIC_PROBS = "/pantry/probs"  # one per step of a model policy: class probabilities
-TOPIC_MOVE = "/pantry/move"  # one per step that moved something
+TOPIC_STATE = "/pantry/state"  # one per step: poses, expert labels, model probabilities, the move, legality
 TOPIC_OUTCOME = "/pantry/outcome"  # one per episode, last
 TOPIC_SCENE = "/pantry/scene"  # foxglove.SceneUpdate per step, for Foxglove's 3D panel: objects, move
 TOPIC_SCENE_GOALS = "/pantry/scene/goals"  # foxglove.SceneUpdate per episode: table, staging strip, goals
 SCHEMA_EPISODE = "pantry.EpisodeHeader"
 SCHEMA_STATE = "pantry.State"
-SCHEMA_PROBS = "pantry.Probs"
-SCHEMA_MOVE = "pantry.Move"
 SCHEMA_OUTCOME = "pantry.Outcome"
 SCHEMA_SCENE = "foxglove.SceneUpdate"
 SCENE_FRAME_ID = "world"
 LOG_METADATA = "pantry"  # MCAP metadata record holding the run's provenance
 LOG_FORMAT_METADATA = "pantry.log"  # MCAP metadata record {"format_version": ...}
-LOG_FORMAT_VERSION = 1
+LOG_FORMAT_VERSION = 2  # 2: a step's probabilities and move inside its state message (1: own topics)
 LOG_CONFIG_ATTACHMENT = CONFIG_YAML
 
 # Rerun: entity paths and timelines of `pantry replay`.

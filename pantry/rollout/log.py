@@ -49,19 +49,11 @@ CHUNK_BYTES = 256 * 1024  # a chunk closes at the first step boundary past this 
 SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSON Schema)
     keys.TOPIC_EPISODE: (keys.SCHEMA_EPISODE, msgs.EPISODE_SCHEMA),
     keys.TOPIC_STATE: (keys.SCHEMA_STATE, msgs.STATE_SCHEMA),
-    keys.TOPIC_PROBS: (keys.SCHEMA_PROBS, msgs.PROBS_SCHEMA),
-    keys.TOPIC_MOVE: (keys.SCHEMA_MOVE, msgs.MOVE_SCHEMA),
     keys.TOPIC_OUTCOME: (keys.SCHEMA_OUTCOME, msgs.OUTCOME_SCHEMA),
     keys.TOPIC_SCENE: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
     keys.TOPIC_SCENE_GOALS: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
 }
-SCENE_TOPICS = (keys.TOPIC_SCENE, keys.TOPIC_SCENE_GOALS)
-STEP_TOPICS = (
-    keys.TOPIC_STATE,
-    keys.TOPIC_PROBS,
-    keys.TOPIC_MOVE,
-    keys.TOPIC_SCENE,
-)  # a step's, in order  # derived data for Foxglove: never decoded
+SCENE_TOPICS = (keys.TOPIC_SCENE, keys.TOPIC_SCENE_GOALS)  # derived data for Foxglove: never decoded
 
 
 def resolve_log_start(value: str) -> int:
@@ -100,14 +92,14 @@ class _PythonMcap:
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.add_metadata(name, values)
 
-    def channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[int, bytes], None]:
+    def channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[bytes, int], None]:
         writer = self._writer
         schema_id = writer.register_schema(name=schema_name, encoding=SchemaEncoding.JSONSchema, data=schema)
         channel_id = writer.register_channel(
             topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
         )
 
-        def log(time_ns: int, data: bytes) -> None:
+        def log(data: bytes, time_ns: int) -> None:
             writer.add_message(channel_id, log_time=time_ns, data=data, publish_time=time_ns)
 
         return log
@@ -151,18 +143,13 @@ class _RustMcap:
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.write_metadata(name, values)
 
-    def channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[int, bytes], None]:
+    def channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[bytes, int], None]:
         fox = self._foxglove
         described = fox.Schema(name=schema_name, encoding=SchemaEncoding.JSONSchema, data=schema)
         channel = fox.Channel(
             topic, message_encoding=MessageEncoding.JSON, schema=described, context=self._context
         )
-        send = channel.base.log  # the native call; Channel.log only adds type checks for bytes
-
-        def log(time_ns: int, data: bytes) -> None:
-            send(data, time_ns)
-
-        return log
+        return channel.base.log  # the native call (data, log time); Channel.log only adds type checks
 
     def flush(self) -> None:
         self._writer.flush()
@@ -217,7 +204,7 @@ class RolloutLogWriter:
         self._provenance = dict(provenance)
         self._tmp = self.path.with_name(f".{self.path.name}{PARTIAL_TAG}{os.getpid()}")
         self._writer: _RustMcap | _PythonMcap | None = None
-        self._channels: dict[str, Callable[[int, bytes], None]] = {}
+        self._channels: dict[str, Callable[[bytes, int], None]] = {}
         self._header: EpisodeHeader | None = None
         self._episodes: set[int] = set()
         self._start_tick = 0  # log-time tick of the current episode's step 0
@@ -269,7 +256,7 @@ class RolloutLogWriter:
     def _add_bytes(self, topic: str, tick: int, data: bytes, time_ns: int | None = None) -> None:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
-        self._channels[topic](self._time_ns(tick) if time_ns is None else time_ns, data)
+        self._channels[topic](data, self._time_ns(tick) if time_ns is None else time_ns)
         self._chunk_bytes += len(data)
 
     def _time_ns(self, tick: int) -> int:
@@ -336,7 +323,7 @@ class RolloutLogWriter:
             self._add(keys.TOPIC_EPISODE, self._start_tick, msgs.to_episode(header))
             goals = goals_update(header, self._time_ns(self._start_tick))
             self._add(keys.TOPIC_SCENE_GOALS, self._start_tick, goals)
-        state, probs, move, scene = (channels[t] for t in STEP_TOPICS)
+        state, scene = channels[keys.TOPIC_STATE], channels[keys.TOPIC_SCENE]
         times = [self._time_ns(tick) for tick, _ in self._pending]
         steps = [step for _, step in self._pending]
         # The scene is most of a step's bytes: the encoder reuses what did not change.
@@ -345,18 +332,9 @@ class RolloutLogWriter:
             if self._sim and self._chunk_bytes > CHUNK_BYTES:
                 self._close_chunk()  # a simulated step's images follow its state: close before, not after
             data = _json_bytes(msgs.to_state(step))
-            state(time_ns, data)
-            size = len(data)
-            if step.probs is not None:
-                data = _json_bytes(msgs.to_probs(step))
-                probs(time_ns, data)
-                size += len(data)
-            if step.move is not None:
-                data = _json_bytes(msgs.to_move(step))
-                move(time_ns, data)
-                size += len(data)
-            scene(time_ns, scene_data)
-            self._chunk_bytes += size + len(scene_data)
+            state(data, time_ns)
+            scene(scene_data, time_ns)
+            self._chunk_bytes += len(data) + len(scene_data)
             if not self._sim and self._chunk_bytes > CHUNK_BYTES:
                 self._close_chunk()
         self._pending.clear()
@@ -449,7 +427,6 @@ class _Scan:
     def episodes(self) -> Iterator[Episode]:
         """The episodes in file order, each yielded once it is complete or the file ends."""
         current: Episode | None = None
-        pending: dict[str, dict[str, Any]] = {}  # the messages of the step being assembled
         seen: set[int] = set()
         for topic, msg in self._messages():
             if topic in sim_log.SIM_SCHEMAS:
@@ -459,7 +436,6 @@ class _Scan:
                 continue
             if topic == keys.TOPIC_EPISODE:
                 if current is not None:
-                    self._finish_step(current, pending)
                     yield current
                 header = self._parse(topic, msgs.episode_from, msg)
                 if header.episode in seen:
@@ -470,28 +446,13 @@ class _Scan:
             if current is None or msg.get("episode") != current.header.episode:
                 raise PantryError(f"{self.path}: a {topic} message does not follow its episode's header")
             if topic == keys.TOPIC_OUTCOME:
-                self._finish_step(current, pending)
                 current.outcome = self._parse(topic, msgs.outcome_from, msg)
                 yield current
                 current = None
             elif topic == keys.TOPIC_STATE:
-                self._finish_step(current, pending)
-                pending[topic] = msg
-            elif topic in (keys.TOPIC_PROBS, keys.TOPIC_MOVE):
-                if pending.get(keys.TOPIC_STATE, {}).get("step") != msg.get("step"):
-                    raise PantryError(f"{self.path}: a {topic} message has no state before it")
-                pending[topic] = msg
+                current.steps.append(self._parse(topic, msgs.step_from, msg))
         if current is not None:
-            self._finish_step(current, pending)
             yield current
-
-    def _finish_step(self, episode: Episode, pending: dict[str, dict[str, Any]]) -> None:
-        if keys.TOPIC_STATE in pending:
-            state = pending[keys.TOPIC_STATE]
-            probs, move = pending.get(keys.TOPIC_PROBS), pending.get(keys.TOPIC_MOVE)
-            step = self._parse(keys.TOPIC_STATE, msgs.step_from, state, probs, move)
-            episode.steps.append(step)
-        pending.clear()
 
     def _parse(self, topic: str, fn: Callable[..., Any], *args: Any) -> Any:
         try:

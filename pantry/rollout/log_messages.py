@@ -17,7 +17,6 @@ import numpy as np
 from pantry import keys
 from pantry.rollout.records import EpisodeHeader, Move, Outcome, StepRecord, Table
 
-_CLASSES = list(keys.LABEL_NAMES)
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
 _INT = {"type": "integer"}
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
@@ -65,9 +64,21 @@ EPISODE_SCHEMA = _object_schema(
     },
 )
 
+_MOVE = {
+    "type": "object",
+    "description": "the move chosen in the state: object `node` to pose `dest`",
+    "properties": {
+        "node": {**_INT, "minimum": 0},
+        "kind": {"enum": [keys.TARGET, keys.INTERMEDIATE]},
+        "dest": _VEC3,
+    },
+    "required": ["node", "kind", "dest"],
+    "additionalProperties": False,
+}
+
 STATE_SCHEMA = _object_schema(
     keys.SCHEMA_STATE,
-    "One state of an episode, before its move.",
+    "One state of an episode, what the policy saw in it and the move it chose.",
     {
         **_EPISODE_STEP,
         "poses": _POSES,
@@ -78,36 +89,28 @@ STATE_SCHEMA = _object_schema(
                 {"type": "array", "items": {"type": "integer", "minimum": 0, "maximum": 2}},
             ],
         },
-        "legal": {"type": "boolean", "description": "whether this step's move was legal"},
-    },
-)
-
-PROBS_SCHEMA = _object_schema(
-    keys.SCHEMA_PROBS,
-    "The model's per-object class probabilities in a state, classes in label-code order.",
-    {
-        **_EPISODE_STEP,
-        "classes": {"type": "array", "items": {"type": "string"}},
         "probs": {
-            "type": "array",
-            "items": {
-                "type": "array",
-                "items": {"type": "number"},
-                "minItems": keys.N_CLASSES,
-                "maxItems": keys.N_CLASSES,
-            },
+            "description": "per object, the model's probabilities of the classes "
+            + ", ".join(keys.LABEL_NAMES)
+            + " (label-code order); null for a policy without a model",
+            "oneOf": [
+                {"type": "null"},
+                {
+                    "type": "array",
+                    "items": {
+                        "type": "array",
+                        "items": {"type": "number"},
+                        "minItems": keys.N_CLASSES,
+                        "maxItems": keys.N_CLASSES,
+                    },
+                },
+            ],
         },
-    },
-)
-
-MOVE_SCHEMA = _object_schema(
-    keys.SCHEMA_MOVE,
-    "The move chosen in a state: object `node` to pose `dest`.",
-    {
-        **_EPISODE_STEP,
-        "node": {**_INT, "minimum": 0},
-        "kind": {"enum": [keys.TARGET, keys.INTERMEDIATE]},
-        "dest": _VEC3,
+        "move": {
+            "description": "null in a state where nothing was moved",
+            "oneOf": [{"type": "null"}, _MOVE],
+        },
+        "legal": {"type": "boolean", "description": "whether this step's move was legal"},
     },
 )
 
@@ -155,46 +158,28 @@ def episode_from(msg: dict[str, Any]) -> EpisodeHeader:
 
 
 def to_state(step: StepRecord) -> dict[str, Any]:
+    m = step.move
     return {
         "episode": step.episode,
         "step": step.step,
         "poses": step.poses,
         "labels": step.labels,
+        "probs": step.probs,
+        "move": None if m is None else {"node": m.node, "kind": m.kind, "dest": m.dest},
         "legal": step.legal,
     }
 
 
-def to_probs(step: StepRecord) -> dict[str, Any]:
-    assert step.probs is not None
-    return {
-        "episode": step.episode,
-        "step": step.step,
-        "classes": _CLASSES,
-        "probs": step.probs,
-    }
-
-
-def to_move(step: StepRecord) -> dict[str, Any]:
-    assert step.move is not None
-    m = step.move
-    return {
-        "episode": step.episode,
-        "step": step.step,
-        "node": m.node,
-        "kind": m.kind,
-        "dest": m.dest,
-    }
-
-
-def step_from(state: dict[str, Any], probs: dict[str, Any] | None, move: dict[str, Any] | None) -> StepRecord:
-    """One StepRecord from the messages of one (episode, step)."""
+def step_from(state: dict[str, Any]) -> StepRecord:
+    """One StepRecord from its state message."""
     n = len(state["poses"])
+    move = state["move"]
     return StepRecord(
         episode=state["episode"],
         step=state["step"],
         poses=np.array(state["poses"], dtype=np.float64).reshape(n, 3),
         labels=None if state["labels"] is None else state["labels"],
-        probs=None if probs is None else probs["probs"],
+        probs=None if state["probs"] is None else state["probs"],
         move=None if move is None else Move(move["node"], move["kind"], move["dest"]),
         legal=state["legal"],
     )

@@ -10,6 +10,7 @@ import pytest
 
 from pantry import keys
 from pantry.rollout.foxglove_scene import SCENE_SCHEMA, object_text, scene_update
+from pantry.rollout.log_messages import STATE_SCHEMA
 from pantry.rollout.records import EpisodeHeader, Move, StepRecord, Table
 
 LAYOUT = Path(__file__).parents[2] / "docs" / "foxglove" / "pantry-rollout.layout.json"
@@ -55,7 +56,8 @@ def test_the_saved_layout_shows_pantrys_topics() -> None:
     }
     assert panels["3D!scene"]["followTf"] == keys.SCENE_FRAME_ID
     shown = {p.get("topicPath") for p in panels.values()} - {None}
-    assert shown == {keys.TOPIC_PROBS, keys.TOPIC_MOVE, keys.TOPIC_OUTCOME}
+    assert shown == {f"{keys.TOPIC_STATE}.probs", f"{keys.TOPIC_STATE}.move", keys.TOPIC_OUTCOME}
+    assert {"probs", "move"} <= set(STATE_SCHEMA["properties"])  # the fields those panels show
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])

@@ -100,8 +100,6 @@ def expected_counts(episodes: list[Episode]) -> Counter:
         {
             keys.TOPIC_EPISODE: len(episodes),
             keys.TOPIC_STATE: len(steps),
-            keys.TOPIC_PROBS: sum(s.probs is not None for s in steps),
-            keys.TOPIC_MOVE: sum(s.move is not None for s in steps),
             keys.TOPIC_OUTCOME: sum(e.outcome is not None for e in episodes),
             keys.TOPIC_SCENE: len(steps),
             keys.TOPIC_SCENE_GOALS: len(episodes),

@@ -118,19 +118,21 @@ def test_the_log_reads_back_with_the_mcap_library(model_rollout: Path, trained_r
     rows = pq.read_table(model_rollout / keys.EPISODES_FILE).to_pylist()
     with open(model_rollout / keys.ROLLOUT_MCAP, "rb") as f:
         reader = make_reader(f)
-        counts = Counter(channel.topic for _, channel, _ in reader.iter_messages())
+        messages = [(channel.topic, message.data) for _, channel, message in reader.iter_messages()]
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         attachments = {a.name: a.data.decode() for a in reader.iter_attachments()}
+    counts = Counter(topic for topic, _ in messages)
     steps = sum(r["steps"] for r in rows)
     states = sum(r["steps"] + (r["reason"] != "illegal_move") for r in rows)  # + the final state
+    decoded = [json.loads(data) for topic, data in messages if topic == keys.TOPIC_STATE]
+    assert sum(m["move"] is not None for m in decoded) == steps  # every move made, in its state
+    assert sum(m["probs"] is not None for m in decoded) == steps  # the final state has no prediction
     assert counts == {
         keys.TOPIC_EPISODE: 20,
         keys.TOPIC_OUTCOME: 20,
         keys.TOPIC_STATE: states,
         keys.TOPIC_SCENE: states,
         keys.TOPIC_SCENE_GOALS: 20,
-        keys.TOPIC_MOVE: steps,
-        keys.TOPIC_PROBS: steps,
     }
     provenance = metadata[keys.LOG_METADATA]
     sha = hashlib.sha256((trained_run / keys.CHECKPOINT_FILE).read_bytes()).hexdigest()
