@@ -80,15 +80,18 @@ class GNN(nn.Module):
         layers = []
         for conv in self.convs:
             w_self, w_graph, bias = conv.dense_weights(n)
-            layers.append((_matrix(w_self), _matrix(w_graph), 0.0 if bias is None else _vector(bias)))
+            both = np.concatenate([_matrix(w_self), _matrix(w_graph)], axis=1)  # (F, 2 hidden)
+            layers.append((both, w_self.shape[0], 0.0 if bias is None else _vector(bias)))
         head_weight, head_bias = _matrix(self.head.weight), _vector(self.head.bias)
 
         def logits(x: np.ndarray) -> np.ndarray:
             h = x  # (n, F)
-            for w_self, w_graph, bias in layers:
-                graph_term = h.sum(axis=0, keepdims=True) @ w_graph + bias  # (1, hidden)
-                h = h @ w_self  # (n, hidden)
-                h += graph_term
+            for both, hidden, bias in layers:
+                # x_i W_self + (sum_j x_j) W_graph + b, the graph sum taken after the product
+                # (the same algebra: one matrix product for both terms)
+                products = h @ both  # (n, 2 hidden)
+                graph_term = products[:, hidden:].sum(axis=0) + bias  # (hidden,)
+                h = products[:, :hidden] + graph_term  # (n, hidden)
                 np.maximum(h, 0.0, out=h)  # ReLU
             return h @ head_weight + head_bias  # (n, n_classes)
 

@@ -112,6 +112,7 @@ class LegalMoves:
         self.all = np.arange(n)
         self._others = self.others[:, :, None]  # (n, n, 1): against every condition group
         self._goal_extent = (goal_hi - goal_lo > TOL).all(axis=1)  # overlap's own-extent terms
+        self._thin_goals = not self._goal_extent.all()
         self._numbers = np.empty((n, _ALL_COLUMNS))  # (n, 42): state columns per step, goal ones now
         fixed = np.concatenate([goal_lo, goal_hi, self.goal], axis=1)  # (n, 9)
         self._numbers[:, _GLO:] = np.concatenate([fixed, -fixed], axis=1)
@@ -138,7 +139,7 @@ class LegalMoves:
         groups = holds.reshape(len(s), len(k), 7, 6).all(axis=-1)  # (m, n, 7)
         groups &= self._others if rows is None else self._others[rows]
         # The own-extent terms of the overlaps: true for any box thicker than TOL.
-        if (hi - lo).min() <= TOL or not self._goal_extent.all():
+        if self._thin_goals or (hi - lo).min() <= TOL:
             groups &= _extent_mask(hi - lo > TOL, self._goal_extent, self.all if rows is None else rows)
         return groups
 

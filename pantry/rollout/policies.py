@@ -34,6 +34,8 @@ from pantry.rollout.legal import LegalMoves
 from pantry.world import Scene
 
 KINDS = (TARGET, INTERMEDIATE)  # the move kinds, in the column order of a (n, 2) move array
+_KIND_COLUMNS = slice(TARGET, INTERMEDIATE + 1, INTERMEDIATE - TARGET)  # probs[:, KINDS] as a view
+assert tuple(range(3)[_KIND_COLUMNS]) == KINDS
 # `ordered`: a legal target move goes first from this probability of `target` on. Lower lets a
 # move the model calls `leave` (it would surround a neighbour) jump the queue; higher parks
 # objects whose goal a target move would free (n = 15: 1.003x the expert's steps at argmax,
@@ -215,7 +217,7 @@ def best_move(probs: np.ndarray) -> tuple[int, int]:
 
 def ranked_moves(probs: np.ndarray, candidates: np.ndarray) -> np.ndarray:
     """Flat (node * 2 + column) indices of the (n, 2) `candidates`, most probable first."""
-    scores = np.where(candidates, probs[:, KINDS], -1.0).ravel()  # probabilities are >= 0
+    scores = np.where(candidates, probs[:, _KIND_COLUMNS], -1.0).ravel()  # probabilities are >= 0
     order = np.argsort(-scores, kind="stable")  # ties: lowest node, target before intermediate
     return order[: int(np.count_nonzero(candidates))]
 
