@@ -20,8 +20,61 @@ from pantry.model.graph_conv import equal_graph_size
 Params = dict[str, Tensor]
 
 
+ALIGN = 16  # floats: 64 bytes, the alignment of torch's CPU allocations
+
+
+def _aligned(x: Tensor) -> Tensor:
+    """`x` (S, M, F), or a copy of it laid out so that every seed's (M, F) block starts on a
+    64-byte boundary, as a tensor of its own would.
+
+    The CPU matmul of the paper's 3-class head rounds differently when its input does
+    not start on a 16-byte boundary (torch 2.13 on this AMD EPYC: any offset that is not
+    a multiple of 4 floats). A stack's seed k starts k * M * F floats in, so with M * F
+    not a multiple of 16 (a last, partial batch: 9 graphs of 5 objects) a seed's numbers
+    would depend on its place in the stack. The copy is padded between the blocks.
+    """
+    s, m, f = x.shape
+    step = x.stride(0)
+    if x.data_ptr() % (4 * ALIGN) == 0 and (s == 1 or step % ALIGN == 0) and x[0].is_contiguous():
+        return x
+    size = m * f
+    padded = -(-size // ALIGN) * ALIGN
+    return torch.nn.functional.pad(x.reshape(s, size), (0, padded - size))[:, :size].view(s, m, f)
+
+
+class _Linear(torch.autograd.Function):
+    """bmm(x, weight^T) (+ bias) whose weight gradient is grad^T x, the product torch's
+    `F.linear` backward takes. bmm's own backward takes x^T grad and transposes it: the
+    same numbers in exact arithmetic, but another matmul shape, which for a layer with
+    more outputs than inputs (the paper's first GraphConv: 6 -> 50) rounds differently, so
+    a stacked seed would drift from a plain model. Where a layer has as many outputs or
+    fewer (the 3-class head) it is bmm's x^T grad that equals the plain model's, and that
+    grad^T x of a stack of several seeds would not (measured with torch 2.13 on this
+    machine; tests/train/test_stack.py compares with torch's own loop), so only the
+    widening layers take this path (`_linear`)."""
+
+    @staticmethod
+    def forward(ctx, x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:  # type: ignore[override]
+        ctx.save_for_backward(x, weight)
+        ctx.has_bias = bias is not None
+        if bias is None:
+            return torch.bmm(x, weight.transpose(1, 2))
+        return torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor | None, Tensor | None, Tensor | None]:  # type: ignore[override]
+        x, weight = ctx.saved_tensors
+        grad_x = torch.bmm(grad, weight) if ctx.needs_input_grad[0] else None
+        grad_w = torch.bmm(grad.transpose(1, 2), x) if ctx.needs_input_grad[1] else None
+        grad_b = grad.sum(dim=1) if ctx.has_bias and ctx.needs_input_grad[2] else None
+        return grad_x, grad_w, grad_b
+
+
 def _linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     """x (S, M, F) times weight (S, O, F)^T plus bias (S, O) -> (S, M, O)."""
+    x = _aligned(x)
+    if torch.is_grad_enabled() and weight.requires_grad and weight.shape[1] > weight.shape[2]:
+        return _Linear.apply(x, weight, bias)
     if bias is None:
         return torch.bmm(x, weight.transpose(1, 2))
     return torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
