@@ -129,9 +129,13 @@ class Batches:
         n = int(self.count[graphs[0, 0]])
         bucket = self.buckets[n]
         rows = self.row[graphs] if len(self.buckets) > 1 else graphs  # one count: rows are indices
-        seeds = _seed_index(s)
-        x = bucket.x[seeds, rows].reshape(s, g * n, -1)  # (S, B n, F)
-        return x, _graph_index(g, n), g, bucket.y[seeds, rows].reshape(s, g * n)
+        # One index_select over the seeds' buckets laid end to end: the same copy as indexing
+        # x[seeds, rows], at half its cost for a stack of ten.
+        count = bucket.x.shape[1]
+        flat = (rows + _seed_offsets(s, count)).flatten()  # (S B,) rows of the (S G_n, ...) view
+        x = bucket.x.view(s * count, -1).index_select(0, flat).view(s, g * n, -1)  # (S, B n, F)
+        y = bucket.y.view(s * count, n).index_select(0, flat).view(s, g * n)
+        return x, _graph_index(g, n), g, y
 
     def batches(self, orders: torch.Tensor, size: int) -> Iterator[torch.Tensor]:
         """The graph indices (S, B) of each mini-batch of one epoch, from each seed's order (S, G)."""
@@ -160,7 +164,8 @@ def _graph_index(g: int, n: int) -> torch.Tensor:
     return _INDEX[("graph", g, n)]
 
 
-def _seed_index(s: int) -> torch.Tensor:
-    if ("seed", s) not in _INDEX:
-        _INDEX[("seed", s)] = torch.arange(s).unsqueeze(1)  # (S, 1), broadcast against (S, B)
-    return _INDEX[("seed", s)]
+def _seed_offsets(s: int, count: int) -> torch.Tensor:
+    """(S, 1) where each seed's rows start when S buckets of `count` rows lie end to end."""
+    if ("seed", s, count) not in _INDEX:
+        _INDEX[("seed", s, count)] = (torch.arange(s) * count).unsqueeze(1)
+    return _INDEX[("seed", s, count)]

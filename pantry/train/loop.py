@@ -37,7 +37,7 @@ from pantry.progress import Progress
 from pantry.provenance import provenance_json, read_provenance
 from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
-from pantry.train.metrics import summarise
+from pantry.train.metrics import summarise, summarise_stack
 from pantry.train.rerun_metrics import MetricsStream, check_reachable
 from pantry.train.schedule import Selection, class_weights, lr_at, set_lr
 from pantry.train.split import split_indices, split_table
@@ -328,8 +328,9 @@ def score_epoch(cohort: Cohort, epoch: int) -> None:
     for split in scored_splits(cohort.cfg, epoch, cohort.scored):
         part = cohort.scored[split]
         logits = part.logits(cohort.model)  # (S, N, C)
+        rows = summarise_stack(logits, part.y)
         for k, member in cohort.active:
-            row = summarise(logits[k], part.y[k])
+            row = rows[k]
             member.rows.append({"epoch": epoch, "split": split, **row})
             if member.stream is not None:
                 member.stream.log_epoch(epoch, split, row)

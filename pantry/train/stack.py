@@ -140,6 +140,7 @@ class StackedAdam:
         self._grads = views({n: p.grad for n, p in model.params.items()})
         self._exp_avg, self._exp_avg_sq = views(self.exp_avg), views(self.exp_avg_sq)
         self._steps: list[Tensor] = []  # the fused kernel reads a step tensor per weight
+        self._denom = torch.empty_like(model.flat)  # Adam's denominator, rewritten every step
 
     def zero_grad(self) -> None:
         self._flat[1].zero_()  # in place, never None: the weights' gradients are views of it
@@ -162,7 +163,7 @@ class StackedAdam:
         exp_avg_sq.mul_(beta2)
         exp_avg_sq.addcmul_(grads, grads, value=1 - beta2)
         step_size = (group["lr"] / (1 - beta1 ** float(self.count))) * -1
-        denom = exp_avg_sq.sqrt()
+        denom = torch.sqrt(exp_avg_sq, out=self._denom)  # a buffer kept for the run: no allocation per step
         denom.div_((1 - beta2 ** float(self.count)) ** 0.5)
         denom.add_(group["eps"])
         params.addcdiv_(exp_avg, denom, value=step_size)
