@@ -11,6 +11,9 @@ from hypothesis import Phase, settings
 # No analytics or telemetry from the tools under test.
 os.environ.setdefault("DVC_NO_ANALYTICS", "1")
 os.environ.setdefault("RERUN_ANALYTICS", "0")
+# Rollouts check every move again in the transition (pantry.rollout.runner), so a policy that
+# calls an illegal move legal fails loudly here.
+os.environ.setdefault("PANTRY_CHECK_MOVES", "1")
 os.environ.setdefault(
     "HYPOTHESIS_STORAGE_DIRECTORY", os.path.join(os.path.dirname(__file__), "..", ".hypothesis")
 )

@@ -19,7 +19,6 @@ from pantry.world.geometry import (
     intersects,
     off_diagonal,
     side_cover,
-    surrounded,
 )
 from pantry.world.scene import Scene, Table
 
@@ -66,8 +65,12 @@ def table_grid(scene: Scene, i: int, step: float) -> np.ndarray:
     return np.stack([gx.ravel(), gy.ravel()], axis=-1)
 
 
-def qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray:
-    """(C,) which table poses at `centres` (C, 2) are valid intermediate poses for object i."""
+def qualifying(scene: Scene, i: int, centres: np.ndarray, terms: SceneTerms | None = None) -> np.ndarray:
+    """(C,) which table poses at `centres` (C, 2) are valid intermediate poses for object i.
+
+    `terms`, from `scene_terms` for this scene and object, spares a scan of several
+    chunks working them out again for each.
+    """
     lo, hi = scene.corners()
     goal_lo, goal_hi = scene.goal_corners()
     ok = qualifying_batch(
@@ -80,8 +83,27 @@ def qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray:
         np.array([i]),
         np.asarray(centres, dtype=np.float64)[None],
         scene.table.gripper_clearance,
+        terms,
     )
     return ok[0]
+
+
+_MIRRORED = [1, 0, 3, 2]  # SIDES (+x, -x, +y, -y) seen from the other box of a pair
+
+SceneTerms = tuple[np.ndarray, np.ndarray]  # (surrounded before (B, n), sides others block (B, m, 4))
+
+
+def scene_terms(lo: np.ndarray, hi: np.ndarray, node: np.ndarray, clearance: float) -> SceneTerms:
+    """What `qualifying_batch` needs of scenes (B, n, 3) and moved objects `node` (B,) whatever
+    the candidate poses: which objects are surrounded now, and which sides of each object
+    the others, less the moved one, block (from one side cover of the scene for both)."""
+    n = lo.shape[-2]
+    cover = side_cover(lo, hi, lo, hi, clearance)  # (B, m, j, 4)
+    cover &= off_diagonal(n)[None, :, :, None]
+    before = np.all(cover.any(axis=2), axis=-1)  # (B, n): `surrounded`
+    others = np.arange(n)[None] != node[:, None]  # (B, n)
+    base = (cover & others[:, None, :, None]).any(axis=2)  # (B, m, 4)
+    return before, base
 
 
 def qualifying_batch(
@@ -94,11 +116,12 @@ def qualifying_batch(
     node: np.ndarray,
     centres: np.ndarray,
     clearance: float,
+    terms: SceneTerms | None = None,
 ) -> np.ndarray:
     """(B, C): which poses at `centres` (B, C, 2) qualify for moving object `node[b]` of scene b.
 
     Scenes are given by their corners (B, n, 3), goal corners, `is_open` (B, n)
-    and `sizes` (B, n, 3).
+    and `sizes` (B, n, 3); `terms` is `scene_terms` of them when the caller has it.
     """
     n_scenes, n = lo.shape[:2]
     rows = np.arange(n_scenes)
@@ -117,15 +140,16 @@ def qualifying_batch(
     ok &= np.all((gaps >= clearance - TOL) | ~still_open[:, None], axis=-1)
 
     # The moved object itself must not end up surrounded by the others.
-    own_cover = side_cover(cand_lo, cand_hi, lo, hi, clearance) & others[:, None, :, None]  # (B, C, n, 4)
+    cover = side_cover(cand_lo, cand_hi, lo, hi, clearance)  # (B, C, n, 4): j blocks a side of c
+    own_cover = cover & others[:, None, :, None]
     ok &= ~np.all(own_cover.any(axis=2), axis=-1)
 
     # Nobody else may become surrounded: their sides blocked by the rest, or by i's new box.
-    before = surrounded(lo, hi, clearance)  # (B, n)
-    rest_cover = side_cover(lo, hi, lo, hi, clearance)  # (B, m, j, 4)
-    rest_cover &= off_diagonal(n)[None, :, :, None] & others[:, None, :, None]
-    base = rest_cover.any(axis=2)  # (B, m, 4)
-    by_new = side_cover(lo, hi, cand_lo, cand_hi, clearance)  # (B, m, C, 4)
+    before, base = scene_terms(lo, hi, node, clearance) if terms is None else terms  # (B, n), (B, m, 4)
+    # Side cover is symmetric: c blocks side +x of j exactly when j blocks side -x of c (the
+    # same overlaps and the same gap), so the cover of the objects by the new box is `cover`
+    # with its two box axes and each axis's two sides swapped (side_cover(lo, hi, cand_lo, ...)).
+    by_new = cover.transpose(0, 2, 1, 3)[..., _MIRRORED]  # (B, m, C, 4)
     after = np.all(base[:, :, None] | by_new, axis=-1)  # (B, m, C)
     ok &= ~np.any(after & ~before[:, :, None] & others[:, :, None], axis=1)
     return ok
@@ -139,9 +163,13 @@ def _first_qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray |
     checking the whole grid, with the same answer.
     """
     start, width = 0, FIRST_CHUNK
+    terms = None
     while start < len(centres):
+        if terms is None and start + width < len(centres):  # more than one chunk may be needed
+            lo, hi = scene.corners()
+            terms = scene_terms(lo[None], hi[None], np.array([i]), scene.table.gripper_clearance)
         chunk = centres[start : start + width]
-        ok = qualifying(scene, i, chunk)
+        ok = qualifying(scene, i, chunk, terms)
         if ok.any():
             return np.array([*chunk[int(np.argmax(ok))], 0.0])
         start += width
@@ -172,6 +200,7 @@ def staging_poses(
     poses = np.zeros((len(node), 3))
     found = np.zeros(len(node), dtype=bool)
     todo = rows[lengths > 0]
+    before, base = scene_terms(lo, hi, node, table.gripper_clearance)  # once, for every chunk
     start, width = 0, FIRST_CHUNK
     while len(todo):
         centres = np.zeros((len(todo), width, 2))
@@ -190,6 +219,7 @@ def staging_poses(
             node[todo],
             centres,
             table.gripper_clearance,
+            (before[todo], base[todo]),
         )
         hit = ok.any(axis=1)
         poses[todo[hit], :2] = centres[hit, np.argmax(ok[hit], axis=1)]

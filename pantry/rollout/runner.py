@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -46,6 +47,10 @@ if TYPE_CHECKING:  # pybullet loads only for a simulated rollout
 RANDOM_STREAM = 1  # the random policy's choices in scene k: default_rng([seed, k, RANDOM_STREAM])
 SIM_STREAM = 2  # depth noise and dropout in scene k: default_rng([seed, k, SIM_STREAM])
 MIN_SCENES_FOR_SKIP_CHECK = 20  # judge the skip rate only once it means something
+# A move the policy called legal was checked by it (pantry.rollout.legal, intermediate.qualifying),
+# so the transition does not check it again (a tenth of a random rollout's step at n = 15);
+# with this set in the environment (the tests set it), it does, and an illegal one raises.
+CHECK_MOVES_ENV = "PANTRY_CHECK_MOVES"
 
 
 @dataclass
@@ -175,6 +180,7 @@ def run_episode(
     if world is not None:
         world.reset(scene, [cfg.seed, scene_index, SIM_STREAM])
     seen, looped = {state.pos.round(6).tobytes()}, False  # a state that comes back is a loop
+    checked = bool(os.environ.get(CHECK_MOVES_ENV))
     while True:
         if world is not None:  # the policy sees what the robot believes, measured anew each step
             state = world.observe(state)
@@ -215,7 +221,8 @@ def run_episode(
                 result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
                 break
         dest = decision.dest if world is None else world.placed
-        state = apply_move(state, decision.node, dest)  # a refusal here is a bug: it raises
+        # a refusal here is a bug: it raises; where the arm placed it, it is always checked
+        state = apply_move(state, decision.node, dest, check=checked or world is not None)
         key = state.pos.round(6).tobytes()
         looped = looped or key in seen
         seen.add(key)

@@ -136,9 +136,12 @@ def _inside_table(lo: np.ndarray, hi: np.ndarray, table: Table) -> np.ndarray:
     )
 
 
-def apply_move(scene: Scene, i: int, pose: np.ndarray) -> Scene:
-    """The state after `move(i, pose)`; raises IllegalMoveError for an illegal move."""
-    reason = move_violation(scene, i, pose)
+def apply_move(scene: Scene, i: int, pose: np.ndarray, check: bool = True) -> Scene:
+    """The state after `move(i, pose)`; raises IllegalMoveError for an illegal move.
+
+    `check=False` skips the legality check, for a caller whose move was checked already.
+    """
+    reason = move_violation(scene, i, pose) if check else None
     if reason is not None:
         raise IllegalMoveError(f"illegal move of object {i}: {reason}")
     after = scene.copy()
