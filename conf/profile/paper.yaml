@@ -27,3 +27,8 @@ rollout_policies: [expert, model, masked, random]
 rollout_objects: [5, 15]
 rollout_episodes: 100
 rollout_seed: 2000
+# A checkpoint at the end of each run only (not every 10 epochs): a run trains in seconds, and
+# each intermediate checkpoint costs every seed of a stack a file write with fsync (about 20 ms
+# of wall time). Not a content key: the runs train to the same numbers either way.
+train_options:
+  checkpoint_every: 100

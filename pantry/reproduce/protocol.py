@@ -56,11 +56,17 @@ class Task:
     done: bool = False
 
 
+# What every worker imports for its jobs (torch with them): a fork server imports them once
+# and forks the workers from it, so two workers cost one import (about 2 CPU s), not two.
+WORKER_PRELOAD = ["pantry.train.loop", "pantry.evaluate.zero_shot", "pantry.rollout.runner"]
+
+
 class Workers:
     """One pool of worker processes for every stage, started when a stage first has work.
 
-    Spawned (no forked torch thread pools); each worker imports torch once, however
-    many stages it serves. A stage whose jobs are all up to date never starts it.
+    Forked from a fork server that has imported the workers' modules and run nothing
+    (so no torch thread pool is forked), where the platform has one; spawned elsewhere.
+    A stage whose jobs are all up to date never starts it.
     """
 
     def __init__(self, workers: int, on_start: Callable[[], None] | None = None) -> None:
@@ -124,7 +130,11 @@ class Workers:
 
     def _executor(self) -> futures.ProcessPoolExecutor:
         if self._pool is None:
-            context = multiprocessing.get_context("spawn")
+            if "forkserver" in multiprocessing.get_all_start_methods():
+                context = multiprocessing.get_context("forkserver")
+                context.set_forkserver_preload(WORKER_PRELOAD)
+            else:
+                context = multiprocessing.get_context("spawn")
             self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
             if self.on_start is not None:
                 self.on_start()
@@ -253,7 +263,7 @@ def _rollout_there(job_and_scenes: tuple) -> dict | None:
 
 
 def _train_many(runs: list[TrainConfig]) -> list[dict]:
-    from pantry.train.loop import train_many  # imported in the worker: keeps spawn start-up lean
+    from pantry.train.loop import train_many  # imported in the worker (the fork server preloads it)
 
     timing: dict[str, float] = {}
     finals = train_many(runs, timing)
