@@ -9,4 +9,4 @@ hidden: 64
 layers: 4
 aggr: max
 include_sizes: true
-clearance: 0.03  # conf/world/table.yaml and table_large.yaml: gripper_clearance
+clearance: 0.03  # the training world's gripper_clearance (table, table_large; world=sim: 0.05): pantry train refuses another, pantry reproduce takes its world's

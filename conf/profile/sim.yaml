@@ -1,26 +1,32 @@
 # @package _global_
-# The loop in the simulator (docs/sim.md): a gnn trained as the paper does (one seed), then the
-# expert and its masked policy on the rail-mounted Panda with truth, noise-free and noisy camera
-# perception at 5 and 15 objects on world=sim. A few minutes on 2 cores.
+# The loop in the simulator (docs/sim.md): the project's best model, geometric (README: the
+# per-model sweep), trained on mixed counts 1..10 of the simulated world itself (world=sim: its
+# clearance and stacking rules are the arm's), scored on fresh states of 5 and 15 objects, then
+# the expert and geometric's masked policy on the rail-mounted Panda with truth, noise-free and
+# noisy camera perception at 5 and 15 objects. A few minutes on 2 cores.
 #   pantry reproduce profile=sim out=runs/sim
 defaults:
   - /world@sim_world: sim
+  - override /world: sim
 out: runs/sim
 data_root: ${out}/datasets
-train_objects: 5
-train_graphs: 1000
+train_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+train_graphs: 300  # per count: 3000 states, 2100 of them in the training split
 train_seed: 0
 eval_objects: [5, 15]
 eval_graphs: 200
 eval_seed: 1000
-models: [gnn]
+models: [geometric]
 seeds: [0]
-epochs: 20
+epochs: 10
 batch_size: 32
 lr: 0.003
 split: episode
+train_options:
+  lr_schedule: cosine
+  select: last  # as profile=beyond: the cosine schedule's last epoch
 jobs: 2
-rollout_model: gnn
+rollout_model: geometric
 rollout_policies: []
 rollout_objects: [5]
 rollout_episodes: 1

@@ -15,7 +15,10 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from pantry import keys
+from pantry.dataset.reader import read_info
+from pantry.errors import PantryError
 from pantry.outputs import read_manifest
+from pantry.paths import resolve_recorded
 from pantry.report.markdown import percent, table
 
 CONDITION_ORDER = ("truth", "camera", "camera_noisy")
@@ -44,6 +47,7 @@ def _rows(root: Path) -> list[dict]:
             {
                 "n": config.get("n_objects"),
                 "policy": (config.get("policy") or {}).get("name"),
+                "run": config.get("run") or "",
                 "condition": condition,
                 "noise": f"{camera.get('depth_noise', 0)} / {camera.get('dropout', 0)}",
                 "episodes": len(episodes),
@@ -56,6 +60,43 @@ def _rows(root: Path) -> list[dict]:
         )
     order = {c: k for k, c in enumerate(CONDITION_ORDER)}
     return sorted(rows, key=lambda r: (r["n"], r["policy"], order.get(r["condition"], 9)))
+
+
+def _model_lines(root: Path, rows: list[dict]) -> list[str]:
+    """What the model policies plan with: the run's model, training data and label accuracy."""
+    runs = sorted({r["run"] for r in rows if r["run"]})
+    lines = []
+    for run in runs:
+        folder = root / "train" / Path(run).name  # OUT/train/<model>_s<seed>, wherever OUT was
+        manifest = read_manifest(folder) if folder.is_dir() else None
+        config = (manifest.config if manifest else None) or {}
+        model = (config.get("model") or {}).get("name", "?")
+        counts, states, world = [], 0, {}
+        for data in config.get("data") or []:
+            try:
+                generator = read_info(resolve_recorded(data, folder)).get("config") or {}
+            except (OSError, PantryError):
+                continue  # moved or deleted since: the line says what is known
+            counts.append(generator.get("n_objects"))
+            states += int(generator.get("n_graphs") or 0)
+            world = generator.get("world") or world
+        evaluation = folder / "eval" / keys.EVALUATION_FILE
+        scored = pq.read_table(evaluation).to_pylist() if evaluation.is_file() else []
+        accuracy = ", ".join(
+            f"n = {e['n_objects']}: {percent(e['accuracy'])}" for e in scored if e.get("applicable", True)
+        )
+        trained = (
+            f"{states} states of {len(counts)} object counts ({min(counts)}..{max(counts)})"
+            if counts
+            else "?"
+        )
+        clearance = (config.get("model") or {}).get("clearance")
+        lines.append(
+            f"The model policies plan with `{model}` ({Path(run).name}), trained on {trained} "
+            f"of a world with gripper clearance {world.get('gripper_clearance', '?')} m "
+            f"(the model's: {clearance} m); its label accuracy on fresh states: {accuracy or '–'}."
+        )
+    return [*lines, ""] if lines else []
 
 
 def sim_section(root: Path) -> list[str]:
@@ -104,6 +145,7 @@ def sim_section(root: Path) -> list[str]:
         "(on 0.30 m finger rods, a stated hardware choice), `world=sim` with the simulator's "
         "stacking rules (no overhang) and the same scenes.",
         "",
+        *_model_lines(root, rows),
         "### Success and why episodes fail",
         "",
         *table(

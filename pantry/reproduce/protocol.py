@@ -173,8 +173,10 @@ def train_configs(
     runs = []
     for name in cfg.models if models is None else models:
         # conf/model/<name>.yaml, as `pantry train model=<name>` builds it; the mlp's input
-        # width follows the training scenes
+        # width follows the training scenes, geometric's clearance the world they come from
         extra = {"n_objects": cfg.train_objects[0]} if name == "mlp" else {}
+        if name == "geometric":
+            extra = {"clearance": cfg.world.gripper_clearance}
         model = model_config(name, **extra)
         for seed in cfg.seeds if seeds is None else seeds:
             runs.append(

@@ -178,8 +178,25 @@ class Cohort:
         return [(k, m) for k, m in enumerate(self.members) if m.final is None]
 
 
+def check_clearance(cfg: TrainConfig) -> None:
+    """Refuse a geometric model whose clearance is not the gripper clearance of the world its
+    training data was generated in: its "hems in" relation would then disagree with the
+    expert's labels (a dataset without a recorded world is not checked)."""
+    if cfg.model.name != "geometric":
+        return
+    for path in cfg.data:
+        world = (read_info(path).get("config") or {}).get("world") or {}
+        recorded = world.get("gripper_clearance") if isinstance(world, dict) else None
+        if isinstance(recorded, (int, float)) and abs(recorded - cfg.model.clearance) > 1e-9:
+            raise PantryError(
+                f"model.clearance={cfg.model.clearance} but {path} was generated with "
+                f"world.gripper_clearance={recorded}; pass model.clearance={recorded}"
+            )
+
+
 def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:
     """Check the data against the model and split it by `cfg.seed`."""
+    check_clearance(cfg)
     if cfg.model.name == "mlp" and bool((data.n_objects != cfg.model.n_objects).any()):
         raise PantryError(
             f"model=mlp is built for exactly {cfg.model.n_objects} objects per scene, but the data "

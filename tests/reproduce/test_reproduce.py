@@ -181,6 +181,19 @@ def test_every_model_is_built_from_its_conf_model_file(tmp_path) -> None:
                 assert getattr(built, key) == value, (name, key)
 
 
+def test_geometric_takes_the_clearance_of_the_protocols_world(tmp_path) -> None:
+    """profile=sim trains on world=sim, whose gripper clearance (0.05 m) is not the table's 0.03."""
+    from pantry.reproduce.protocol import train_configs
+
+    for profile, clearance in (("sim", 0.05), ("beyond", 0.03)):
+        cfg = to_schema(compose_config("reproduce", [f"profile={profile}", f"out={tmp_path}"]))
+        assert cfg.world.gripper_clearance == clearance
+        (geometric,) = [
+            r for r in train_configs(cfg, ["data"]) if r.model.name == "geometric" and r.seed == 0
+        ]
+        assert geometric.model.clearance == clearance
+
+
 def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     """profile=beyond on tiny sizes: mixed training counts, the new models, the verified and lookahead planners."""
     out = tmp_path / "beyond"

@@ -157,6 +157,28 @@ def test_mlp_refuses_other_object_counts(tmp_path) -> None:
         train(train_config(tmp_path / "n7", tmp_path / "run", "model=mlp", "epochs=1"))
 
 
+def test_geometric_refuses_a_clearance_other_than_its_datas_world(tmp_path) -> None:
+    # conf/world/sim.yaml's gripper_clearance is 0.05 m, conf/model/geometric.yaml's 0.03 m
+    write_dataset(tmp_path / "sim", generate_config("world=sim", "n_graphs=10", "n_objects=3"))
+    with pytest.raises(PantryError, match=r"model.clearance=0.03 but .*gripper_clearance=0.05"):
+        train(train_config(tmp_path / "sim", tmp_path / "run", "model=geometric", "epochs=1"))
+    cfg = train_config(
+        tmp_path / "sim", tmp_path / "run", "model=geometric", "model.clearance=0.05", "epochs=1"
+    )
+    train(cfg)  # the clearance of its data: trains
+    from pantry.rollout.runner import resolve_config
+
+    def rollout(*overrides: str):
+        return to_schema(compose_config("rollout", [f"run={tmp_path / 'run'}", *overrides]))
+
+    # rolled out on the world it learnt from it runs; on the paper's table (0.03 m) it is refused
+    assert resolve_config(rollout())[0].world.gripper_clearance == 0.05
+    with pytest.raises(
+        PantryError, match=r"clearance=0.05, but the rollout's world has gripper_clearance=0.03"
+    ):
+        resolve_config(rollout("world=table", "world_from_run=false"))
+
+
 def test_mixed_datasets_concatenate(data: Path, tmp_path) -> None:
     write_dataset(tmp_path / "n3", generate_config("n_graphs=50", "n_objects=3"))
     final = train(train_config(f"[{data},{tmp_path / 'n3'}]", tmp_path / "run", "epochs=1"))
