@@ -34,8 +34,9 @@ def _aligned(x: Tensor) -> Tensor:
     would depend on its place in the stack. The copy is padded between the blocks.
     """
     s, m, f = x.shape
-    step = x.stride(0)
-    if x.data_ptr() % (4 * ALIGN) == 0 and (s == 1 or step % ALIGN == 0) and x[0].is_contiguous():
+    step, row, col = x.stride()
+    blocks = col == 1 and (row == f or m == 1)  # each seed's (M, F) block is contiguous
+    if blocks and (s == 1 or step % ALIGN == 0) and x.data_ptr() % (4 * ALIGN) == 0:
         return x
     size = m * f
     padded = -(-size // ALIGN) * ALIGN
