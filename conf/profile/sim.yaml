@@ -3,7 +3,8 @@
 # per-model sweep), trained on mixed counts 1..10 of the simulated world itself (world=sim: its
 # clearance and stacking rules are the arm's), scored on fresh states of 5 and 15 objects, then
 # the expert and geometric's masked policy on the rail-mounted Panda with truth, noise-free and
-# noisy camera perception at 5 and 15 objects. A few minutes on 2 cores.
+# noisy camera perception at 5 and 15 objects. 7.4 min on 2 shared cores at load 0.3-4.4
+# (train 46 s, simulate 396 s), 12.5 min at load 4.6-7.6: docs/sim.md.
 #   pantry reproduce profile=sim out=runs/sim
 defaults:
   - /world@sim_world: sim
