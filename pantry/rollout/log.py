@@ -53,6 +53,7 @@ SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSO
     keys.TOPIC_SCENE: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
     keys.TOPIC_SCENE_GOALS: (keys.SCHEMA_SCENE, SCENE_SCHEMA),
 }
+FORMAT_1_STEP_TOPICS = (keys.TOPIC_PROBS_V1, keys.TOPIC_MOVE_V1)  # read, never written
 SCENE_TOPICS = (keys.TOPIC_SCENE, keys.TOPIC_SCENE_GOALS)  # derived data for Foxglove: never decoded
 
 
@@ -450,7 +451,13 @@ class _Scan:
                 yield current
                 current = None
             elif topic == keys.TOPIC_STATE:
+                if self.format_version == "1":  # its probabilities and move follow as messages of their own
+                    msg = {"probs": None, "move": None, **msg}
                 current.steps.append(self._parse(topic, msgs.step_from, msg))
+            elif topic in FORMAT_1_STEP_TOPICS:  # a format-1 log: this goes into the step it follows
+                if not current.steps or current.steps[-1].step != msg.get("step"):
+                    raise PantryError(f"{self.path}: a {topic} message does not follow its step's state")
+                current.steps[-1] = self._parse(topic, msgs.merge_format_1, current.steps[-1], topic, msg)
         if current is not None:
             yield current
 
@@ -473,10 +480,10 @@ class _Scan:
                 self.provenance = dict(record.metadata)
             elif isinstance(record, Metadata) and record.name == keys.LOG_FORMAT_METADATA:
                 self.format_version = record.metadata.get("format_version")
-                if self.format_version != str(keys.LOG_FORMAT_VERSION):
+                if self.format_version not in keys.READABLE_LOG_FORMATS:
                     raise PantryError(
                         f"{self.path}: rollout log format version {self.format_version!r}, "
-                        f"this pantry reads version {keys.LOG_FORMAT_VERSION}"
+                        f"this pantry reads versions {', '.join(keys.READABLE_LOG_FORMATS)}"
                     )
             elif isinstance(record, Schema):
                 schemas[record.id] = record
@@ -489,7 +496,11 @@ class _Scan:
                 channel = channels.get(record.channel_id)
                 if not pantry_log or channel is None:
                     raise self._not_pantry()
-                known = channel.topic in SCHEMAS or channel.topic in sim_log.SIM_SCHEMAS
+                known = (
+                    channel.topic in SCHEMAS
+                    or channel.topic in sim_log.SIM_SCHEMAS
+                    or (self.format_version == "1" and channel.topic in FORMAT_1_STEP_TOPICS)
+                )
                 if not known or channel.topic in SCENE_TOPICS:
                     self.messages += 1  # counted, but the scene is derived data: not decoded
                     continue

@@ -10,6 +10,7 @@ those into a PantryError naming the file).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -198,3 +199,10 @@ def to_outcome(outcome: Outcome) -> dict[str, Any]:
 
 def outcome_from(msg: dict[str, Any]) -> Outcome:
     return Outcome(**msg)
+
+
+def merge_format_1(step: StepRecord, topic: str, msg: dict[str, Any]) -> StepRecord:
+    """`step` with the probabilities or the move of a format-1 log's own message for it."""
+    if topic == keys.TOPIC_PROBS_V1:
+        return dataclasses.replace(step, probs=msg["probs"])
+    return dataclasses.replace(step, move=Move(msg["node"], msg["kind"], msg["dest"]))
