@@ -309,32 +309,26 @@ _OBJECTS_TEMPLATE = _entity_template(OBJECTS, cubes="@list@")
 _LABELS_TEMPLATE = _entity_template(LABELS, texts="@list@")
 _MOVE_TEMPLATE = _entity_template(MOVE, arrows="@list@")
 _LABEL_TEMPLATE = _split(_label("@list@", "@list@"), "@list@")  # around the position and the text
+
+
+def _format_string(obj: Any) -> str:
+    """`json_text(obj)` as a `str.format` string, with a `{}` where `obj` holds "@list@"."""
+    return "{}".join(part.replace("{", "{{").replace("}", "}}") for part in _split(obj, "@list@"))
+
+
 # An arrow's text as a format string: its nine numbers, then its colour's text.
-_ARROW_FORMAT = "{}".join(
-    part.replace("{", "{{").replace("}", "}}")
-    for part in _split(_arrow_message(["@list@"] * 9, "@list@"), "@list@")
-)
+_ARROW_FORMAT = _format_string(_arrow_message(["@list@"] * 9, "@list@"))
 _ARROW_COLORS = [json_text(_rgba(c)) for c in LABEL_COLORS]  # by move kind; illegal: ILLEGAL_COLOR
 _ILLEGAL_ARROW_COLOR = json_text(_rgba(ILLEGAL_COLOR))
 # A cube's text as a format string: its centre's three numbers, its size's text, its colour's text.
-_CUBE_FORMAT = "{}".join(
-    part.replace("{", "{{").replace("}", "}}")
-    for part in _split(
-        {
-            "pose": {
-                "position": {"x": "@list@", "y": "@list@", "z": "@list@"},
-                "orientation": dict(_IDENTITY),
-            },
-            "size": "@list@",
-            "color": "@list@",
-        },
-        "@list@",
-    )
+_CUBE_FORMAT = _format_string(
+    {
+        "pose": {"position": _xyz("@list@", "@list@", "@list@"), "orientation": dict(_IDENTITY)},
+        "size": "@list@",
+        "color": "@list@",
+    }
 )
-_VEC_FORMAT = "{}".join(
-    part.replace("{", "{{").replace("}", "}}")
-    for part in _split(_xyz("@list@", "@list@", "@list@"), "@list@")
-)
+_VEC_FORMAT = _format_string(_xyz("@list@", "@list@", "@list@"))
 _NO_CLASS = -1  # the code of an object with neither probabilities nor labels
 _CLASS_COLORS = [json_text(_rgba(class_color(code))) for code in (0, 1, 2, None)]  # by code; [-1]: no class
 _NOT_SHOWN = -2  # a code no object has: every cube is built at an episode's first step
@@ -387,7 +381,8 @@ class SceneEncoder:
         self._header: EpisodeHeader | None = None
         self._ids: frozenset[str] = frozenset()  # what an update shows, without and with the arrow
         self._ids_with_move: frozenset[str] = frozenset()
-        self._half: list[float] = []  # half of each object's height
+        self._half_array = np.empty(0)  # half of each object's height
+        self._half: list[float] = []  # the same as Python floats, for the per-object label code
         self._lift: list[float] = []  # from the centre to the label: half the height + TEXT_LIFT
         self._sizes: list[str] = []  # per object: its size's text
         self._tops: list[dict[bytes, str]] = []  # per object: pose -> label position
@@ -411,9 +406,8 @@ class SceneEncoder:
         self._shown_codes = np.full(n, _NOT_SHOWN)
         self._ids = frozenset([OBJECTS, LABELS] if self.text else [OBJECTS])
         self._ids_with_move = self._ids | {MOVE}
-        heights = header.sizes[:, 2].tolist()
-        self._half = [h / 2.0 for h in heights]
-        self._lift = [h / 2.0 + TEXT_LIFT for h in heights]
+        self._half = self._half_array.tolist()
+        self._lift = [h + TEXT_LIFT for h in self._half]
 
     def _top(self, i: int, pose: list[float], raw: bytes) -> str:
         x, y, z = pose

@@ -254,9 +254,12 @@ class RolloutLogWriter:
     def _add(self, topic: str, tick: int, obj: Any) -> None:
         self._add_bytes(topic, tick, _json_bytes(obj))
 
-    def _add_bytes(self, topic: str, tick: int, data: bytes, time_ns: int | None = None) -> None:
+    def _require_open(self) -> None:
         if self._writer is None:
             raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
+
+    def _add_bytes(self, topic: str, tick: int, data: bytes, time_ns: int | None = None) -> None:
+        self._require_open()
         self._channels[topic](data, self._time_ns(tick) if time_ns is None else time_ns)
         self._chunk_bytes += len(data)
 
@@ -270,8 +273,7 @@ class RolloutLogWriter:
 
     def write_header(self, header: EpisodeHeader) -> None:
         """Start an episode; its steps and outcome follow."""
-        if self._writer is None:
-            raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
+        self._require_open()
         if header.episode in self._episodes:
             raise ValueError(f"episode {header.episode} was already written to {self.path}")
         self._write_pending()
@@ -295,8 +297,7 @@ class RolloutLogWriter:
         planner's steps (a third of the cost). A simulated step is written at once,
         before the robot's observations of it.
         """
-        if self._writer is None:
-            raise RuntimeError("RolloutLogWriter is not open; use it in a `with` block")
+        self._require_open()
         header = self._current(step.episode)
         if step.step <= self._last_step:
             raise ValueError(
