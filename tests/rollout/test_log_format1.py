@@ -25,87 +25,68 @@ def _json(obj) -> bytes:
     return json.dumps(obj, default=lambda a: a.tolist()).encode()
 
 
-def write_format_1(path: Path, episodes: list[Episode], version: str = "1") -> Path:
+TOPICS = {  # format 1's topics and schema names
+    keys.TOPIC_EPISODE: keys.SCHEMA_EPISODE,
+    keys.TOPIC_STATE: keys.SCHEMA_STATE,
+    "/pantry/probs": "pantry.Probs",
+    "/pantry/move": "pantry.Move",
+    keys.TOPIC_OUTCOME: keys.SCHEMA_OUTCOME,
+}
+
+
+def write_messages(path: Path, messages: list[tuple[str, dict]], version: str = "1") -> Path:
+    """An MCAP file of `messages` (topic, JSON object) in order, one log time each."""
     with open(path, "wb") as f:
         writer = Writer(f)
         writer.start()
         writer.add_metadata(keys.LOG_FORMAT_METADATA, {"format_version": version})
         writer.add_metadata(keys.LOG_METADATA, {"git_commit": "0ld"})
-        channels = {}
-        for topic, schema in [
-            (keys.TOPIC_EPISODE, keys.SCHEMA_EPISODE),
-            (keys.TOPIC_STATE, keys.SCHEMA_STATE),
-            ("/pantry/probs", "pantry.Probs"),
-            ("/pantry/move", "pantry.Move"),
-            (keys.TOPIC_OUTCOME, keys.SCHEMA_OUTCOME),
-        ]:
-            schema_id = writer.register_schema(schema, "jsonschema", b'{"type": "object"}')
-            channels[topic] = writer.register_channel(topic, "json", schema_id)
-        t = 0
-
-        def add(topic: str, message: dict) -> None:
-            nonlocal t
-            t += 1
+        channels = {
+            topic: writer.register_channel(topic, "json", writer.register_schema(schema, "jsonschema", b"{}"))
+            for topic, schema in TOPICS.items()
+        }
+        for t, (topic, message) in enumerate(messages, start=1):
             writer.add_message(channels[topic], log_time=t, data=_json(message), publish_time=t)
-
-        for e in episodes:
-            add(keys.TOPIC_EPISODE, msgs.to_episode(e.header))
-            for s in e.steps:
-                where = {"episode": s.episode, "step": s.step}
-                add(keys.TOPIC_STATE, {**where, "poses": s.poses, "labels": s.labels, "legal": s.legal})
-                if s.probs is not None:
-                    add("/pantry/probs", {**where, "classes": list(keys.LABEL_NAMES), "probs": s.probs})
-                if s.move is not None:
-                    m = s.move
-                    add("/pantry/move", {**where, "node": m.node, "kind": m.kind, "dest": m.dest})
-            add(keys.TOPIC_OUTCOME, msgs.to_outcome(e.outcome))
         writer.finish()
     return path
 
 
+def format_1_messages(episodes: list[Episode]) -> list[tuple[str, dict]]:
+    """The messages pantry's format-1 writer logged for `episodes`, in its order."""
+    out = []
+    for e in episodes:
+        out.append((keys.TOPIC_EPISODE, msgs.to_episode(e.header)))
+        for s in e.steps:
+            where = {"episode": s.episode, "step": s.step}
+            out.append((keys.TOPIC_STATE, {**where, "poses": s.poses, "labels": s.labels, "legal": s.legal}))
+            if s.probs is not None:
+                out.append(("/pantry/probs", {**where, "classes": list(keys.LABEL_NAMES), "probs": s.probs}))
+            if s.move is not None:
+                m = s.move
+                out.append(("/pantry/move", {**where, "node": m.node, "kind": m.kind, "dest": m.dest}))
+        out.append((keys.TOPIC_OUTCOME, msgs.to_outcome(e.outcome)))
+    return out
+
+
 def test_a_format_1_log_reads_back_with_its_probabilities_and_moves(tmp_path: Path) -> None:
     episodes = [synthetic_episode(0), synthetic_episode(1, n=3, with_probs=False)]
-    log = read_rollout_log(write_format_1(tmp_path / "old.mcap", episodes))
+    log = read_rollout_log(write_messages(tmp_path / "old.mcap", format_1_messages(episodes)))
     assert log.episodes == episodes
     assert log.episodes[0].steps[0].probs is not None and log.episodes[0].steps[0].move is not None
     assert log.episodes[1].steps[0].probs is None and log.episodes[0].steps[-1].move is None
 
 
 def test_an_unknown_format_is_refused_in_one_line(tmp_path: Path) -> None:
-    path = write_format_1(tmp_path / "new.mcap", [synthetic_episode(0)], version="9")
+    path = write_messages(tmp_path / "new.mcap", format_1_messages([synthetic_episode(0)]), version="9")
     with pytest.raises(PantryError, match="format version '9', this pantry reads versions 1, 2") as err:
         read_rollout_log(path)
     assert "\n" not in str(err.value)
 
 
 def test_a_format_1_move_must_follow_its_own_state(tmp_path: Path) -> None:
-    with pytest.raises(PantryError, match="does not follow its step's state"):
-        read_rollout_log(_mismatched(tmp_path / "mismatch.mcap"))
-
-
-def _mismatched(path: Path) -> Path:
-    """A format-1 log whose move message names another step than the state it follows."""
     episode = synthetic_episode(0)
-    with open(path, "wb") as f:
-        writer = Writer(f)
-        writer.start()
-        writer.add_metadata(keys.LOG_FORMAT_METADATA, {"format_version": "1"})
-        ids = {}
-        for topic, schema in [
-            (keys.TOPIC_EPISODE, keys.SCHEMA_EPISODE),
-            (keys.TOPIC_STATE, keys.SCHEMA_STATE),
-            ("/pantry/move", "pantry.Move"),
-        ]:
-            ids[topic] = writer.register_channel(
-                topic, "json", writer.register_schema(schema, "jsonschema", b"{}")
-            )
-        s = episode.steps[0]
-        writer.add_message(
-            ids[keys.TOPIC_EPISODE], log_time=1, data=_json(msgs.to_episode(episode.header)), publish_time=1
-        )
-        state = {"episode": 0, "step": 0, "poses": s.poses, "labels": s.labels, "legal": True}
-        writer.add_message(ids[keys.TOPIC_STATE], log_time=2, data=_json(state), publish_time=2)
-        move = {"episode": 0, "step": 4, "node": 0, "kind": keys.TARGET, "dest": [0.1, 0.1, 0.0]}
-        writer.add_message(ids["/pantry/move"], log_time=3, data=_json(move), publish_time=3)
-        writer.finish()
-    return path
+    header, state = format_1_messages([episode])[:2]  # the episode, then step 0's state
+    move = {"episode": 0, "step": 4, "node": 0, "kind": keys.TARGET, "dest": [0.1, 0.1, 0.0]}  # step 4's
+    messages = [header, state, ("/pantry/move", move)]
+    with pytest.raises(PantryError, match="does not follow its step's state"):
+        read_rollout_log(write_messages(tmp_path / "mismatch.mcap", messages))
