@@ -35,6 +35,7 @@ from pantry.outputs import check_out, commit_output, settle, staging_path, stric
 from pantry.parquet import parquet_bytes
 from pantry.progress import Progress
 from pantry.provenance import provenance_json, read_provenance
+from pantry.train.allocator import keep_freed_memory
 from pantry.train.batches import Batches, Scored, stackable
 from pantry.train.checkpoint import load_checkpoint, model_from_config, save_checkpoint
 from pantry.train.metrics import summarise, summarise_stack
@@ -524,6 +525,7 @@ def train_many(cfgs: list[TrainConfig], seconds_per_epoch: dict[str, float] | No
     when given, receives each trained run's mean wall time of a training pass, by `out`
     (kept out of the outputs: a clock is no function of config and seed).
     """
+    keep_freed_memory()  # no page faults on every step's activations (pantry/train/allocator.py)
     outs = [str(Path(c.out).resolve()) for c in cfgs]
     if len(set(outs)) != len(outs):
         raise PantryError("two of the runs to train share one out folder")
