@@ -33,6 +33,12 @@ from torch.optim.adam import adam
 
 from pantry.model.stacked import stacked_forward
 
+# StackedAdam._sqrt: second moments below the smallest normal float are raised to it
+# before the root where the root's share of the denominator then stays below
+# 2^-26 eps, a quarter of a unit in eps's last place
+SMALLEST_NORMAL = 2.0**-126
+SMALLEST_DENOM_TERM = 2.0**-26
+
 
 class StackedModel:
     """S copies of `models[0]`'s architecture holding each model's weights, side by side."""
@@ -163,10 +169,32 @@ class StackedAdam:
         exp_avg_sq.mul_(beta2)
         exp_avg_sq.addcmul_(grads, grads, value=1 - beta2)
         step_size = (group["lr"] / (1 - beta1 ** float(self.count))) * -1
-        denom = torch.sqrt(exp_avg_sq, out=self._denom)  # a buffer kept for the run: no allocation per step
-        denom.div_((1 - beta2 ** float(self.count)) ** 0.5)
+        bias_correction2_sqrt = (1 - beta2 ** float(self.count)) ** 0.5
+        denom = self._sqrt(exp_avg_sq, bias_correction2_sqrt)
         denom.add_(group["eps"])
         params.addcdiv_(exp_avg, denom, value=step_size)
+
+    def _sqrt(self, exp_avg_sq: Tensor, bias_correction2_sqrt: float) -> Tensor:
+        """sqrt(exp_avg_sq) / bias_correction2_sqrt into the kept buffer, as the denominator
+        torch's ops give once eps is added.
+
+        The second moments of a trained network hold many zeros (a fifth of the ten-seed
+        paper run's: weights whose gradient is always zero) and this torch's square root
+        is slow on zeros and subnormal floats (torch 2.13 with MKL on the AMD EPYC here,
+        58 530 floats: 33 us normal, 196 us zeros, 1.3 ms subnormal). Raising everything
+        below 2^-126, the smallest normal float, to 2^-126 first leaves the denominator
+        unchanged: such a root is at most 2^-63, and divided by the bias correction (at
+        least sqrt(1 - beta2) = 0.03) it stays below half a unit in the last place of eps
+        (2^-51 for eps = 1e-8), so adding eps gives eps either way. Where that bound does
+        not hold (other betas or eps), the root is torch's as it is.
+        """
+        denom = self._denom  # a buffer kept for the run: no allocation per step
+        if 2.0**-63 / bias_correction2_sqrt <= SMALLEST_DENOM_TERM * self.param_groups[0]["eps"]:
+            torch.clamp(exp_avg_sq, min=SMALLEST_NORMAL, out=denom)
+            denom.sqrt_()
+        else:
+            torch.sqrt(exp_avg_sq, out=denom)
+        return denom.div_(bias_correction2_sqrt)
 
     def _fused_step(self) -> None:
         group = self.param_groups[0]

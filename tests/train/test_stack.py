@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import pytest
@@ -12,10 +13,12 @@ from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.dataset import write_dataset
 from pantry.dataset.tensors import load_dataset
+from pantry.model import GNN
 from pantry.train import loop
 from pantry.train.checkpoint import load_checkpoint, model_from_config
 from pantry.train.loop import train_many
 from pantry.train.split import split_indices
+from pantry.train.stack import StackedAdam, StackedModel
 from tests.conftest import generate_config
 
 
@@ -130,3 +133,37 @@ def test_elementwise_kernels_treat_an_element_alike_wherever_it_falls() -> None:
         adam(per_seed[0], per_seed[3], per_seed[1], per_seed[2], t)
     for a, b in zip(whole, sliced, strict=True):
         assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+@pytest.mark.parametrize("eps", [1e-8, 1e-30], ids=["eps-1e-8", "eps-1e-30"])
+def test_stacked_adam_takes_torchs_steps_where_second_moments_vanish(eps: float) -> None:
+    """StackedAdam raises second moments below 2^-126 before the root (slow on zeros and
+    subnormals, see StackedAdam._sqrt); torch's own Adam must still give the same bits.
+    A fifth of the gradients are zero and the rest span 1e-24..1e-1, so second moments
+    are zero, subnormal and normal; with eps = 1e-30 the raised root would show in the
+    denominator, so the plain root must be taken there."""
+    torch.manual_seed(0)
+    model = GNN()
+    stack = StackedModel([copy.deepcopy(model)])
+    ours = StackedAdam(stack, lr=3e-3)
+    ours.param_groups[0]["eps"] = eps
+    theirs = torch.optim.Adam(model.parameters(), lr=3e-3, eps=eps)
+    g = torch.Generator().manual_seed(1)
+    params = dict(model.named_parameters())
+    scales = {n: 10.0 ** (-24 + 23 * torch.rand(p.shape, generator=g)) for n, p in params.items()}
+    live = {n: torch.rand(p.shape, generator=g) > 0.2 for n, p in params.items()}
+    for _ in range(4):
+        for name, p in params.items():
+            p.grad = torch.randn(p.shape, generator=g) * scales[name] * live[name]
+            stack.params[name].grad[0].copy_(p.grad)
+        theirs.step()
+        ours.step()
+    second = torch.cat([v.flatten() for v in ours.exp_avg_sq.values()])
+    assert (second == 0).sum() > 500
+    assert ((second > 0) & (second < torch.finfo(torch.float32).tiny)).sum() > 100
+    for name, p in params.items():
+        assert torch.equal(stack.params[name][0].detach(), p.detach()), name
+    # the last step's denominators too, as torch's single-tensor Adam writes them
+    bias_correction2_sqrt = (1 - 0.999**4) ** 0.5
+    flat_second = ours._flat[3]
+    assert torch.equal(ours._denom, (flat_second.sqrt() / bias_correction2_sqrt).add_(eps))
