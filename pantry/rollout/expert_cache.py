@@ -13,8 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from pantry.expert import NoIntermediatePose, Step, analyse, intermediate_pose
+from pantry.expert.labels import analyse_arrays
 from pantry.keys import INTERMEDIATE
 from pantry.world import Scene
+from pantry.world.geometry import box_corners
 
 
 class ExpertCache:
@@ -37,6 +39,30 @@ class ExpertCache:
         if key not in self._labels:
             self._labels[key] = analyse(scene).labels
         return self._labels[key]
+
+    def labels_of(self, scene: Scene, positions: list[np.ndarray]) -> list[np.ndarray]:
+        """`labels` of `scene` with its objects at each of `positions` ((n, 3) float64 each).
+
+        The states not in the cache are labelled in one batched `analyse_arrays` call
+        (rows are independent: the same labels as `analyse` one state at a time), so a
+        rollout that labels an episode's states at its end pays numpy's per-call cost once.
+        """
+        keys = [pos.tobytes() for pos in positions]
+        todo: dict[bytes, np.ndarray] = {}
+        for key, pos in zip(keys, positions, strict=True):
+            if key not in self._labels:
+                todo.setdefault(key, pos)
+        if todo:
+            pos = np.stack(list(todo.values()))  # (T, n, 3)
+            shape = pos.shape
+            sizes = np.broadcast_to(scene.sizes, shape)
+            goal = np.broadcast_to(scene.goal, shape)
+            lo, hi = box_corners(pos, sizes)
+            goal_lo, goal_hi = (np.broadcast_to(c, shape) for c in scene.goal_corners())
+            facts = analyse_arrays(pos, goal, lo, hi, goal_lo, goal_hi, scene.table)
+            for key, labels in zip(todo, facts.labels, strict=True):
+                self._labels[key] = labels
+        return [self._labels[key] for key in keys]
 
     def intermediate(self, scene: Scene, node: int) -> np.ndarray | None:
         """The intermediate pose of `node` by the configured strategy, or None if none qualifies."""

@@ -29,7 +29,8 @@ from omegaconf import OmegaConf
 from pantry import __version__, keys
 from pantry.config import MODEL_POLICIES, RolloutConfig
 from pantry.errors import PantryError
-from pantry.expert import NoIntermediatePose, Step, solve
+from pantry.expert import Move, NoIntermediatePose, Step, solve
+from pantry.expert.batch import solve_batch
 from pantry.outputs import commit_output
 from pantry.progress import Progress
 from pantry.provenance import provenance as process_provenance
@@ -37,9 +38,10 @@ from pantry.rollout import records
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter, resolve_log_start
 from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
-from pantry.rollout.policies import ModelScorer, Policy, make_policy
+from pantry.rollout.policies import Decision, ModelScorer, Policy, make_policy
 from pantry.rollout.trained_run import TrainedRun, load_run
 from pantry.world import Scene, apply_move, sample_scene
+from pantry.world.sampling import sample_scenes_seeded
 
 if TYPE_CHECKING:  # pybullet loads only for a simulated rollout
     from pantry.rollout.sim_world import SimStats, SimWorld
@@ -92,7 +94,7 @@ class SceneMemo:
         self._solved: dict[tuple, Solved] = {}
 
     def get(self, cfg: RolloutConfig, k: int) -> Solved:
-        key = (cfg.seed, cfg.n_objects, repr(cfg.world), repr(cfg.expert), _stack_rule(cfg), k)
+        key = _memo_key(cfg, k)
         solved = self._solved.get(key)
         if solved is None:
             solved = self._solved[key] = solve_scene(cfg, k)
@@ -100,11 +102,27 @@ class SceneMemo:
 
     def fill(self, cfg: RolloutConfig) -> SceneMemo:
         """Solve the scenes `cfg`'s episodes start from (as the rollout resolves it), ahead of
-        the rollouts: a memo sent to several processes spares each of them the solving."""
+        the rollouts: a memo sent to several processes spares each of them the solving.
+
+        The scenes are solved side by side (`solve_scenes`), as many at a time as episodes
+        are still missing, until there are enough or too many were skipped."""
         cfg, _ = resolve_config(cfg)
+        drawn = solvable = 0
+        while solvable < cfg.episodes:
+            if drawn >= MIN_SCENES_FOR_SKIP_CHECK and drawn - solvable > cfg.max_skip_fraction * drawn:
+                break  # the stream below says so
+            ks = range(drawn, drawn + cfg.episodes - solvable)
+            for k, solved in zip(ks, solve_scenes(cfg, ks), strict=True):
+                self._solved.setdefault(_memo_key(cfg, k), solved)
+                solvable += solved.solution is not None
+            drawn += len(ks)
         for _ in zip(range(cfg.episodes), SceneStream(cfg, self)):
             pass
         return self
+
+
+def _memo_key(cfg: RolloutConfig, k: int) -> tuple:
+    return (cfg.seed, cfg.n_objects, repr(cfg.world), repr(cfg.expert), _stack_rule(cfg), k)
 
 
 def solve_scene(cfg: RolloutConfig, k: int) -> Solved:
@@ -116,6 +134,44 @@ def solve_scene(cfg: RolloutConfig, k: int) -> Solved:
     except NoIntermediatePose:
         return Solved(scene, None, None)
     return Solved(scene, solution, ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution))
+
+
+def solve_scenes(cfg: RolloutConfig, ks: range) -> list[Solved]:
+    """`solve_scene(cfg, k)` for every k of `ks`: the scenes sampled and solved side by side
+    (`sample_scenes_seeded`, `solve_batch`: a scene's rows never depend on the others', so
+    each scene and its steps are those it has alone)."""
+    if not ks:
+        return []
+    seeds = [[cfg.seed, k] for k in ks]  # scene k's generator, as in solve_scene
+    scenes = sample_scenes_seeded(seeds, cfg.n_objects, cfg.world, *_stack_rule(cfg))
+    table = scenes[0].table
+    episodes = solve_batch(
+        np.stack([s.sizes for s in scenes]),
+        np.stack([s.pos for s in scenes]),
+        np.stack([s.goal for s in scenes]),
+        table,
+        cfg.expert.intermediate,
+        cfg.expert.grid_step,
+    )
+    ends = np.cumsum(episodes.lengths)
+    solved = []
+    for b, scene in enumerate(scenes):
+        if episodes.dropped[b]:
+            solved.append(Solved(scene, None, None))
+            continue
+        rows = range(ends[b] - episodes.lengths[b], ends[b])
+        solution = [
+            Step(
+                episodes.pos[r],
+                episodes.labels[r],
+                Move(int(episodes.node[r]), int(episodes.kind[r]), episodes.dest[r]),
+            )
+            for r in rows
+        ]
+        solved.append(
+            Solved(scene, solution, ExpertCache(cfg.expert.intermediate, cfg.expert.grid_step, solution))
+        )
+    return solved
 
 
 def _stack_rule(cfg: RolloutConfig) -> tuple[float, bool]:
@@ -173,6 +229,10 @@ def run_episode(
     result = EpisodeResult(episode, scene_index, False, 0, len(solution), 0, "step_budget")
     # Labels go to the log, and for a model to the agreement metric; otherwise skip them.
     want_labels = log is not None or policy.uses_model or policy.name == "expert"
+    # Without the simulator nothing but the log and the metric reads a state's labels, so the
+    # states are kept and labelled together at the episode's end (one batched call, not one per
+    # step), and their steps are written then: the log gets the same calls in the same order.
+    later: list[tuple[np.ndarray, Decision]] | None = [] if world is None else None
     if log is not None:
         log.write_header(_header(episode, scene, policy.name, cfg.seed))
     policy.reset(scene, rng)
@@ -190,23 +250,19 @@ def run_episode(
         if result.steps >= cfg.step_budget:
             result.reason = "loop" if looped else "step_budget"
             break
-        labels = expert.labels(state) if want_labels else None
+        labels = expert.labels(state) if want_labels and later is None else None
         clock = time.perf_counter()
         decision = policy.decide(state, expert)
         planning = time.perf_counter() - clock
         if decision is None:  # no legal move at all: the state would stay put until the budget ran out
             result.reason = "no_move"
             break
-        if decision.probs is not None and labels is not None:
-            result.nodes_scored += len(labels)
-            result.nodes_agreed += int(np.count_nonzero(decision.probs.argmax(axis=1) == labels))
-        if log is not None:
-            move = records.Move(decision.node, decision.kind, decision.dest)
-            record = records.StepRecord(
-                episode, result.steps, state.pos, labels, decision.probs, move, decision.legal
-            )
-            log.write_step(record)
-            _log_observation(log, world, episode, result.steps)
+        if later is not None:
+            later.append((state.pos, decision))
+        else:
+            _score_and_log(result, log, episode, result.steps, state.pos, labels, decision)
+            if log is not None:
+                _log_observation(log, world, episode, result.steps)
         result.steps += 1
         if not decision.legal:
             result.illegal_moves += 1
@@ -228,9 +284,19 @@ def run_episode(
         seen.add(key)
     if world is not None:
         result.sim = world.stats
+    final = log is not None and result.reason != "illegal_move"  # a refused move left the last state as is
+    last = None  # the final state's labels
+    if later is not None and want_labels:
+        positions = [pos for pos, _ in later] + ([state.pos] if final else [])
+        labels_of = expert.labels_of(scene, positions)
+        for step, ((pos, decision), labels) in enumerate(zip(later, labels_of)):
+            _score_and_log(result, log, episode, step, pos, labels, decision)
+        last = labels_of[-1] if final else None
+    elif final:
+        last = expert.labels(state)
     if log is not None:
-        if result.reason != "illegal_move":  # the final state; a refused move left the last one as is
-            log.write_step(records.StepRecord(episode, result.steps, state.pos, expert.labels(state)))
+        if final:
+            log.write_step(records.StepRecord(episode, result.steps, state.pos, last))
             _log_observation(log, world, episode, result.steps)
         log.write_outcome(
             records.Outcome(
@@ -243,6 +309,24 @@ def run_episode(
             )
         )
     return result
+
+
+def _score_and_log(
+    result: EpisodeResult,
+    log: RolloutLogWriter | None,
+    episode: int,
+    step: int,
+    pos: np.ndarray,
+    labels: np.ndarray | None,
+    decision: Decision,
+) -> None:
+    """Add a decided state to the model's agreement with the expert and write its step to the log."""
+    if decision.probs is not None and labels is not None:
+        result.nodes_scored += len(labels)
+        result.nodes_agreed += int(np.count_nonzero(decision.probs.argmax(axis=1) == labels))
+    if log is not None:
+        move = records.Move(decision.node, decision.kind, decision.dest)
+        log.write_step(records.StepRecord(episode, step, pos, labels, decision.probs, move, decision.legal))
 
 
 def _log_observation(log: RolloutLogWriter, world: SimWorld | None, episode: int, step: int) -> None:

@@ -230,3 +230,31 @@ def sample_scene(
     names = list(cfg.objects)
     types = [names[k] for k in codes[0]]
     return Scene(types, sizes[0], start[0], goal[0], table_from_config(cfg))
+
+
+def sample_scenes_seeded(
+    seeds: list,
+    n_objects: int,
+    cfg: WorldConfig,
+    stack_inset: float = 0.0,
+    stack_within: bool = False,
+) -> list[Scene]:
+    """`sample_scene(numpy.random.default_rng(seed), ...)` for every seed, sampled side by side.
+
+    Each scene takes its numbers from its own generator in the order `sample_scene` does
+    (its table of uniforms, then any further tries), and a scene never depends on the
+    others of its batch, so the scenes are those of `sample_scene`, bit for bit.
+    """
+    if not seeds:
+        return []
+    cfg = cfg.sized_for(n_objects)
+    rngs = [np.random.default_rng(seed) for seed in seeds]
+    uniforms = np.stack([rng.random(draws_per_scene(n_objects)) for rng in rngs])
+    codes, sizes, start, goal = sample_scenes(
+        uniforms, n_objects, cfg, lambda s, k: rngs[s].random(k), stack_inset, stack_within
+    )
+    names = list(cfg.objects)
+    table = table_from_config(cfg)
+    return [
+        Scene([names[k] for k in codes[s]], sizes[s], start[s], goal[s], table) for s in range(len(seeds))
+    ]

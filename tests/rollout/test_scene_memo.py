@@ -54,14 +54,19 @@ def test_shared_scenes_give_the_same_bytes_as_rollouts_alone(trained_run: Path, 
 def test_each_scene_is_solved_once_for_all_policies(
     trained_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    solved: list[tuple] = []
-    plain = runner.solve
+    solved: list[bytes] = []
+    plain, batch = runner.solve, runner.solve_batch
 
     def counting(scene, *args, **kwargs):
         solved.append(scene.pos.tobytes())
         return plain(scene, *args, **kwargs)
 
+    def counting_batch(sizes, start, *args, **kwargs):  # the memo solves its scenes side by side
+        solved.extend(pos.tobytes() for pos in start)
+        return batch(sizes, start, *args, **kwargs)
+
     monkeypatch.setattr(runner, "solve", counting)
+    monkeypatch.setattr(runner, "solve_batch", counting_batch)
     configs = _configs(trained_run, tmp_path, episodes=4)
     memo = SceneMemo().fill(configs[0])
     ahead = len(solved)
