@@ -108,25 +108,24 @@ def _arrow(tail: Sequence[float], head: Sequence[float], color: tuple) -> dict[s
     )
 
 
-def _arrow_numbers(tail: np.ndarray, head: np.ndarray) -> np.ndarray:
-    """(m, 9) `_arrow`'s numbers for m arrows at once, tails and heads (m, 3): the same
-    float64 operations in the same order, so the same values bit for bit.
+def _arrow_row(tx: float, ty: float, tz: float, hx: float, hy: float, hz: float) -> list[float]:
+    """`_arrow`'s numbers from tail to head as plain floats, written out for `SceneEncoder`'s loop
+    (the same float operations in the same order, so the same values bit for bit).
 
-    Columns: tail x, y, z, orientation x, y, z, w, shaft length, head length.
+    Tail x, y, z, orientation x, y, z, w, shaft length, head length.
     """
-    d = head - tail  # (m, 3)
-    dx, dy, dz = d.T
-    length = np.sqrt(dx * dx + dy * dy + dz * dz)
-    head_length = np.minimum(0.03, 0.5 * length)
-    some = length > 0
-    safe = np.where(some, length, 1.0)
-    x, y, z = np.where(some, dx / safe, 1.0), np.where(some, dy / safe, 0.0), np.where(some, dz / safe, 0.0)
+    dx, dy, dz = hx - tx, hy - ty, hz - tz
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    head_length = min(0.03, 0.5 * length)
+    if length > 0:
+        x, y, z = dx / length, dy / length, dz / length
+    else:
+        x, y, z = 1.0, 0.0, 0.0
+    if x < -1.0 + 1e-12:  # opposite to +x: `_x_to`'s half turn
+        return [tx, ty, tz, 0.0, 0.0, 1.0, 0.0, length - head_length, head_length]
     w = 1.0 + x
-    opposite = x < -1.0 + 1e-12  # to -x: a half turn, and a norm that may be 0
-    norm = np.where(opposite, 1.0, np.sqrt(z * z + y * y + w * w))
-    quaternion = np.stack([0.0 / norm, -z / norm, y / norm, w / norm], axis=1)  # (m, 4)
-    quaternion[opposite] = (0.0, 0.0, 1.0, 0.0)
-    return np.concatenate([tail, quaternion, (length - head_length)[:, None], head_length[:, None]], axis=1)
+    norm = math.sqrt(z * z + y * y + w * w)
+    return [tx, ty, tz, 0.0 / norm, -z / norm, y / norm, w / norm, length - head_length, head_length]
 
 
 def _arrow_message(numbers: Sequence[Any], color: Any) -> dict[str, Any]:
@@ -312,8 +311,12 @@ _LABEL_TEMPLATE = _split(_label("@list@", "@list@"), "@list@")  # around the pos
 
 
 def _format_string(obj: Any) -> str:
-    """`json_text(obj)` as a `str.format` string, with a `{}` where `obj` holds "@list@"."""
-    return "{}".join(part.replace("{", "{{").replace("}", "}}") for part in _split(obj, "@list@"))
+    """`json_text(obj)` as a printf-style template, with a `%s` where `obj` holds "@list@".
+
+    `%` formatting, not `str.format`: the JSON's braces are all escapes for `format`,
+    which parses them again on every call; `%` fills these templates 3x faster.
+    """
+    return "%s".join(part.replace("%", "%%") for part in _split(obj, "@list@"))
 
 
 # An arrow's text as a format string: its nine numbers, then its colour's text.
@@ -331,6 +334,20 @@ _CUBE_FORMAT = _format_string(
 _VEC_FORMAT = _format_string(_xyz("@list@", "@list@", "@list@"))
 _NO_CLASS = -1  # the code of an object with neither probabilities nor labels
 _CLASS_COLORS = [json_text(_rgba(class_color(code))) for code in (0, 1, 2, None)]  # by code; [-1]: no class
+_GOALS_TEMPLATE = _entity_template(GOALS, metadata="@list@", cubes="@list@")  # around the types, the cubes
+_GOAL_COLOR = json_text(_rgba(GOAL_COLOR))
+
+
+@functools.cache
+def _table_entities(table: Table) -> tuple[str, ...]:
+    """The table's and the staging strip's entities of `goals_update`, after their timestamp."""
+    cut = len('{"timestamp":{}')
+    return tuple(
+        json_text(_entity(name, {}, cubes=[_cube(center, size, color)]))[cut:]
+        for name, center, size, color in table_boxes(table)
+    )
+
+
 _NOT_SHOWN = -2  # a code no object has: every cube is built at an episode's first step
 
 
@@ -398,7 +415,7 @@ class SceneEncoder:
         self._header = header
         n = header.n_objects
         rows = json_text(header.sizes)[2:-2].split("],[")  # (n, 3)
-        self._sizes = [_VEC_FORMAT.format(*row.split(",")) for row in rows]
+        self._sizes = [_VEC_FORMAT % tuple(row.split(",")) for row in rows]
         self._half_array = header.sizes[:, 2] / 2.0
         self._tops = [{} for _ in range(n)]
         self._shown_cubes = [""] * n
@@ -455,44 +472,63 @@ class SceneEncoder:
             self._start(header)
         if not steps:
             return [], frozenset(shown)
-        n = header.n_objects
-        poses = np.stack([step.poses for step in steps])  # (T, n, 3)
-        bits = np.concatenate([self._shown_bits[None], poses.view(np.int64)])  # (T + 1, n, 3)
-        codes = np.stack([self._shown_codes, *(_classes(step, n) for step in steps)])  # (T + 1, n)
+        n, t_steps = header.n_objects, len(steps)
+        poses = np.concatenate([step.poses for step in steps]).reshape(t_steps, n, 3)
+        bits = np.concatenate([self._shown_bits, poses.reshape(-1, 3).view(np.int64)]).reshape(-1, n, 3)
+        codes = np.concatenate([self._shown_codes, _classes(steps, n).reshape(-1)]).reshape(-1, n)
         changed = (bits[1:] != bits[:-1]).any(axis=2) | (codes[1:] != codes[:-1])  # (T, n)
         at_step, objects = np.nonzero(changed)
         new_cubes = self._cube_texts(poses[at_step, objects], objects, codes[1:][at_step, objects])
-        bounds = np.searchsorted(
-            at_step, np.arange(len(steps) + 1)
-        ).tolist()  # step t: bounds[t]:bounds[t + 1]
+        bounds = np.searchsorted(at_step, np.arange(t_steps + 1)).tolist()  # step t: bounds[t]:bounds[t + 1]
         objects = objects.tolist()
         arrows = iter(self._arrows(steps, poses))
         cubes = self._shown_cubes
+        objects_before, objects_after = _OBJECTS_TEMPLATE
+        move_before, move_after = _MOVE_TEMPLATE
+        labels_before, labels_after = _LABELS_TEMPLATE
         out_bytes = []
         for t, (step, time_ns) in enumerate(zip(steps, times_ns, strict=True)):
             for k in range(bounds[t], bounds[t + 1]):  # the cubes that differ from the step before
                 cubes[objects[k]] = new_cubes[k]
             sec, nsec = divmod(time_ns, 1_000_000_000)
             head = f'{{"timestamp":{{"sec":{sec},"nsec":{nsec}}}'  # = json_text(_stamp(time_ns))
-            before, after = _OBJECTS_TEMPLATE
-            out = [head, before, ",".join(cubes), after]
+            ids = self._ids if step.move is None else self._ids_with_move
+            deletions = "[]"
+            if shown is not ids and (gone := shown - ids):
+                deletions = json_text(
+                    [{"timestamp": _stamp(time_ns), "type": 0, "id": name} for name in sorted(gone)]
+                )
+            labels = ""
             if self.text:
                 step_codes = [None if c == _NO_CLASS else c for c in codes[t + 1].tolist()]
-                out += [",", head, *_LABELS_TEMPLATE[:1], self._labels(step, bits[t + 1], step_codes)]
-                out.append(_LABELS_TEMPLATE[1])
-            ids = self._ids
-            if step.move is not None:
-                before, after = _MOVE_TEMPLATE
-                out += [",", head, before, next(arrows), after]
-                ids = self._ids_with_move
-            gone = shown - ids
-            deletions = [{"timestamp": _stamp(time_ns), "type": 0, "id": name} for name in sorted(gone)]
-            text = '{"deletions":' + (json_text(deletions) if gone else "[]") + ',"entities":['
-            out_bytes.append((text + "".join(out) + "]}").encode())
+                labels = f",{head}{labels_before}{self._labels(step, bits[t + 1], step_codes)}{labels_after}"
+            move = "" if step.move is None else f",{head}{move_before}{next(arrows)}{move_after}"
+            text = f'{{"deletions":{deletions},"entities":[{head}{objects_before}{",".join(cubes)}{objects_after}'
+            out_bytes.append(f"{text}{labels}{move}]}}".encode())
             shown = ids
-        self._shown_bits[:] = bits[-1]
-        self._shown_codes[:] = codes[-1]
+        self._shown_bits = bits[-1].copy()
+        self._shown_codes = codes[-1].copy()
         return out_bytes, frozenset(shown)
+
+    def encode_goals(self, header: EpisodeHeader, time_ns: int) -> bytes:
+        """The serialised `goals_update` of an episode, from templates (its bytes; tests compare them)."""
+        if header is not self._header:
+            self._start(header)
+        centres = header.goals.copy()
+        centres[:, 2] += self._half_array  # box_center's arithmetic, as in `_cube_texts`
+        rows = json_text(centres)[2:-2].split("],[")  # (n, 3) numbers
+        cubes = ",".join(
+            [
+                _CUBE_FORMAT % (*row.split(","), size, _GOAL_COLOR)
+                for row, size in zip(rows, self._sizes, strict=True)
+            ]
+        )
+        types = json_text([{"key": f"object/{i}", "value": t} for i, t in enumerate(header.object_types)])
+        head = '{"timestamp":' + json_text(_stamp(time_ns))
+        before, between, after = _GOALS_TEMPLATE
+        entities = [head + body for body in _table_entities(header.table)]
+        entities.append(f"{head}{before}{types[1:-1]}{between}{cubes}{after}")
+        return ('{"deletions":[],"entities":[' + ",".join(entities) + "]}").encode()
 
     def _cube_texts(self, poses: np.ndarray, objects: np.ndarray, codes: np.ndarray) -> list[str]:
         """The cube texts of `objects` (k,) at `poses` (k, 3) in the colours of `codes` (k,) (as `_cube`)."""
@@ -503,7 +539,7 @@ class SceneEncoder:
         rows = json_text(centres)[2:-2].split("],[")  # (k, 3) numbers
         sizes = self._sizes
         return [
-            _CUBE_FORMAT.format(*row.split(","), sizes[i], _CLASS_COLORS[code])
+            _CUBE_FORMAT % (*row.split(","), sizes[i], _CLASS_COLORS[code])
             for row, i, code in zip(rows, objects.tolist(), codes.tolist(), strict=True)
         ]
 
@@ -512,15 +548,17 @@ class SceneEncoder:
         moving = [(t, step.move, step.legal) for t, step in enumerate(steps) if step.move is not None]
         if not moving:
             return []
-        nodes = np.array([m.node for _, m, _ in moving])
-        half = self._half_array[nodes]  # box_center: half the height above the pose
-        tails = poses[[t for t, _, _ in moving], nodes]  # a copy: fancy indexing
-        heads = np.stack([m.dest for _, m, _ in moving])
-        tails[:, 2] += half
-        heads[:, 2] += half
-        rows = json_text(_arrow_numbers(tails, heads))[2:-2].split("],[")  # (m, 9) floats
+        nodes = [m.node for _, m, _ in moving]
+        tails = poses[[t for t, _, _ in moving], nodes].tolist()  # (m, 3)
+        heads = np.concatenate([m.dest for _, m, _ in moving]).tolist()  # (3 m,)
+        half = self._half  # box_center: half the height above the pose
+        numbers = [
+            _arrow_row(tx, ty, tz + half[i], heads[3 * k], heads[3 * k + 1], heads[3 * k + 2] + half[i])
+            for k, ((tx, ty, tz), i) in enumerate(zip(tails, nodes, strict=True))
+        ]
+        rows = json_text(numbers)[2:-2].split("],[")  # (m, 9) floats
         colors = [_ARROW_COLORS[m.kind] if legal else _ILLEGAL_ARROW_COLOR for _, m, legal in moving]
-        return [_ARROW_FORMAT.format(*row.split(","), color) for row, color in zip(rows, colors, strict=True)]
+        return [_ARROW_FORMAT % (*row.split(","), color) for row, color in zip(rows, colors, strict=True)]
 
     def _labels(self, step: StepRecord, bits: np.ndarray, codes: list) -> str:
         """The joined text primitives of the `labels` entity of one step."""
@@ -540,8 +578,14 @@ class SceneEncoder:
         return ",".join([f"{a}{top}{b}{text}{c}" for top, text in zip(tops, texts, strict=True)])
 
 
-def _classes(step: StepRecord, n: int) -> np.ndarray:
-    """(n,) `step.classes`, with _NO_CLASS where there is none."""
-    if step.probs is not None:
-        return step.probs.argmax(axis=1)
-    return np.full(n, _NO_CLASS) if step.labels is None else step.labels
+def _classes(steps: Sequence[StepRecord], n: int) -> np.ndarray:
+    """(T, n) `step.classes` of each step, with _NO_CLASS where there is none."""
+    codes = np.full((len(steps), n), _NO_CLASS, dtype=np.int64)
+    predicted = [t for t, step in enumerate(steps) if step.probs is not None]
+    if predicted:
+        probs = np.concatenate([steps[t].probs for t in predicted]).reshape(len(predicted), n, -1)
+        codes[predicted] = probs.argmax(axis=2)  # (T', n): argmax per object, as each step's
+    labelled = [t for t, step in enumerate(steps) if step.probs is None and step.labels is not None]
+    if labelled:
+        codes[labelled] = np.concatenate([steps[t].labels for t in labelled]).reshape(len(labelled), n)
+    return codes

@@ -40,11 +40,11 @@ from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
 from pantry.rollout import sim_log
-from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, goals_update, json_bytes
+from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_bytes
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
 
 STEP_NS = 1_000_000_000  # default: one step per second of log time, so Foxglove plays a step a second
-CHUNK_BYTES = 256 * 1024  # a chunk closes at the first step boundary past this size
+CHUNK_BYTES = 1024 * 1024  # a chunk closes at the first step boundary past this size (mcap's default)
 
 SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name, JSON Schema)
     keys.TOPIC_EPISODE: (keys.SCHEMA_EPISODE, msgs.EPISODE_SCHEMA),
@@ -297,8 +297,10 @@ class RolloutLogWriter:
         planner's steps (a third of the cost). A simulated step is written at once,
         before the robot's observations of it.
         """
-        self._require_open()
-        header = self._current(step.episode)
+        header = self._header  # `_current`, inline: this runs once per step of the rollout
+        if header is None or header.episode != step.episode or self._writer is None:
+            self._require_open()
+            header = self._current(step.episode)
         if step.step <= self._last_step:
             raise ValueError(
                 f"step {step.step} of episode {step.episode} is not after step {self._last_step}"
@@ -323,17 +325,16 @@ class RolloutLogWriter:
         if self._header_pending:
             self._header_pending = False
             self._add(keys.TOPIC_EPISODE, self._start_tick, msgs.to_episode(header))
-            goals = goals_update(header, self._time_ns(self._start_tick))
-            self._add(keys.TOPIC_SCENE_GOALS, self._start_tick, goals)
+            goals = self._scenes.encode_goals(header, self._time_ns(self._start_tick))
+            self._add_bytes(keys.TOPIC_SCENE_GOALS, self._start_tick, goals)
         state, scene = channels[keys.TOPIC_STATE], channels[keys.TOPIC_SCENE]
         times = [self._time_ns(tick) for tick, _ in self._pending]
         steps = [step for _, step in self._pending]
         # The scene is most of a step's bytes: the encoder reuses what did not change.
         scenes, self._shown = self._scenes.encode_steps(header, steps, times, self._shown)
-        for step, time_ns, scene_data in zip(steps, times, scenes, strict=True):
+        for data, time_ns, scene_data in zip(msgs.state_texts(steps), times, scenes, strict=True):
             if self._sim and self._chunk_bytes > CHUNK_BYTES:
                 self._close_chunk()  # a simulated step's images follow its state: close before, not after
-            data = _json_bytes(msgs.to_state(step))
             state(data, time_ns)
             scene(scene_data, time_ns)
             self._chunk_bytes += len(data) + len(scene_data)

@@ -277,9 +277,10 @@ def test_long_episodes_split_into_chunks_at_step_boundaries(tmp_path: Path) -> N
     long = synthetic_episode(0, n=15, steps=200)
     path = write_log(tmp_path / "long.mcap", [long])
     with open(path, "rb") as f:
-        assert make_reader(f).get_summary().statistics.chunk_count > 1
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) > 1
     data = path.read_bytes()
-    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    (tmp_path / "cut.mcap").write_bytes(data[: chunks[-1].chunk_start_offset + chunks[-1].chunk_length // 2])
     (got,) = read_rollout_log(tmp_path / "cut.mcap").episodes
     assert 0 < len(got.steps) < 200 and got.outcome is None
     assert got.steps == long.steps[: len(got.steps)]  # no step loses its move or probs

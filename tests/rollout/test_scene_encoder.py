@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pantry import keys
-from pantry.rollout.foxglove_scene import SceneEncoder, _arrow, _arrow_numbers, scene_update
+from pantry.rollout.foxglove_scene import SceneEncoder, _arrow, _arrow_row, goals_update, scene_update
 from pantry.rollout.log import _json_bytes
 from pantry.rollout.records import Move
 from tests.rollout.test_log import synthetic_episode
@@ -79,19 +79,36 @@ def test_a_batch_of_steps_encodes_as_each_step_alone(text: bool) -> None:
         assert shown == shown_plain
 
 
-def test_the_arrow_numbers_of_many_moves_are_those_of_one() -> None:
+def test_the_goals_from_templates_are_the_plain_serialisation() -> None:
+    encoder = SceneEncoder()
+    episodes = [
+        synthetic_episode(0, n=5),
+        synthetic_episode(1, n=1),
+        _awkward_episode(),
+        synthetic_episode(2, n=7),
+    ]
+    episodes[2].header.goals[1] = [-0.0, 0.0, 1e-7]
+    for k, episode in enumerate(episodes):
+        time_ns = k * 1_000_000_000 + 11 * k
+        goals = encoder.encode_goals(episode.header, time_ns)
+        assert goals == _json_bytes(goals_update(episode.header, time_ns))
+        steps, _ = encoder.encode_steps(episode.header, episode.steps, [time_ns] * len(episode.steps), set())
+        assert steps[0] == _json_bytes(scene_update(episode.header, episode.steps[0], time_ns, set())[0])
+
+
+def test_the_encoders_arrow_numbers_are_those_of_the_plain_arrow() -> None:
     rng = np.random.default_rng(0)
     tails = rng.uniform(-1, 1, (50, 3))
     heads = rng.uniform(-1, 1, (50, 3))
     heads[0] = tails[0]  # zero length
     heads[1] = tails[1] - [0.5, 0.0, 0.0]  # straight down -x
     heads[2] = tails[2] + [0.0, 1e-300, 0.0]  # a tiny length
-    numbers = _arrow_numbers(tails, heads)
-    for row, tail, head in zip(numbers, tails, heads, strict=True):
-        assert _json_bytes(row.tolist()) == _json_bytes(_arrow_row(tail, head))
+    for tail, head in zip(tails, heads, strict=True):
+        row = _arrow_row(*tail.tolist(), *head.tolist())
+        assert _json_bytes(row) == _json_bytes(_arrow_numbers(tail, head))
 
 
-def _arrow_row(tail: np.ndarray, head: np.ndarray) -> list[float]:
+def _arrow_numbers(tail: np.ndarray, head: np.ndarray) -> list[float]:
     arrow = _arrow(tail, head, (0.0, 0.0, 0.0, 1.0))
     position, orientation = arrow["pose"]["position"], arrow["pose"]["orientation"]
     return [*position.values(), *orientation.values(), arrow["shaft_length"], arrow["head_length"]]
