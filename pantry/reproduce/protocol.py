@@ -13,6 +13,7 @@ import hashlib
 import importlib
 import json
 import multiprocessing
+import pickle
 import threading
 import time
 from collections import Counter
@@ -58,7 +59,8 @@ class Task:
 
 # What every worker imports for its jobs (torch with them): a fork server imports them once
 # and forks the workers from it, so two workers cost one import (about 2 CPU s), not two.
-WORKER_PRELOAD = ["pantry.train.loop", "pantry.evaluate.zero_shot", "pantry.rollout.runner"]
+# pandas too: pyarrow imports it to build any array (a quarter of a CPU second per process).
+WORKER_PRELOAD = ["pantry.train.loop", "pantry.evaluate.zero_shot", "pantry.rollout.runner", "pandas"]
 
 
 class Workers:
@@ -66,13 +68,34 @@ class Workers:
 
     Forked from a fork server that has imported the workers' modules and run nothing
     (so no torch thread pool is forked), where the platform has one; spawned elsewhere.
-    A stage whose jobs are all up to date never starts it.
+    A stage whose jobs are all up to date never starts it; `start` starts it ahead of
+    the first job when the caller knows that there is work.
     """
 
     def __init__(self, workers: int, on_start: Callable[[], None] | None = None) -> None:
         self.workers = workers
-        self.on_start = on_start  # called once, when the pool starts (there is work to do)
+        self.on_start = on_start  # called once, when this process hands the pool its first job
         self._pool: futures.ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+        self._starting: threading.Thread | None = None
+
+    def start(self) -> None:
+        """Start the workers now, in a thread, where the caller knows that work is coming.
+
+        The fork server's imports take seconds of one core; meanwhile this process goes
+        on with its own serial work (the data, the plan) on the other, and the first
+        task finds its worker ready instead of waiting for it.
+        """
+        if self.workers > 1 and self._pool is None and self._starting is None:
+            self._starting = threading.Thread(target=self._spawn, daemon=True)
+            self._starting.start()
+
+    def _spawn(self) -> None:
+        pool = self._executor()
+        # A process pool forks its workers as tasks arrive: one trivial task per worker,
+        # all in flight at once, forks them all.
+        for done in [pool.submit(_nothing, k) for k in range(self.workers)]:
+            done.result()
 
     def map(self, function: Callable, jobs: list, current: Callable | None = None) -> list:
         """`function(job)` for every job; `current(job)`, checked here first, gives the
@@ -129,21 +152,35 @@ class Workers:
                     finish(running.pop(future), future.result())
 
     def _executor(self) -> futures.ProcessPoolExecutor:
-        if self._pool is None:
-            if "forkserver" in multiprocessing.get_all_start_methods():
-                context = multiprocessing.get_context("forkserver")
-                context.set_forkserver_preload(WORKER_PRELOAD)
-            else:
-                context = multiprocessing.get_context("spawn")
-            self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
-            if self.on_start is not None:
-                self.on_start()
+        starting = self._starting
+        if starting is not None and starting is not threading.current_thread():
+            starting.join()  # the workers it forks are this pool's: wait for them
+            self._starting = None
+        with self._lock:
+            if self._pool is None:
+                if "forkserver" in multiprocessing.get_all_start_methods():
+                    context = multiprocessing.get_context("forkserver")
+                    context.set_forkserver_preload(WORKER_PRELOAD)
+                else:
+                    context = multiprocessing.get_context("spawn")
+                self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+            # once this process hands out its first job: not beside its own serial work
+            if self.on_start is not None and threading.current_thread() is not starting:
+                on_start, self.on_start = self.on_start, None
+                on_start()
         return self._pool
 
     def close(self) -> None:
+        if self._starting is not None:
+            self._starting.join()
+            self._starting = None
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+
+
+def _nothing(k: int) -> int:
+    return k
 
 
 def _timed(name: str, log: Log, work: Callable[[], object]) -> object:
@@ -241,23 +278,26 @@ def _rollout_done(job: RolloutConfig) -> dict | None:
     return None
 
 
-def _solve_scenes(job: RolloutConfig):
-    """The SceneMemo of `job`'s scenes: the expert solves them once for every policy's rollout.
+def _solve_scenes(job: RolloutConfig) -> bytes:
+    """The SceneMemo of `job`'s scenes, pickled: the expert solves them once for every
+    policy's rollout.
 
     With the protocol's world and expert, which its runs were trained in: so it needs no
-    run and can go before the training ends (a memo of another world would only miss)."""
+    run and can go before the training ends (a memo of another world would only miss).
+    Pickled here and unpickled only by the rollouts' workers: this process passes the bytes
+    on, and unpickling a memo would import pantry.rollout.runner, and torch with it."""
     from pantry.rollout.runner import SceneMemo
 
     alone = dataclasses.replace(job, run="", world_from_run=False, policy=PolicyConfig(name="expert"))
-    return SceneMemo().fill(alone)
+    return pickle.dumps(SceneMemo().fill(alone), protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def _rollout(job_and_scenes: tuple) -> dict:
-    """Roll out a job on the solved scenes given with it (the expert solves the rest, if any)."""
+    """Roll out a job on the solved scenes given with it, pickled (the expert solves the rest)."""
     job, scenes = job_and_scenes
     from pantry.rollout.runner import rollout
 
-    return rollout(job, scenes).metrics
+    return rollout(job, None if scenes is None else pickle.loads(scenes)).metrics
 
 
 def _rollout_there(job_and_scenes: tuple) -> dict | None:
@@ -455,8 +495,6 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         generator_config(base, n, cfg.train_graphs, cfg.train_seed, path, cfg.progress)
         for n, path in zip(cfg.train_objects, train_data, strict=True)
     ]
-    _timed("generate training data", log, lambda: [ensure_dataset(gen) for gen in gens])
-
     evaluation = EvaluateConfig(
         run="",
         n_objects=list(cfg.eval_objects),
@@ -465,10 +503,20 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         data_root=f"{cfg.data_root}/eval",
         progress=False,
     )
-
     workers = Workers(cfg.jobs, on_start=_warm_report)
+    # A run never started needs the workers for certain: they start now, in a thread, while
+    # this process makes the data (a protocol whose work shows only later starts them then).
+    early = any(untouched(run) for run in train_configs(cfg, train_data))
+    if early:
+        workers.start()
     try:
-        eval_data, runs, trained = _run_stages(cfg, log, workers, evaluation, train_data, stage_seconds)
+        _timed("generate training data", log, lambda: [ensure_dataset(gen) for gen in gens])
+        made = None  # the evaluation datasets' paths, when this process made them
+        if early:  # the fork server is still importing: the evaluation data takes no worker's time
+            made = _timed(
+                "generate evaluation data", log, lambda: evaluation_datasets(evaluation, train_data)
+            )
+        eval_data, runs, trained = _run_stages(cfg, log, workers, evaluation, train_data, stage_seconds, made)
     finally:
         workers.close()
     write_text(Path(cfg.out) / "reproduce.yaml", OmegaConf.to_yaml(OmegaConf.structured(cfg)))
@@ -512,9 +560,10 @@ class _Plan:
         train_data: list[str],
         groups: list[list[TrainConfig]],
         rollouts: list[RolloutConfig],
+        eval_data: list[str] | None = None,
     ) -> None:
         self.evaluation, self.train_data = evaluation, train_data
-        self._eval_data: list[str] | None = None
+        self._eval_data = eval_data  # the evaluation datasets' paths, if they are made already
         runs = sum(groups, [])
         stage = f"train {len(runs)} runs"
         self.train = [Task(stage, _train_many, _constant(group), current=_trained) for group in groups]
@@ -527,6 +576,7 @@ class _Plan:
                 current=_eval_datasets_there,
             )
             for n in sorted(cfg.eval_objects, reverse=True)
+            if eval_data is None
         ]
         self.evaluate = [
             Task(
@@ -592,13 +642,14 @@ def _run_stages(
     evaluation: EvaluateConfig,
     train_data: list[str],
     stage_seconds: dict[str, float],
+    eval_data: list[str] | None = None,
 ) -> tuple[list[str], list[TrainConfig], list[tuple[TrainConfig, dict]]]:
     runs = train_configs(cfg, train_data)
     # Seeds of one model stack in one job; mixed object counts train alone anyway, so there
     # each run is a job of its own and the workers share them out evenly.
     groups = [[r] for r in runs] if len(cfg.train_objects) > 1 else runs_by_model(runs)
     rollouts = rollout_configs(cfg)
-    plan = _Plan(cfg, evaluation, train_data, groups, rollouts)
+    plan = _Plan(cfg, evaluation, train_data, groups, rollouts, eval_data)
     workers.run(plan.tasks(), log)
     eval_data = plan.eval_data()
     trained = [task.result for task in plan.train]
