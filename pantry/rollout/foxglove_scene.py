@@ -20,7 +20,7 @@ import numpy as np
 import orjson
 
 from pantry import keys
-from pantry.rollout.records import EpisodeHeader, StepRecord, Table
+from pantry.rollout.records import EpisodeHeader, StepArrays, StepRecord, Table
 
 # RGBA in [0, 1], indexed by label code: target, leave, intermediate.
 LABEL_COLORS = ((0.20, 0.70, 0.30, 1.0), (0.45, 0.55, 0.75, 1.0), (0.95, 0.55, 0.10, 1.0))
@@ -310,28 +310,41 @@ _MOVE_TEMPLATE = _entity_template(MOVE, arrows="@list@")
 _LABEL_TEMPLATE = _split(_label("@list@", "@list@"), "@list@")  # around the position and the text
 
 
-def _format_string(obj: Any) -> str:
-    """`json_text(obj)` as a printf-style template, with a `%s` where `obj` holds "@list@".
-
-    `%` formatting, not `str.format`: the JSON's braces are all escapes for `format`,
-    which parses them again on every call; `%` fills these templates 3x faster.
-    """
-    return "%s".join(part.replace("%", "%%") for part in _split(obj, "@list@"))
-
-
-# An arrow's text as a format string: its nine numbers, then its colour's text.
-_ARROW_FORMAT = _format_string(_arrow_message(["@list@"] * 9, "@list@"))
 _ARROW_COLORS = [json_text(_rgba(c)) for c in LABEL_COLORS]  # by move kind; illegal: ILLEGAL_COLOR
 _ILLEGAL_ARROW_COLOR = json_text(_rgba(ILLEGAL_COLOR))
-# A cube's text as a format string: its centre's three numbers, its size's text, its colour's text.
-_CUBE_FORMAT = _format_string(
-    {
-        "pose": {"position": _xyz("@list@", "@list@", "@list@"), "orientation": dict(_IDENTITY)},
-        "size": "@list@",
-        "color": "@list@",
-    }
-)
-_VEC_FORMAT = _format_string(_xyz("@list@", "@list@", "@list@"))
+_IDENTITY_TEXT = json_text(_IDENTITY)
+
+
+# The texts of a vector, a cube and an arrow written out as f-strings: a template filled
+# with `str.format` or `%` is parsed again on every call, and these run a few times per
+# step. Each gives the bytes of `json_text` of the dict built the plain way (`_xyz`, `_cube`,
+# `_arrow_message`); tests compare them.
+def _vec_text(numbers: str) -> str:
+    """The text of {"x", "y", "z"} from the text of its three numbers, "x,y,z"."""
+    x, y, z = numbers.split(",")
+    return f'{{"x":{x},"y":{y},"z":{z}}}'
+
+
+def _cube_text(centre: str, size: str, color: str) -> str:
+    """A cube's text from the text of its centre's three numbers, "x,y,z", and its size's and colour's texts."""
+    x, y, z = centre.split(",")
+    return (
+        f'{{"pose":{{"position":{{"x":{x},"y":{y},"z":{z}}},"orientation":{_IDENTITY_TEXT}}},'
+        f'"size":{size},"color":{color}}}'
+    )
+
+
+def _arrow_text(numbers: str, color: str) -> str:
+    """An arrow's text from the text of its nine numbers (`_arrow_row`'s order) and its colour's text."""
+    tx, ty, tz, qx, qy, qz, qw, shaft, head = numbers.split(",")
+    return (
+        f'{{"pose":{{"position":{{"x":{tx},"y":{ty},"z":{tz}}},'
+        f'"orientation":{{"x":{qx},"y":{qy},"z":{qz},"w":{qw}}}}},'
+        f'"shaft_length":{shaft},"shaft_diameter":0.006,"head_length":{head},"head_diameter":0.015,'
+        f'"color":{color}}}'
+    )
+
+
 _NO_CLASS = -1  # the code of an object with neither probabilities nor labels
 _CLASS_COLORS = [json_text(_rgba(class_color(code))) for code in (0, 1, 2, None)]  # by code; [-1]: no class
 _GOALS_TEMPLATE = _entity_template(GOALS, metadata="@list@", cubes="@list@")  # around the types, the cubes
@@ -404,8 +417,7 @@ class SceneEncoder:
         self._sizes: list[str] = []  # per object: its size's text
         self._tops: list[dict[bytes, str]] = []  # per object: pose -> label position
         self._shown_cubes: list[str] = []  # per object: its cube in the last step encoded
-        self._shown_bits = np.empty((0, 3), dtype=np.int64)  # that step's poses, bit for bit
-        self._shown_codes = np.empty(0, dtype=np.int64)  # and classes
+        self._shown_keys = np.empty((0, 4), dtype=np.int64)  # that step's poses bit for bit, and classes
         self._probs_format = " ".join(f"{name[0]} {{:.2f}}" for name in keys.LABEL_NAMES)
         self._initials = tuple(f"{name[0]} " for name in keys.LABEL_NAMES)
         # Label texts are ASCII without quotes or backslashes, so quoting them is their JSON.
@@ -415,12 +427,12 @@ class SceneEncoder:
         self._header = header
         n = header.n_objects
         rows = json_text(header.sizes)[2:-2].split("],[")  # (n, 3)
-        self._sizes = [_VEC_FORMAT % tuple(row.split(",")) for row in rows]
+        self._sizes = [_vec_text(row) for row in rows]
         self._half_array = header.sizes[:, 2] / 2.0
         self._tops = [{} for _ in range(n)]
         self._shown_cubes = [""] * n
-        self._shown_bits = np.zeros((n, 3), dtype=np.int64)
-        self._shown_codes = np.full(n, _NOT_SHOWN)
+        self._shown_keys = np.zeros((n, 4), dtype=np.int64)
+        self._shown_keys[:, 3] = _NOT_SHOWN
         self._ids = frozenset([OBJECTS, LABELS] if self.text else [OBJECTS])
         self._ids_with_move = self._ids | {MOVE}
         self._half = self._half_array.tolist()
@@ -465,23 +477,29 @@ class SceneEncoder:
         steps: Sequence[StepRecord],
         times_ns: Sequence[int],
         shown: AbstractSet[str],
+        arrays: StepArrays | None = None,
     ) -> tuple[list[bytes], frozenset[str]]:
         """The serialised SceneUpdates of consecutive steps of one episode (each as
-        `scene_update` with the ids the one before showed), and the ids the last shows."""
+        `scene_update` with the ids the one before showed), and the ids the last shows.
+
+        `arrays`: the steps' arrays stacked (`StepArrays.of(steps)`), if the caller has them."""
         if header is not self._header:
             self._start(header)
         if not steps:
             return [], frozenset(shown)
         n, t_steps = header.n_objects, len(steps)
-        poses = np.concatenate([step.poses for step in steps]).reshape(t_steps, n, 3)
-        bits = np.concatenate([self._shown_bits, poses.reshape(-1, 3).view(np.int64)]).reshape(-1, n, 3)
-        codes = np.concatenate([self._shown_codes, _classes(steps, n).reshape(-1)]).reshape(-1, n)
-        changed = (bits[1:] != bits[:-1]).any(axis=2) | (codes[1:] != codes[:-1])  # (T, n)
-        at_step, objects = np.nonzero(changed)
-        new_cubes = self._cube_texts(poses[at_step, objects], objects, codes[1:][at_step, objects])
+        arrays = arrays or StepArrays.of(steps)
+        poses = arrays.poses
+        keys = np.empty((t_steps + 1, n, 4), dtype=np.int64)  # per step and object: pose bits, class
+        keys[0] = self._shown_keys
+        keys[1:, :, :3] = poses.view(np.int64)
+        keys[1:, :, 3] = codes = _classes(steps, arrays)  # (T, n)
+        # Where a cube differs from the step before: its 4 booleans read as one int32 are not 0.
+        at_step, objects = np.nonzero((keys[1:] != keys[:-1]).view(np.int32)[..., 0])  # (T, n) -> k, k
+        new_cubes = self._cube_texts(poses[at_step, objects], objects, codes[at_step, objects])
         bounds = np.searchsorted(at_step, np.arange(t_steps + 1)).tolist()  # step t: bounds[t]:bounds[t + 1]
         objects = objects.tolist()
-        arrows = iter(self._arrows(steps, poses))
+        arrows = iter(self._arrows(steps, arrays))
         cubes = self._shown_cubes
         objects_before, objects_after = _OBJECTS_TEMPLATE
         move_before, move_after = _MOVE_TEMPLATE
@@ -500,14 +518,13 @@ class SceneEncoder:
                 )
             labels = ""
             if self.text:
-                step_codes = [None if c == _NO_CLASS else c for c in codes[t + 1].tolist()]
-                labels = f",{head}{labels_before}{self._labels(step, bits[t + 1], step_codes)}{labels_after}"
+                step_codes = [None if c == _NO_CLASS else c for c in codes[t].tolist()]
+                labels = f",{head}{labels_before}{self._labels(step, keys[t + 1, :, :3], step_codes)}{labels_after}"
             move = "" if step.move is None else f",{head}{move_before}{next(arrows)}{move_after}"
             text = f'{{"deletions":{deletions},"entities":[{head}{objects_before}{",".join(cubes)}{objects_after}'
             out_bytes.append(f"{text}{labels}{move}]}}".encode())
             shown = ids
-        self._shown_bits = bits[-1].copy()
-        self._shown_codes = codes[-1].copy()
+        self._shown_keys = keys[-1].copy()
         return out_bytes, frozenset(shown)
 
     def encode_goals(self, header: EpisodeHeader, time_ns: int) -> bytes:
@@ -518,10 +535,7 @@ class SceneEncoder:
         centres[:, 2] += self._half_array  # box_center's arithmetic, as in `_cube_texts`
         rows = json_text(centres)[2:-2].split("],[")  # (n, 3) numbers
         cubes = ",".join(
-            [
-                _CUBE_FORMAT % (*row.split(","), size, _GOAL_COLOR)
-                for row, size in zip(rows, self._sizes, strict=True)
-            ]
+            [_cube_text(row, size, _GOAL_COLOR) for row, size in zip(rows, self._sizes, strict=True)]
         )
         types = json_text([{"key": f"object/{i}", "value": t} for i, t in enumerate(header.object_types)])
         head = '{"timestamp":' + json_text(_stamp(time_ns))
@@ -539,26 +553,29 @@ class SceneEncoder:
         rows = json_text(centres)[2:-2].split("],[")  # (k, 3) numbers
         sizes = self._sizes
         return [
-            _CUBE_FORMAT % (*row.split(","), sizes[i], _CLASS_COLORS[code])
+            _cube_text(row, sizes[i], _CLASS_COLORS[code])
             for row, i, code in zip(rows, objects.tolist(), codes.tolist(), strict=True)
         ]
 
-    def _arrows(self, steps: Sequence[StepRecord], poses: np.ndarray) -> list[str]:
+    def _arrows(self, steps: Sequence[StepRecord], arrays: StepArrays) -> list[str]:
         """The arrow texts of the steps that have a move, in step order (as `_arrow`)."""
-        moving = [(t, step.move, step.legal) for t, step in enumerate(steps) if step.move is not None]
-        if not moving:
+        if not arrays.moving:
             return []
-        nodes = [m.node for _, m, _ in moving]
-        tails = poses[[t for t, _, _ in moving], nodes].tolist()  # (m, 3)
-        heads = np.concatenate([m.dest for _, m, _ in moving]).tolist()  # (3 m,)
+        moves = [steps[t].move for t in arrays.moving]
+        nodes = [m.node for m in moves]
+        tails = arrays.poses[arrays.moving, nodes].tolist()  # (m, 3)
+        heads = arrays.dests.tolist()  # (m, 3)
         half = self._half  # box_center: half the height above the pose
         numbers = [
-            _arrow_row(tx, ty, tz + half[i], heads[3 * k], heads[3 * k + 1], heads[3 * k + 2] + half[i])
-            for k, ((tx, ty, tz), i) in enumerate(zip(tails, nodes, strict=True))
+            _arrow_row(tx, ty, tz + half[i], hx, hy, hz + half[i])
+            for (tx, ty, tz), (hx, hy, hz), i in zip(tails, heads, nodes, strict=True)
         ]
         rows = json_text(numbers)[2:-2].split("],[")  # (m, 9) floats
-        colors = [_ARROW_COLORS[m.kind] if legal else _ILLEGAL_ARROW_COLOR for _, m, legal in moving]
-        return [_ARROW_FORMAT % (*row.split(","), color) for row, color in zip(rows, colors, strict=True)]
+        colors = [
+            _ARROW_COLORS[m.kind] if steps[t].legal else _ILLEGAL_ARROW_COLOR
+            for t, m in zip(arrays.moving, moves, strict=True)
+        ]
+        return [_arrow_text(row, color) for row, color in zip(rows, colors, strict=True)]
 
     def _labels(self, step: StepRecord, bits: np.ndarray, codes: list) -> str:
         """The joined text primitives of the `labels` entity of one step."""
@@ -578,14 +595,15 @@ class SceneEncoder:
         return ",".join([f"{a}{top}{b}{text}{c}" for top, text in zip(tops, texts, strict=True)])
 
 
-def _classes(steps: Sequence[StepRecord], n: int) -> np.ndarray:
+def _classes(steps: Sequence[StepRecord], arrays: StepArrays) -> np.ndarray:
     """(T, n) `step.classes` of each step, with _NO_CLASS where there is none."""
-    codes = np.full((len(steps), n), _NO_CLASS, dtype=np.int64)
-    predicted = [t for t, step in enumerate(steps) if step.probs is not None]
+    predicted = arrays.predicted
+    codes = np.full(arrays.poses.shape[:2], _NO_CLASS, dtype=np.int64)
     if predicted:
-        probs = np.concatenate([steps[t].probs for t in predicted]).reshape(len(predicted), n, -1)
-        codes[predicted] = probs.argmax(axis=2)  # (T', n): argmax per object, as each step's
-    labelled = [t for t, step in enumerate(steps) if step.probs is None and step.labels is not None]
-    if labelled:
-        codes[labelled] = np.concatenate([steps[t].labels for t in labelled]).reshape(len(labelled), n)
+        k = len(predicted)
+        # The first k steps (all but an episode's final state, as a rule): a slice, cheaper than a list.
+        codes[slice(0, k) if predicted[-1] == k - 1 else predicted] = arrays.probs.argmax(axis=2)
+    for t, step in enumerate(steps):
+        if step.probs is None and step.labels is not None:
+            codes[t] = step.labels
     return codes

@@ -41,7 +41,7 @@ from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
 from pantry.rollout import sim_log
 from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_bytes
-from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepRecord
+from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepArrays, StepRecord
 
 STEP_NS = 1_000_000_000  # default: one step per second of log time, so Foxglove plays a step a second
 CHUNK_BYTES = 1024 * 1024  # a chunk closes at the first step boundary past this size (mcap's default)
@@ -331,8 +331,9 @@ class RolloutLogWriter:
         times = [self._time_ns(tick) for tick, _ in self._pending]
         steps = [step for _, step in self._pending]
         # The scene is most of a step's bytes: the encoder reuses what did not change.
-        scenes, self._shown = self._scenes.encode_steps(header, steps, times, self._shown)
-        for data, time_ns, scene_data in zip(msgs.state_texts(steps), times, scenes, strict=True):
+        arrays = StepArrays.of(steps)  # stacked once for both encoders
+        scenes, self._shown = self._scenes.encode_steps(header, steps, times, self._shown, arrays)
+        for data, time_ns, scene_data in zip(msgs.state_texts(steps, arrays), times, scenes, strict=True):
             if self._sim and self._chunk_bytes > CHUNK_BYTES:
                 self._close_chunk()  # a simulated step's images follow its state: close before, not after
             state(data, time_ns)

@@ -18,7 +18,7 @@ import numpy as np
 import orjson
 
 from pantry import keys
-from pantry.rollout.records import EpisodeHeader, Move, Outcome, StepRecord, Table
+from pantry.rollout.records import EpisodeHeader, Move, Outcome, StepArrays, StepRecord, Table
 
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
 _INT = {"type": "integer"}
@@ -173,19 +173,19 @@ def to_state(step: StepRecord) -> dict[str, Any]:
     }
 
 
-def state_texts(steps: Sequence[StepRecord]) -> list[bytes]:
+def state_texts(steps: Sequence[StepRecord], arrays: StepArrays | None = None) -> list[bytes]:
     """`json_bytes(to_state(step))` of each of consecutive steps, with one check for NaN and infinity.
 
     orjson writes NaN and infinity as null, so `json_bytes` looks for a null in every
     message it writes and then for the value behind it; a state's text is 1.7 KB at
     n = 15, and that search alone cost a third of its formatting. Here the poses,
-    probabilities and destinations of all the steps are checked at once, in numpy, and
-    each dict goes straight to orjson.
+    probabilities and destinations of all the steps (`arrays`, stacked from `steps` if
+    not given) are checked at once, in numpy, and each dict goes straight to orjson.
     """
-    poses = [step.poses for step in steps]
-    probs = [step.probs for step in steps if step.probs is not None]
-    dests = [step.move.dest for step in steps if step.move is not None]
-    if not all(np.isfinite(np.concatenate(arrays)).all() for arrays in (poses, probs, dests) if arrays):
+    if not steps:
+        return []
+    arrays = arrays or StepArrays.of(steps)
+    if not all(np.isfinite(values).all() for values in (arrays.poses, arrays.probs, arrays.dests)):
         raise ValueError("log message holds NaN or infinity, which JSON cannot carry")
     return [orjson.dumps(to_state(step), option=orjson.OPT_SERIALIZE_NUMPY) for step in steps]
 

@@ -8,6 +8,7 @@ is well formed; equality compares arrays element-wise.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -173,3 +174,36 @@ class Episode:
     sim: dict = field(default_factory=dict)  # step -> pantry.rollout.sim_log.SimObservation (simulated only)
 
     __eq__ = _equal
+
+
+@dataclass(frozen=True)
+class StepArrays:
+    """The arrays of consecutive steps of one episode, stacked once for the log's encoders.
+
+    `predicted` lists the steps with probabilities and `moving` those with a move, in
+    step order; `probs` and `dests` hold theirs.
+    """
+
+    poses: np.ndarray  # (T, n, 3)
+    predicted: list[int]
+    probs: np.ndarray  # (len(predicted), n, N_CLASSES)
+    moving: list[int]
+    dests: np.ndarray  # (len(moving), 3)
+
+    @classmethod
+    def of(cls, steps: Sequence[StepRecord]) -> StepArrays:
+        n = steps[0].poses.shape[0] if steps else 0
+        predicted = [t for t, step in enumerate(steps) if step.probs is not None]
+        moving = [t for t, step in enumerate(steps) if step.move is not None]
+
+        def stacked(arrays: list[np.ndarray], shape: tuple[int, ...]) -> np.ndarray:
+            # np.concatenate, not np.stack: for a few dozen small arrays it costs a third
+            return np.concatenate(arrays).reshape(shape) if arrays else np.empty(shape)
+
+        return cls(
+            poses=stacked([step.poses for step in steps], (len(steps), n, 3)),
+            predicted=predicted,
+            probs=stacked([steps[t].probs for t in predicted], (len(predicted), n, keys.N_CLASSES)),
+            moving=moving,
+            dests=stacked([steps[t].move.dest for t in moving], (len(moving), 3)),
+        )

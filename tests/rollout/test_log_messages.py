@@ -10,7 +10,7 @@ import pytest
 from pantry import keys
 from pantry.rollout.foxglove_scene import json_bytes
 from pantry.rollout.log_messages import state_texts, step_from, to_state
-from pantry.rollout.records import Move
+from pantry.rollout.records import Move, StepArrays
 from tests.rollout.test_log import synthetic_episode
 
 
@@ -54,3 +54,15 @@ def test_a_batch_with_nan_or_infinity_is_refused(where: str, value: float) -> No
     target.flat[1] = value
     with pytest.raises(ValueError, match="NaN or infinity"):
         state_texts(steps)
+
+
+def test_step_arrays_stack_each_steps_arrays_in_step_order() -> None:
+    steps = _awkward_steps()
+    arrays = StepArrays.of(steps)
+    assert np.array_equal(arrays.poses, np.stack([step.poses for step in steps]))
+    assert arrays.predicted == [t for t, step in enumerate(steps) if step.probs is not None]
+    assert np.array_equal(arrays.probs, np.stack([steps[t].probs for t in arrays.predicted]))
+    assert arrays.moving == [t for t, step in enumerate(steps) if step.move is not None] == [0, 1, 2, 3, 4]
+    assert np.array_equal(arrays.dests, np.stack([steps[t].move.dest for t in arrays.moving]))
+    bare = StepArrays.of(synthetic_episode(2, n=3, steps=1, with_probs=False).steps)
+    assert bare.probs.shape == (0, 3, keys.N_CLASSES) and bare.dests.shape == (0, 3)

@@ -64,7 +64,14 @@ def _awkward_episode() -> object:
 @pytest.mark.parametrize("text", [False, True])
 def test_a_batch_of_steps_encodes_as_each_step_alone(text: bool) -> None:
     """`encode_steps`, as the log writes an episode, against `scene_update` step by step."""
-    episodes = [synthetic_episode(0, n=5), _awkward_episode(), synthetic_episode(2, n=7, with_probs=False)]
+    rollout_like = synthetic_episode(5, n=6, steps=9)
+    rollout_like.steps[-1].probs = None  # a rollout's final state: the expert's labels, no probabilities
+    episodes = [
+        synthetic_episode(0, n=5),
+        _awkward_episode(),
+        synthetic_episode(2, n=7, with_probs=False),
+        rollout_like,
+    ]
     encoder = SceneEncoder(text=text)
     shown_plain: set[str] = set()
     shown: frozenset[str] = frozenset()
