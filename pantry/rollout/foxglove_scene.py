@@ -521,8 +521,10 @@ class SceneEncoder:
                 step_codes = [None if c == _NO_CLASS else c for c in codes[t].tolist()]
                 labels = f",{head}{labels_before}{self._labels(step, keys[t + 1, :, :3], step_codes)}{labels_after}"
             move = "" if step.move is None else f",{head}{move_before}{next(arrows)}{move_after}"
-            text = f'{{"deletions":{deletions},"entities":[{head}{objects_before}{",".join(cubes)}{objects_after}'
-            out_bytes.append(f"{text}{labels}{move}]}}".encode())
+            out_bytes.append(
+                f'{{"deletions":{deletions},"entities":[{head}{objects_before}{",".join(cubes)}{objects_after}'
+                f"{labels}{move}]}}".encode()
+            )
             shown = ids
         self._shown_keys = keys[-1].copy()
         return out_bytes, frozenset(shown)
@@ -563,19 +565,18 @@ class SceneEncoder:
             return []
         moves = [steps[t].move for t in arrays.moving]
         nodes = [m.node for m in moves]
-        tails = arrays.poses[arrays.moving, nodes].tolist()  # (m, 3)
-        heads = arrays.dests.tolist()  # (m, 3)
-        half = self._half  # box_center: half the height above the pose
+        tails = arrays.poses[arrays.moving, nodes]  # (m, 3), a copy: fancy indexing
+        heads = arrays.dests.copy()
+        tails[:, 2] += self._half_array[nodes]  # box_center: half the height above the pose
+        heads[:, 2] += self._half_array[nodes]
         numbers = [
-            _arrow_row(tx, ty, tz + half[i], hx, hy, hz + half[i])
-            for (tx, ty, tz), (hx, hy, hz), i in zip(tails, heads, nodes, strict=True)
+            _arrow_row(*tail, *head) for tail, head in zip(tails.tolist(), heads.tolist(), strict=True)
         ]
         rows = json_text(numbers)[2:-2].split("],[")  # (m, 9) floats
-        colors = [
-            _ARROW_COLORS[m.kind] if steps[t].legal else _ILLEGAL_ARROW_COLOR
-            for t, m in zip(arrays.moving, moves, strict=True)
+        return [
+            _arrow_text(row, _ARROW_COLORS[m.kind] if steps[t].legal else _ILLEGAL_ARROW_COLOR)
+            for row, t, m in zip(rows, arrays.moving, moves, strict=True)
         ]
-        return [_arrow_text(row, color) for row, color in zip(rows, colors, strict=True)]
 
     def _labels(self, step: StepRecord, bits: np.ndarray, codes: list) -> str:
         """The joined text primitives of the `labels` entity of one step."""

@@ -17,6 +17,7 @@ which the reader recovers.
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import os
 import time
@@ -76,6 +77,13 @@ def resolve_log_start(value: str) -> int:
 
 
 _json_bytes = json_bytes
+
+
+@functools.cache
+def _schema_bytes(topic: str) -> bytes:
+    """The JSON Schema of `topic`'s messages as the log stores it (Foxglove's SceneUpdate is 21 KB: once a process)."""
+    _, schema = (SCHEMAS | sim_log.SIM_SCHEMAS)[topic]
+    return _json_bytes(schema)
 
 
 class _PythonMcap:
@@ -228,8 +236,8 @@ class RolloutLogWriter:
         writer.metadata(keys.LOG_METADATA, self._provenance)
         writer.metadata(keys.LOG_FORMAT_METADATA, {"format_version": str(keys.LOG_FORMAT_VERSION)})
         topics = SCHEMAS | (sim_log.SIM_SCHEMAS if self._sim else {})
-        for topic, (name, schema) in topics.items():
-            self._channels[topic] = writer.channel(topic, name, _json_bytes(schema))
+        for topic, (name, _) in topics.items():
+            self._channels[topic] = writer.channel(topic, name, _schema_bytes(topic))
         self._writer = writer
         return self
 
