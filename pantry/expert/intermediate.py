@@ -9,6 +9,7 @@ included). Candidates come from a grid scan and are checked all at once.
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -160,21 +161,100 @@ def _first_qualifying(scene: Scene, i: int, centres: np.ndarray) -> np.ndarray |
 
     Usually one of the first candidates qualifies, so scanning in chunks (small
     first, doubling up to SCAN_CHUNK, as `staging_poses` does) costs a fraction of
-    checking the whole grid, with the same answer.
+    checking the whole grid, with the same answer. What the chunks share (the scene's
+    boxes, `scene_terms`) is worked out once, and each chunk is checked by
+    `_qualifying_one`, `qualifying_batch`'s conditions for one scene in fewer array
+    operations (a rollout scans for one scene at a time, where their count is the cost;
+    tests hold the two to the same answers).
     """
+    if not len(centres):
+        return None
+    lo, hi = scene.corners()
+    goal_lo, goal_hi = scene.goal_corners()
+    clearance = scene.table.gripper_clearance
+    before, base = _scan_terms(lo, hi, i, clearance)
+    still_open = ~scene.at_goal()
+    still_open[i] = True  # the moved object is open afterwards: its own goal footprint is kept clear
+    others = np.arange(scene.n) != i
+    fixed = _ScanTerms(lo, hi, goal_lo[:, :2], goal_hi[:, :2], still_open, others, before, base)
+    size = scene.sizes[i]
     start, width = 0, FIRST_CHUNK
-    terms = None
     while start < len(centres):
-        if terms is None and start + width < len(centres):  # more than one chunk may be needed
-            lo, hi = scene.corners()
-            terms = scene_terms(lo[None], hi[None], np.array([i]), scene.table.gripper_clearance)
-        chunk = centres[start : start + width]
-        ok = qualifying(scene, i, chunk, terms)
+        chunk = np.asarray(centres[start : start + width], dtype=np.float64)
+        ok = _qualifying_one(fixed, size, chunk, clearance)
         if ok.any():
             return np.array([*chunk[int(np.argmax(ok))], 0.0])
         start += width
         width = min(2 * width, SCAN_CHUNK)
     return None
+
+
+@dataclass
+class _ScanTerms:
+    """What `_qualifying_one` needs of a scene and moved object whatever the candidates."""
+
+    lo: np.ndarray  # (n, 3) the boxes now
+    hi: np.ndarray
+    goal_lo: np.ndarray  # (n, 2) goal footprints
+    goal_hi: np.ndarray
+    still_open: np.ndarray  # (n,) not at its goal after the move (the moved object included)
+    others: np.ndarray  # (n,) every object but the moved one
+    before: np.ndarray  # (n,) surrounded now
+    base: np.ndarray  # (n, 4) sides the others, less the moved object, block
+
+
+def _qualifying_one(t: _ScanTerms, size: np.ndarray, centres: np.ndarray, clearance: float) -> np.ndarray:
+    """(C,): `qualifying_batch` for one scene: which `centres` (C, 2) qualify as poses of the
+    moved object (of `size`), with the same comparisons on the same numbers."""
+    half = size[:2] * 0.5  # as box_corners: the pose minus and plus half the footprint
+    cand_lo = np.zeros((len(centres), 3))  # the bottom at z = 0
+    cand_hi = np.full((len(centres), 3), size[2])  # the top at the box's height
+    cand_lo[:, :2] = centres - half
+    cand_hi[:, :2] = centres + half
+    hits, cover = _facing(cand_lo, cand_hi, t.lo, t.hi, clearance)  # (C, n), (C, n, 4)
+    ok = ~(hits & t.others).any(axis=-1)
+
+    goal_over = np.minimum(cand_hi[:, None, :2], t.goal_hi) - np.maximum(cand_lo[:, None, :2], t.goal_lo)
+    gaps = -goal_over.min(axis=-1)  # footprint_gap: (C, n)
+    ok &= ((gaps >= clearance - TOL) | ~t.still_open).all(axis=-1)
+
+    ok &= ~(cover & t.others[:, None]).any(axis=1).all(axis=-1)  # the moved box not surrounded
+    by_new = cover[..., _MIRRORED]  # (C, n, 4): the candidate blocks these sides of object j
+    after = (t.base | by_new).all(axis=-1)  # (C, n)
+    ok &= ~(after & ~t.before & t.others).any(axis=-1)
+    return ok
+
+
+def _facing(
+    lo_s: np.ndarray, hi_s: np.ndarray, lo_n: np.ndarray, hi_n: np.ndarray, clearance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(S, N) `intersects` and (S, N, 4) `side_cover` of subject boxes (S, 3) and neighbour
+    boxes (N, 3), with the same comparisons on the same numbers in fewer array operations.
+
+    The overlaps per axis decide both whether two boxes intersect and whether they face
+    each other; the gaps past either face come from one subtraction each way
+    (`fl(a - b) = -fl(b - a)`, so `lo_s - hi_n >= -TOL` is `hi_n - lo_s <= TOL`, exactly).
+    """
+    s_lo, s_hi = lo_s[:, None, :], hi_s[:, None, :]
+    over = (np.minimum(s_hi, hi_n) - np.maximum(s_lo, lo_n)) > TOL  # (S, N, 3)
+    hits = over.all(axis=-1)
+    facing = over[..., 1::-1] & over[..., 2:3]  # (S, N, 2): along y for the x sides, along x for y
+    plus = lo_n[:, :2] - s_hi[..., :2]  # gaps past the subject's + faces
+    minus = hi_n[:, :2] - s_lo[..., :2]  # the gaps past its - faces, negated
+    near_plus = (plus >= -TOL) & (plus < clearance) & facing
+    near_minus = (minus <= TOL) & (minus > -clearance) & facing
+    cover = np.stack([near_plus, near_minus], axis=-1).reshape(*plus.shape[:2], 4)  # SIDES order
+    return hits, cover
+
+
+def _scan_terms(lo: np.ndarray, hi: np.ndarray, i: int, clearance: float) -> tuple[np.ndarray, np.ndarray]:
+    """`scene_terms` of one scene (boxes (n, 3)) and moved object i: (before (n,), base (n, 4))."""
+    _, cover = _facing(lo, hi, lo, hi, clearance)
+    cover &= off_diagonal(len(lo))[:, :, None]
+    before = cover.any(axis=1).all(axis=-1)
+    keep = np.arange(len(lo)) != i
+    base = (cover & keep[None, :, None]).any(axis=1)
+    return before, base
 
 
 def staging_poses(
