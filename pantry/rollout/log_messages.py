@@ -187,7 +187,18 @@ def state_texts(steps: Sequence[StepRecord], arrays: StepArrays | None = None) -
     arrays = arrays or StepArrays.of(steps)
     if not all(np.isfinite(values).all() for values in (arrays.poses, arrays.probs, arrays.dests)):
         raise ValueError("log message holds NaN or infinity, which JSON cannot carry")
-    return [orjson.dumps(to_state(step), option=orjson.OPT_SERIALIZE_NUMPY) for step in steps]
+    # One orjson call for the list of all the dicts (a tenth cheaper than one per step), cut
+    # back into messages: inside a state a "}" is followed only by `,"legal"` or the end, so
+    # `},{"episode":` occurs exactly between two states.
+    text = orjson.dumps([to_state(step) for step in steps], option=orjson.OPT_SERIALIZE_NUMPY)
+    parts = text[1:-1].split(_BETWEEN_STATES)
+    if len(parts) == 1:
+        return parts
+    head, tail = b'{"episode":', len(parts) - 1
+    return [parts[0] + b"}", *(head + part + b"}" for part in parts[1:tail]), head + parts[tail]]
+
+
+_BETWEEN_STATES = b'},{"episode":'
 
 
 def step_from(state: dict[str, Any]) -> StepRecord:

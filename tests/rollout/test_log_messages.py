@@ -43,6 +43,8 @@ def test_a_batch_of_states_is_each_state_serialised_alone(with_probs: bool) -> N
             }
             assert json.loads(text) == plain
             assert step_from(json.loads(text)) == step
+    for k in (1, 2):  # a simulated rollout writes its steps one at a time
+        assert state_texts(steps[:k]) == [json_bytes(to_state(step)) for step in steps[:k]]
     assert state_texts([]) == []
 
 
