@@ -345,6 +345,7 @@ def _arrow_text(numbers: str, color: str) -> str:
     )
 
 
+_ROW_BYTES = np.dtype((np.void, 24))  # three float64 as one item
 _NO_CLASS = -1  # the code of an object with neither probabilities nor labels
 _CLASS_COLORS = [json_text(_rgba(class_color(code))) for code in (0, 1, 2, None)]  # by code; [-1]: no class
 _GOALS_TEMPLATE = _entity_template(GOALS, metadata="@list@", cubes="@list@")  # around the types, the cubes
@@ -415,6 +416,7 @@ class SceneEncoder:
         self._half: list[float] = []  # the same as Python floats, for the per-object label code
         self._lift: list[float] = []  # from the centre to the label: half the height + TEXT_LIFT
         self._sizes: list[str] = []  # per object: its size's text
+        self._known_sizes: dict[bytes, str] = {}  # a size's 24 bytes -> its text
         self._tops: list[dict[bytes, str]] = []  # per object: pose -> label position
         self._shown_cubes: list[str] = []  # per object: its cube in the last step encoded
         self._shown_keys = np.empty((0, 4), dtype=np.int64)  # that step's poses bit for bit, and classes
@@ -426,8 +428,7 @@ class SceneEncoder:
     def _start(self, header: EpisodeHeader) -> None:
         self._header = header
         n = header.n_objects
-        rows = json_text(header.sizes)[2:-2].split("],[")  # (n, 3)
-        self._sizes = [_vec_text(row) for row in rows]
+        self._sizes = self._size_texts_of(header.sizes)
         self._half_array = header.sizes[:, 2] / 2.0
         self._tops = [{} for _ in range(n)]
         self._shown_cubes = [""] * n
@@ -437,6 +438,18 @@ class SceneEncoder:
         self._ids_with_move = self._ids | {MOVE}
         self._half = self._half_array.tolist()
         self._lift = [h + TEXT_LIFT for h in self._half]
+
+    def _size_texts_of(self, sizes: np.ndarray) -> list[str]:
+        """Each object's size text; a catalog has a few sizes, so they are kept from episode to episode."""
+        known = self._known_sizes
+        if len(known) > 4096:  # sizes drawn at random: keep the memory bounded
+            known.clear()
+        rows = np.ascontiguousarray(sizes).view(_ROW_BYTES).ravel().tolist()  # (n,) 24 bytes each
+        new = [i for i, row in enumerate(rows) if row not in known]
+        if new:
+            for i, text in zip(new, json_text(sizes[new])[2:-2].split("],["), strict=True):
+                known[rows[i]] = _vec_text(text)
+        return [known[row] for row in rows]
 
     def _top(self, i: int, pose: list[float], raw: bytes) -> str:
         x, y, z = pose

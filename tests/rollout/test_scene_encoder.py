@@ -130,3 +130,21 @@ def test_arrays_are_written_as_their_lists_and_non_finite_values_refused() -> No
     values[5, 1] = np.nan
     with pytest.raises(ValueError, match="NaN or infinity"):
         _json_bytes({"a": values})
+
+
+def test_sizes_seen_in_earlier_episodes_give_the_same_scenes() -> None:
+    """The encoder keeps size texts across episodes: a catalog's sizes come back in every episode."""
+    catalog = np.array([[0.085, 0.085, 0.033], [0.035, 0.11, 0.089], [0.06, 0.158, 0.21]])
+    encoder = SceneEncoder()
+    shown: frozenset[str] = frozenset()
+    for k in range(3):
+        episode = synthetic_episode(10 + k, n=6, steps=3)
+        episode.header.sizes[:] = catalog[np.random.default_rng(k).integers(0, 3, 6)]
+        if k == 2:
+            episode.header.sizes[0] = [0.5, 0.25, -0.0]  # one new size among known ones
+        assert encoder.encode_goals(episode.header, k) == _json_bytes(goals_update(episode.header, k))
+        scenes, shown = encoder.encode_steps(episode.header, episode.steps, [k] * 3, shown)
+        plain: set[str] = set()
+        for step, data in zip(episode.steps, scenes, strict=True):
+            expected, plain = scene_update(episode.header, step, k, plain)
+            assert data == _json_bytes(expected)
