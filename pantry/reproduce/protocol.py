@@ -94,8 +94,11 @@ class Workers:
         pool = self._executor()
         # A process pool forks its workers as tasks arrive: one trivial task per worker,
         # all in flight at once, forks them all.
-        for done in [pool.submit(_nothing, k) for k in range(self.workers)]:
-            done.result()
+        try:
+            for done in [pool.submit(_nothing, k) for k in range(self.workers)]:
+                done.result()
+        except Exception:  # a broken pool: the first real job meets the same error and reports it
+            pass
 
     def map(self, function: Callable, jobs: list, current: Callable | None = None) -> list:
         """`function(job)` for every job; `current(job)`, checked here first, gives the
