@@ -26,7 +26,8 @@ from pantry.errors import PantryError
 from pantry.outputs import OLD_TAG, locate, read_manifest
 from pantry.paths import resolve_recorded
 from pantry.provenance import read_provenance
-from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint
+from pantry.train.checkpoint_info import read_checkpoint_info
+from pantry.train.state import checkpoint_sha256
 
 CURVE_COLUMNS = ("epoch", "split", "accuracy")
 EVALUATION_COLUMNS = ("n_objects", "applicable", "accuracy")
@@ -261,9 +262,8 @@ def _read_run(folder: Path, root: Path) -> Run:
         raise PantryError(f"{what}: it has no {keys.METRICS_PARQUET}")
     curves = _read_table(parquet, CURVE_COLUMNS, what)
     try:
-        payload = load_checkpoint(folder / keys.CHECKPOINT_FILE)
-    except Exception:  # torch's unpickler raises many types on junk (struct.error, ...),
-        # and load_checkpoint's message quotes torch, whose advice (weights_only=False) is wrong here
+        payload = read_checkpoint_info(folder / keys.CHECKPOINT_FILE)  # no torch: config and sizes only
+    except Exception:  # one message for every way a checkpoint can be unreadable
         raise PantryError(f"{what}: {keys.CHECKPOINT_FILE} is not a readable pantry checkpoint") from None
     config = payload.get("config")
     if not isinstance(config, dict) or not isinstance(config.get("model"), dict) or "seed" not in config:

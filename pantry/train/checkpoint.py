@@ -17,9 +17,8 @@ from pantry.atomic import write_bytes
 from pantry.config import ModelConfig
 from pantry.errors import PantryError
 from pantry.model import build_model
+from pantry.train.checkpoint_info import FORMAT
 from pantry.train.state import checkpoint_sha256  # noqa: F401 (re-exported)
-
-FORMAT = "pantry-checkpoint-1"
 
 
 def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
