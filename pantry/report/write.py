@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import pickle
 import statistics
+import threading
 from pathlib import Path
 
 from pantry import keys
@@ -63,6 +66,50 @@ def rollout_success_csv(rollouts: list[dict]) -> str:
     return _wide_csv(points)
 
 
+def _rendered(drawn: dict) -> tuple[dict, dict]:
+    """The PNG and the SVG bytes of each figure (None where the figure is None).
+
+    Rendering is most of a report's time. Where this process can fork safely (a POSIX
+    system, no other thread), a child renders every other figure while this process
+    renders the rest, each figure its PNG and then its SVG as one process alone would
+    (the SVG's layout follows the PNG's drawing), so the bytes are the same, on two cores.
+    If the child fails, this process renders its figures too.
+    """
+    figures = [(k, fig) for k, fig in drawn.items() if fig is not None]
+    theirs, ours = figures[1::2], figures[0::2]
+    done: dict = {}
+    if hasattr(os, "fork") and threading.active_count() == 1 and theirs:
+        reader, writer = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: its figures down the pipe, then out without the parent's cleanup
+            code = 1
+            try:
+                os.close(reader)
+                data = pickle.dumps(_both(theirs))
+                with os.fdopen(writer, "wb") as pipe:
+                    pipe.write(data)
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(writer)
+        done |= _both(ours)
+        with os.fdopen(reader, "rb") as pipe:
+            data = pipe.read()
+        _, status = os.waitpid(pid, 0)
+        if status == 0 and data:
+            done |= pickle.loads(data)
+    for key, fig in figures:
+        if key not in done:
+            done |= _both([(key, fig)])
+    none = (None, None)
+    return {k: done.get(k, none)[0] for k in drawn}, {k: done.get(k, none)[1] for k in drawn}
+
+
+def _both(figures: list) -> dict:
+    """{key: (PNG bytes, SVG bytes)}, each figure drawn to PNG first, as the report always has."""
+    return {key: (draw.png_bytes(fig), draw.svg_bytes(fig)) for key, fig in figures}
+
+
 def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) -> dict:
     """Gather every run under `sweep` and write results.parquet, figures/ and REPORT.md into `out`.
 
@@ -94,8 +141,7 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
         "steps": draw.rollout_steps(rollouts),  # the beyond section's, beside its closed-loop table
     }
     # Each figure twice: PNG for REPORT.md, SVG for papers and slides (same name, .svg).
-    pngs = {k: None if fig is None else draw.png_bytes(fig) for k, fig in drawn.items()}
-    svgs = {k: None if fig is None else draw.svg_bytes(fig) for k, fig in drawn.items()}
+    pngs, svgs = _rendered(drawn)
     reasons = {
         "fig6": "no run has a test split in its metrics.parquet",
         "fig5": "no run has a zero-shot evaluation (pantry evaluate)",

@@ -690,6 +690,7 @@ def _run_stages(
         write_report(Path(cfg.out), report_dir)
         write_text(stamp, inputs)
 
+    workers.close()  # nothing left for them; with this process's one thread the report can fork
     _timed("report", log, report)
     by_run = {
         run.out: final

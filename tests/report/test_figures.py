@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import threading
+
 import numpy as np
 import pytest
 from matplotlib.colors import to_hex
 
 from pantry.report import figures as draw
+from pantry.report import write
 
 
 def _eval_rows() -> list[dict]:
@@ -127,3 +131,25 @@ def test_styles_prefer_each_models_entry_and_never_repeat() -> None:
     assert styles["gnn / masked"] == draw.PALETTE[draw.PREFERRED["gnn"]]
     assert styles["expert"] == draw.PALETTE[draw.PREFERRED["expert"]]
     assert len(set(styles.values())) == 4
+
+
+def test_figures_rendered_beside_a_forked_child_are_the_bytes_rendered_alone(monkeypatch) -> None:
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork on this platform: the report renders everything itself")
+    forks = []
+    real_fork = os.fork
+
+    def counted() -> int:
+        forks.append(1)
+        return real_fork()
+
+    monkeypatch.setattr(os, "fork", counted)
+    monkeypatch.setattr(threading, "active_count", lambda: 1)  # pytest's own threads aside
+    drawn = {name: make() for name, make in FIGURES.items()} | {"missing": None}
+    pngs, svgs = write._rendered(drawn)
+    assert forks == [1]
+    assert pngs["missing"] is None and svgs["missing"] is None
+    for name, make in FIGURES.items():
+        fig = make()  # drawn anew and rendered in this process alone: PNG, then SVG
+        assert pngs[name] == draw.png_bytes(fig), name
+        assert svgs[name] == draw.svg_bytes(fig), name
