@@ -92,10 +92,12 @@ def _rendered(drawn: dict) -> tuple[dict, dict]:
             finally:
                 os._exit(code)
         os.close(writer)
-        done |= _both(ours)
-        with os.fdopen(reader, "rb") as pipe:
-            data = pipe.read()
-        _, status = os.waitpid(pid, 0)
+        try:
+            done |= _both(ours)
+        finally:  # the child reaped even when this side fails (it exits once its pipe closes)
+            with os.fdopen(reader, "rb") as pipe:
+                data = pipe.read()
+            _, status = os.waitpid(pid, 0)
         if status == 0 and data:
             done |= pickle.loads(data)
     for key, fig in figures:
