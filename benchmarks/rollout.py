@@ -116,12 +116,18 @@ def world_costs(cfg: RolloutConfig, episodes: list) -> dict[str, float]:
 
 
 class WriterClock:
-    """CPU seconds spent inside RolloutLogWriter's calls (the writer's share of a logged rollout)."""
+    """CPU seconds spent inside RolloutLogWriter's calls (the writer's share of a logged rollout).
+
+    Each timed call also pays for the clock itself: `time.process_time` is a system call
+    (about 1.2 us here), and about one call's worth lands between a start and its end.
+    `calls` counts the timed calls so that `own_cost` can take that back out.
+    """
 
     METHODS = ("__enter__", "__exit__", "write_header", "write_step", "write_outcome")
 
     def __init__(self) -> None:
         self.seconds = 0.0
+        self.calls = 0
         self._saved = {name: getattr(RolloutLogWriter, name) for name in self.METHODS}
 
     def __enter__(self) -> WriterClock:
@@ -135,6 +141,7 @@ class WriterClock:
 
     def _timed(self, method):
         def timed(*args, **kwargs):
+            self.calls += 1
             start = time.process_time()
             try:
                 return method(*args, **kwargs)
@@ -142,6 +149,23 @@ class WriterClock:
                 self.seconds += time.process_time() - start
 
         return timed
+
+    @staticmethod
+    def own_cost(calls: int = 100_000) -> tuple[float, float]:
+        """(seconds counted inside, seconds in all) per timed call of a method that does nothing."""
+
+        class Nothing:
+            def write_step(self) -> None:
+                pass
+
+        clock = WriterClock.__new__(WriterClock)
+        clock.seconds, clock.calls = 0.0, 0
+        step = clock._timed(Nothing.write_step)
+        nothing = Nothing()
+        start = time.process_time()
+        for _ in range(calls):
+            step(nothing)
+        return clock.seconds / calls, (time.process_time() - start) / calls
 
 
 def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict[str, list[float]]:
@@ -151,7 +175,7 @@ def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict
     not land on one side of the ratio. "writer" is the part of each logged rollout
     spent inside the log writer's calls.
     """
-    times: dict[str, list[float]] = {"log": [], "no log": [], "writer": []}
+    times: dict[str, list[float]] = {"log": [], "no log": [], "writer": [], "calls": []}
     for rep in range(repeats):
         for log in (True, False) if rep % 2 == 0 else (False, True):
             overrides = [f"run={run}", "policy=masked", f"n_objects={N_OBJECTS}", f"episodes={episodes}"]
@@ -166,6 +190,7 @@ def logging_overhead(run: Path, root: Path, episodes: int, repeats: int) -> dict
             times["log" if log else "no log"].append(elapsed)
             if log:
                 times["writer"].append(clock.seconds)
+                times["calls"].append(clock.calls)
     return times
 
 
@@ -241,7 +266,13 @@ def main() -> None:
             f"(CPU s): log=true {logged:.3f}, log=false {unlogged:.3f}"
         )
         print(f"  logging overhead {100 * (logged / unlogged - 1):+.1f} % (log=true / log=false - 1)")
-        print(f"  MCAP writing share of a logged rollout {100 * writer / logged:.1f} %   goal <= 5 %")
+        inside, per_call = WriterClock.own_cost()
+        calls = float(np.median(times["calls"]))
+        print(
+            f"  MCAP writing share of a logged rollout {100 * writer / logged:.1f} % as timed, "
+            f"{100 * (writer - calls * inside) / (logged - calls * per_call):.1f} % without the clock's "
+            f"own {inside * 1e6:.2f} us in each of {calls:.0f} timed calls   goal <= 5 %"
+        )
         per_step, n_steps = writer_cost(root / "log_True" / keys.ROLLOUT_MCAP, root)
         print(
             f"  the writer alone, CPU us per step ({n_steps} steps; unlogged rollout step "
