@@ -226,6 +226,32 @@ def writer_cost(path: Path, root: Path, repeats: int = 5) -> tuple[dict[str, flo
     return {kind: seconds / steps * 1e6 for kind, seconds in best.items()}, steps
 
 
+def episode_cost(path: Path, root: Path, repeats: int = 9) -> dict[str, float]:
+    """CPU µs per episode that the default writer spends whatever the episode's length.
+
+    The episodes of log `path` written again with none of their steps ("episode": the
+    header, its goals, the outcome and the chunk's flush) and with only their first
+    step ("first step": that step's scene is built whole), best of `repeats`.
+    """
+    log = read_rollout_log(path)
+
+    def seconds(k: int) -> float:
+        best = float("inf")
+        for _ in range(repeats):
+            start = time.process_time()
+            with RolloutLogWriter(root / "again_k.mcap", config_yaml="", provenance={}) as w:
+                for e in log.episodes:
+                    w.write_header(e.header)
+                    for step in e.steps[:k]:
+                        w.write_step(step)
+                    w.write_outcome(e.outcome)
+            best = min(best, time.process_time() - start)
+        return best / len(log.episodes) * 1e6
+
+    bare, one = seconds(0), seconds(1)
+    return {"episode": bare, "first step": one - bare}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", type=Path, help="a `pantry train` folder (default: train a tiny gnn)")
@@ -283,6 +309,12 @@ def main() -> None:
         if "rust" in per_step:
             ratio = per_step["rust"] / per_step["python"]
             print(f"  rust / python writer: {ratio:.2f} (the same episodes read back from both)")
+        fixed = episode_cost(root / "log_True" / keys.ROLLOUT_MCAP, root)
+        print(
+            f"  the writer's fixed CPU per episode ({n_steps / args.episodes:.0f} steps an episode here): "
+            f"header, goals, outcome and flush {fixed['episode']:.0f} us, the first step's whole scene "
+            f"{fixed['first step']:.0f} us"
+        )
 
 
 if __name__ == "__main__":
