@@ -12,12 +12,12 @@ from pathlib import Path
 
 import torch
 
-from pantry import __version__, keys
+from pantry import __version__
 from pantry.atomic import write_bytes
 from pantry.config import ModelConfig
 from pantry.errors import PantryError
 from pantry.model import build_model
-from pantry.train.checkpoint_info import FORMAT
+from pantry.train.checkpoint_info import FORMAT, checked_payload, checkpoint_file, not_a_checkpoint
 from pantry.train.state import checkpoint_sha256  # noqa: F401 (re-exported)
 
 
@@ -42,27 +42,14 @@ def save_checkpoint(path: str | Path, payload: dict) -> None:
 
 def load_checkpoint(path: str | Path) -> dict:
     """The checkpoint at `path`; PantryError with one line for anything that is not one."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / keys.CHECKPOINT_FILE
-    if not path.is_file():
-        raise PantryError(f"checkpoint {str(path)!r} does not exist")
+    path = checkpoint_file(path)
     try:
         with warnings.catch_warnings():  # torch warns about foreign pickles: the error below says it
             warnings.simplefilter("ignore")
             payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch.load raises many types for a foreign file (struct.error, ...)
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise PantryError(f"{str(path)!r} is not a pantry checkpoint: {first}") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise PantryError(f"{str(path)!r} is not a pantry checkpoint (format {FORMAT!r} expected)")
-    config = payload.get("config")
-    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
-        raise PantryError(f"checkpoint {str(path)!r} holds no training config")
-    weights = payload.get("model")
-    if not isinstance(weights, dict) or not all(isinstance(t, torch.Tensor) for t in weights.values()):
-        raise PantryError(f"checkpoint {str(path)!r} holds no model weights")
-    return payload
+        raise not_a_checkpoint(path, err) from None
+    return checked_payload(path, payload, torch.Tensor)
 
 
 def model_from_checkpoint(payload: dict, expected: ModelConfig | None = None) -> torch.nn.Module:

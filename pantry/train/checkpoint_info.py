@@ -50,15 +50,41 @@ class _Unpickler(pickle.Unpickler):
         return _Storage  # the storage's bytes stay in the archive
 
 
-def read_checkpoint_info(path: str | Path) -> dict:
-    """The payload of the checkpoint at `path` (a run folder or the file), tensors as
-    `TensorStub`s; PantryError with one line for anything that is not a pantry checkpoint,
-    with the checks `pantry.train.checkpoint.load_checkpoint` makes of a payload."""
+def checkpoint_file(path: str | Path) -> Path:
+    """The checkpoint file of `path` (a run folder or the file itself), which must exist."""
     path = Path(path)
     if path.is_dir():
         path = path / keys.CHECKPOINT_FILE
     if not path.is_file():
         raise PantryError(f"checkpoint {str(path)!r} does not exist")
+    return path
+
+
+def not_a_checkpoint(path: Path, err: Exception) -> PantryError:
+    """The one-line error for a file that could not be read as a checkpoint at all."""
+    first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+    return PantryError(f"{str(path)!r} is not a pantry checkpoint: {first}")
+
+
+def checked_payload(path: Path, payload: object, tensor_type: type) -> dict:
+    """`payload` if it is a pantry checkpoint's (format, a training config, weights of
+    `tensor_type`), else a one-line PantryError naming `path`."""
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise PantryError(f"{str(path)!r} is not a pantry checkpoint (format {FORMAT!r} expected)")
+    config = payload.get("config")
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise PantryError(f"checkpoint {str(path)!r} holds no training config")
+    weights = payload.get("model")
+    if not isinstance(weights, dict) or not all(isinstance(t, tensor_type) for t in weights.values()):
+        raise PantryError(f"checkpoint {str(path)!r} holds no model weights")
+    return payload
+
+
+def read_checkpoint_info(path: str | Path) -> dict:
+    """The payload of the checkpoint at `path` (a run folder or the file), tensors as
+    `TensorStub`s; PantryError with one line for anything that is not a pantry checkpoint,
+    with the checks `pantry.train.checkpoint.load_checkpoint` makes of a payload."""
+    path = checkpoint_file(path)
     try:
         with zipfile.ZipFile(path) as archive:
             names = [n for n in archive.namelist() if n.endswith("/data.pkl") and n.count("/") == 1]
@@ -66,14 +92,5 @@ def read_checkpoint_info(path: str | Path) -> dict:
                 raise ValueError("no torch archive")
             payload = _Unpickler(archive.open(names[0])).load()
     except Exception as err:  # zipfile and pickle raise many types on a foreign file
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise PantryError(f"{str(path)!r} is not a pantry checkpoint: {first}") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise PantryError(f"{str(path)!r} is not a pantry checkpoint (format {FORMAT!r} expected)")
-    config = payload.get("config")
-    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
-        raise PantryError(f"checkpoint {str(path)!r} holds no training config")
-    weights = payload.get("model")
-    if not isinstance(weights, dict) or not all(isinstance(t, TensorStub) for t in weights.values()):
-        raise PantryError(f"checkpoint {str(path)!r} holds no model weights")
-    return payload
+        raise not_a_checkpoint(path, err) from None
+    return checked_payload(path, payload, TensorStub)
