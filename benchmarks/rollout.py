@@ -158,8 +158,7 @@ class WriterClock:
             def write_step(self) -> None:
                 pass
 
-        clock = WriterClock.__new__(WriterClock)
-        clock.seconds, clock.calls = 0.0, 0
+        clock = WriterClock()  # not entered: the writer's methods stay as they are
         step = clock._timed(Nothing.write_step)
         nothing = Nothing()
         start = time.process_time()
