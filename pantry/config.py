@@ -458,6 +458,12 @@ class SimConfig:
     place_tol: float = 0.01  # a placed object settled further than this from its target: slipped
     disturb_tol: float = 0.005  # another object moved more than this: disturbed
     tilt_tol: float = 0.1  # radians; a box tilted more than this is no longer upright: unstable
+    # The episode's verdict (pantry.sim.goal): after the last move the simulator settles and every
+    # body must lie within goal_tol metres of its goal pose, goal_tilt_tol radians of upright and
+    # goal_yaw_tol radians of the goal's yaw (ravens' placing tasks: 1 cm and 15 degrees).
+    goal_tol: float = 0.01
+    goal_tilt_tol: float = 0.1
+    goal_yaw_tol: float = 0.1
     # A deviation from the world's rule, for simulated rollouts only: sampled stacks keep their
     # top box's centre this far inside the carrier (physics tips a box balanced on an edge).
     stack_inset: float = 0.005
@@ -490,7 +496,7 @@ class SimConfig:
             0 < self.finger_stroke <= 0.1,
             f"sim.finger_stroke must be in (0, 0.1] m, got {self.finger_stroke!r}",
         )
-        for name in ("place_tol", "disturb_tol", "tilt_tol"):
+        for name in ("place_tol", "disturb_tol", "tilt_tol", "goal_tol", "goal_tilt_tol", "goal_yaw_tol"):
             value = getattr(self, name)
             _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
 

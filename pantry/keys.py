@@ -162,7 +162,9 @@ SIM_UNSTABLE = "unstable"  # the placed box tipped over
 SIM_DISTURBED = "disturbed"  # "disturbed k": object k moved during the move
 SIM_FAILURES = (SIM_COLLISION, SIM_UNREACHABLE, SIM_SLIPPED, SIM_UNSTABLE, SIM_DISTURBED)
 OUTCOME_MOVE_FAILED = "move_failed"  # an episode's outcome when the arm's move failed (failure column: why)
-SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED,)
+# the robot believed the scene solved, but the settled simulator has an object off its goal
+OUTCOME_OFF_GOAL = "off_goal"
+SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED, OUTCOME_OFF_GOAL)
 # episodes.parquet columns and metrics.json keys of a simulated rollout
 SIM_FAILURE = "failure"
 SIM_POSE_ERROR_MEDIAN = "pose_error_median"
@@ -170,5 +172,9 @@ SIM_MISSED = "missed_detections"
 SIM_DRIFT = "drift"
 SIM_PATH_LENGTH = "path_length"
 SIM_ARM_DURATION = "arm_duration"
+SIM_BELIEF_SOLVED = "belief_solved"  # the robot's own verdict at the end (success is the simulator's)
+SIM_AT_GOAL = "objects_at_goal"  # objects the settled simulator has within the goal tolerances
+SIM_GOAL_ERROR_MAX = "goal_error_max"  # metres: the largest settled object's distance from its goal pose
+SIM_TILT_MAX = "tilt_max"  # radians: the most tilted settled object
 SIM_STEP_COST = ("render_s", "perception_s", "planning_s", "arm_s")  # mean seconds per step
 METRICS_SIM = "sim"

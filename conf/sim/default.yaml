@@ -21,6 +21,9 @@ waypoint_spacing: 0.01
 place_tol: 0.01
 disturb_tol: 0.005
 tilt_tol: 0.1
+goal_tol: 0.01  # the episode's verdict: each settled body this close to its goal pose (metres),
+goal_tilt_tol: 0.1  # this upright (radians)
+goal_yaw_tol: 0.1  # and turned this little from the goal's yaw (radians): pantry.sim.goal
 stack_inset: 0.005  # simulated rollouts only: sampled stacks keep the top box this far inside its carrier
 stack_within: true  # simulated rollouts only: a sampled stack's top box has its whole footprint on its carrier
 camera:

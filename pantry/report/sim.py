@@ -2,7 +2,8 @@
 
 Drawn from the rollouts under OUT/sim/ (pantry.reproduce.sim): per object count,
 policy and condition (truth / noise-free camera / noisy camera) the success rate
-with its episode count, the failures by reason and the scenes skipped as
+judged on the settled simulator, with its episode count, the robot's own verdict
+beside it (false successes and false failures), the failures by reason and the scenes skipped as
 physically unstable; the pose error of perception; the seconds per step of
 render, perception, planning and arm. No OUT/sim: no section.
 """
@@ -23,6 +24,7 @@ from pantry.report.markdown import percent, table
 
 CONDITION_ORDER = ("truth", "camera", "camera_noisy")
 TIMING_FILE = "sim_timing.json"
+GOAL_KEYS = ("goal_tol", "goal_tilt_tol", "goal_yaw_tol")  # the simulator's verdict's tolerances
 
 
 def _millimetres(value: float | None) -> str:
@@ -50,10 +52,15 @@ def _rows(root: Path) -> list[dict]:
                 "run": config.get("run") or "",
                 "condition": condition,
                 "noise": f"{camera.get('depth_noise', 0)} / {camera.get('dropout', 0)}",
+                "tolerance": tuple((config.get("sim") or {}).get(k) for k in GOAL_KEYS),
                 "episodes": len(episodes),
                 "solved": sum(bool(e["success"]) for e in episodes),
                 "moves": sum(int(e["steps"]) for e in episodes),  # attempted, the failed one included
                 "failed_moves": sum(e["reason"] == keys.OUTCOME_MOVE_FAILED for e in episodes),
+                # the robot's own verdict (older rollouts, judged on the belief, lack the column)
+                "believed": sum(bool(e.get(keys.SIM_BELIEF_SOLVED)) for e in episodes)
+                if episodes and keys.SIM_BELIEF_SOLVED in episodes[0]
+                else None,
                 "metrics": metrics,
                 "timing": json.loads(timing_path.read_text()) if timing_path.is_file() else None,
             }
@@ -99,6 +106,18 @@ def _model_lines(root: Path, rows: list[dict]) -> list[str]:
     return [*lines, ""] if lines else []
 
 
+def _tolerance_lines(rows: list[dict]) -> list[str]:
+    """The goal tolerances the rows were judged with (older rollouts, judged on the belief, have none)."""
+    judged = sorted({r["tolerance"] for r in rows if None not in r["tolerance"]})
+    lines = [
+        f"Judged at {1000 * pos:g} mm from the goal pose, {tilt:g} rad of tilt, {yaw:g} rad of yaw."
+        for pos, tilt, yaw in judged
+    ]
+    if len(judged) < len(rows) and any(None in r["tolerance"] for r in rows):
+        lines.append("Some rows come from rollouts judged on the robot's belief (no goal tolerance).")
+    return [*lines, ""] if lines else []
+
+
 def sim_section(root: Path) -> list[str]:
     rows = _rows(root)
     if not rows:
@@ -115,6 +134,9 @@ def sim_section(root: Path) -> list[str]:
                 f"{percent(rate)} ({r['solved']} of {r['episodes']})",
                 f"{r['moves'] - r['failed_moves']} of {r['moves']}",
                 failures,
+                "–" if r["believed"] is None else r["believed"],
+                sim.get("false_successes", "–"),
+                sim.get("false_failures", "–"),
                 sim.get("scenes_unstable"),
             ]
         )
@@ -141,10 +163,15 @@ def sim_section(root: Path) -> list[str]:
         "table, perception estimates the poses, the policy chooses a move on that belief, the "
         "rail-mounted Panda picks and places it, physics settles, and the next step starts from what "
         "the simulator shows. `truth` feeds the simulator's poses; `camera` the noise-free depth "
-        "camera's estimate; `camera_noisy` adds depth noise and dropout. Every row uses the arm "
+        "camera's estimate; `camera_noisy` adds depth noise and dropout. `solved` is the settled "
+        "simulator's verdict: every body within the stated goal tolerance of its goal pose "
+        "(`sim.goal_tol`, `goal_tilt_tol`, `goal_yaw_tol`; pantry.sim.goal); `believed solved` is the "
+        "robot's own, on its belief; a false success is an episode the robot believed solved and "
+        "the simulator did not. Every row uses the arm "
         "(on 0.30 m finger rods, a stated hardware choice), `world=sim` with the simulator's "
         "stacking rules (no overhang) and the same scenes.",
         "",
+        *_tolerance_lines(rows),
         *_model_lines(root, rows),
         "### Success and why episodes fail",
         "",
@@ -156,6 +183,9 @@ def sim_section(root: Path) -> list[str]:
                 "solved",
                 "moves done",
                 "failures by reason",
+                "believed solved",
+                "false successes",
+                "false failures",
                 "unstable scenes skipped",
             ],
             success,

@@ -282,7 +282,13 @@ def run_episode(
         key = state.pos.round(6).tobytes()
         looped = looped or key in seen
         seen.add(key)
-    if world is not None:
+    if world is not None:  # the settled simulator decides, whatever the robot believes
+        believed = result.success
+        result.success = world.finish(state)
+        if result.success:
+            result.reason = "solved"
+        elif believed:
+            result.reason = keys.OUTCOME_OFF_GOAL
         result.sim = world.stats
     final = log is not None and result.reason != "illegal_move"  # a refused move left the last state as is
     last = None  # the final state's labels

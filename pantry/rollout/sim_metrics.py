@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from pantry.rollout.runner import EpisodeResult
 
 TIMING_FILE = "sim_timing.json"
+GOAL_QUANTILES = (("p50", 0.5), ("p99", 0.99), ("max", 1.0))  # of every object's final distance to its goal
 
 
 def _median(values: list[float]) -> float | None:
@@ -34,6 +35,10 @@ def episode_columns(results: list[EpisodeResult]) -> list[tuple[str, pa.DataType
         (keys.SIM_DRIFT, pa.float64(), [s.drift for s in stats]),
         (keys.SIM_PATH_LENGTH, pa.float64(), [s.path_length for s in stats]),
         (keys.SIM_ARM_DURATION, pa.float64(), [s.duration for s in stats]),
+        (keys.SIM_BELIEF_SOLVED, pa.bool_(), [s.belief_solved for s in stats]),
+        (keys.SIM_AT_GOAL, pa.int32(), [int(s.verdict.at_goal.sum()) for s in stats]),
+        (keys.SIM_GOAL_ERROR_MAX, pa.float64(), [float(s.verdict.error.max()) for s in stats]),
+        (keys.SIM_TILT_MAX, pa.float64(), [float(s.verdict.tilt.max()) for s in stats]),
     ]
 
 
@@ -43,7 +48,7 @@ def failure_kind(reason: str) -> str:
 
 
 def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
-    """metrics.json's `sim` block: failures by reason, pose error, drift, misses."""
+    """metrics.json's `sim` block: the verdicts, failures by reason, pose error, drift, misses."""
     stats = [r.sim for r in results]
     errors = np.array([e for s in stats for e in s.pose_errors])
     failures = {reason: 0 for reason in keys.SIM_FAILURES}
@@ -55,7 +60,18 @@ def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
         for q in (0.5, 0.9, 0.99):
             quantiles[f"p{int(q * 100)}"] = float(np.quantile(errors, q))
         quantiles["max"] = float(errors.max())
+    solved = [r.success for r in results]  # the simulator's verdict
+    believed = [s.belief_solved for s in stats]
+    goal_errors = np.concatenate([s.verdict.error for s in stats])
     return {
+        # Success is judged on the settled simulator (pantry.sim.goal); the robot's own verdict
+        # beside it: believed solved but not (false successes), or solved unbeknown (false failures).
+        "belief_success_rate": float(np.mean(believed)),
+        "false_successes": sum(b and not t for b, t in zip(believed, solved)),
+        "false_failures": sum(t and not b for b, t in zip(believed, solved)),
+        "objects_at_goal": float(np.mean(np.concatenate([s.verdict.at_goal for s in stats]))),
+        "goal_error": {q: float(np.quantile(goal_errors, v)) for q, v in GOAL_QUANTILES},
+        "outcomes": {reason: sum(r.reason == reason for r in results) for reason in keys.SIM_OUTCOME_REASONS},
         "failures": failures,
         "pose_error": quantiles or None,  # metres over every seen object of every step
         "missed_detections": int(sum(s.missed for s in stats)),

@@ -32,6 +32,7 @@ from pantry.expert.intermediate import qualifying, staging_grid, table_grid
 from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.arm import Arm, judge
 from pantry.sim.camera import Camera
+from pantry.sim.goal import GoalVerdict, judge_goal
 from pantry.sim.perception import perceive
 from pantry.sim.scene import SimScene
 from pantry.sim.stability import stands
@@ -69,6 +70,9 @@ class SimStats:
     path_length: float = 0.0  # metres the hand travelled
     duration: float = 0.0  # seconds of arm motion at the configured speed
     cost: list[StepCost] = field(default_factory=list)
+    # The episode's end (SimWorld.finish): the robot's own verdict, and the settled simulator's.
+    belief_solved: bool = False
+    verdict: GoalVerdict | None = None
 
 
 def physically_stable(scene: Scene, solution: list) -> bool:
@@ -158,6 +162,18 @@ class SimWorld:
         out = state.copy()
         out.pos = belief.copy()
         return out
+
+    def finish(self, state: Scene) -> bool:
+        """The episode's verdict: settle the simulator and judge every body against its goal.
+
+        `state` is the robot's belief at the end; its verdict is kept beside the simulator's
+        (SimStats.belief_solved, .verdict). The returned success is the simulator's alone, so a
+        success the simulator contradicts cannot be reported.
+        """
+        self.sim.settle()
+        self.stats.belief_solved = bool(state.solved())
+        self.stats.verdict = judge_goal(self.sim, state.goal, self.cfg.sim)
+        return self.stats.verdict.solved
 
     def _record(self, n: int, truth: np.ndarray, measured: np.ndarray, seen: np.ndarray) -> None:
         """Keep this step's observation for the log (first camera only)."""

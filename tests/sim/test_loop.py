@@ -64,6 +64,9 @@ def test_the_expert_with_noise_free_perception_and_the_arm_solves_every_episode(
     assert sum(sim["failures"].values()) == 0
     assert sim["pose_error"]["p50"] <= 5e-3
     assert sim["max_drift"] < 0.01  # the settled world stays where the planner put it
+    assert all(row[keys.SIM_AT_GOAL] == 4 and row[keys.SIM_BELIEF_SOLVED] for row in rows)
+    assert sim["false_successes"] == sim["false_failures"] == 0
+    assert sim["goal_error"]["max"] <= 0.01
 
 
 def test_simulated_rollouts_sample_stacks_inside_their_carrier():

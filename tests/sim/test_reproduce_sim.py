@@ -30,6 +30,9 @@ def test_profile_sim_smoke_reports_every_policy_and_condition(tmp_path):
         assert f"| 3 | expert | {condition} |" in section
         assert f"| 3 | masked | {condition} |" in section
     assert "### Pose error of perception" in section and "### Seconds per step" in section
+    # success is the settled simulator's verdict, with its tolerances; the robot's own beside it
+    assert "Judged at 10 mm from the goal pose, 0.1 rad of tilt, 0.1 rad of yaw." in section
+    assert "| believed solved | false successes | false failures |" in section
     # the masked policy's model is named, with what it learnt from: world=sim's clearance, 0.05 m
     assert "plan with `geometric` (geometric_s0), trained on 40 states of 2 object counts (2..3)" in section
     assert "gripper clearance 0.05 m (the model's: 0.05 m)" in section
