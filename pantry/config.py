@@ -212,6 +212,71 @@ class MergeConfig:
         _require(bool(self.out), "out must name a folder, got an empty string")
 
 
+GIVEN_PREDICATES = "given the world's predicates"  # relations computed by the world's own rules
+LEARNS_FROM_GEOMETRY = "learns from geometry"  # poses, goals, sizes (and world constants) only
+NO_INPUT = "sees no input"  # the baseline: zeros, the label frequencies alone
+
+
+@dataclass(frozen=True)
+class ModelFacts:
+    """What a model is handed, and which world it can serve: one record per model, read by
+    train, evaluate, rollout (:func:`check_world`) and by every report and doc table."""
+
+    sees: str  # GIVEN_PREDICATES, LEARNS_FROM_GEOMETRY or NO_INPUT
+    # (model key, world key) pairs: a world constant built into the model as a hyperparameter,
+    # so it agrees with the expert's labels only in worlds with that value
+    fixed_world: tuple[tuple[str, str], ...] = ()
+    world_inputs: bool = False  # the world's constants are inputs: one model serves any world
+
+
+# Every network of pantry.model (its registry, pantry.model.MODELS, has these names) and the
+# rule-based references beside them, by ModelConfig.name (relational_plus is a relational).
+MODEL_FACTS: dict[str, ModelFacts] = {
+    "gnn": ModelFacts(LEARNS_FROM_GEOMETRY),
+    "mlp": ModelFacts(LEARNS_FROM_GEOMETRY),
+    "baseline": ModelFacts(NO_INPUT),
+    "relational": ModelFacts(LEARNS_FROM_GEOMETRY),
+    "attention": ModelFacts(LEARNS_FROM_GEOMETRY),
+    "geometric": ModelFacts(GIVEN_PREDICATES, fixed_world=(("clearance", "gripper_clearance"),)),
+}
+# Not networks (no `pantry train`): a depth-limited decision tree over geometric's features
+# (pantry.evaluate.reference), fitted for the training world's clearance.
+REFERENCE_FACTS: dict[str, ModelFacts] = {
+    "tree": ModelFacts(GIVEN_PREDICATES, fixed_world=(("clearance", "gripper_clearance"),)),
+}
+
+
+def model_facts(name: str) -> ModelFacts:
+    """The facts of model or reference `name` (a ModelConfig.name, or its report label's first word)."""
+    name = name.split(" ", 1)[0]
+    facts = MODEL_FACTS.get(name) or REFERENCE_FACTS.get(name)
+    if facts is None:
+        raise PantryError(f"model {name!r} has no entry in pantry.config.MODEL_FACTS")
+    return facts
+
+
+def check_world(name: str, constants: dict[str, Any], world: Any, model: str, other: str) -> None:
+    """Refuse, with one line, a model with a world constant built in (`constants`: its config,
+    e.g. {"clearance": 0.03}) on a world (a WorldConfig or a dataset's recorded world dict)
+    whose value differs; a model that takes the world's constants as inputs, or has none
+    built in, accepts any world. `model` and `other` name the two sides in the message.
+    The one rule of `pantry train`, `pantry evaluate` and `pantry rollout`."""
+    facts = model_facts(name)
+    if facts.world_inputs:
+        return
+    recorded = dataclasses.asdict(world) if dataclasses.is_dataclass(world) else world
+    if not isinstance(recorded, dict):
+        return  # a dataset without a recorded world: nothing to compare
+    for model_key, world_key in facts.fixed_world:
+        built, found = constants.get(model_key), recorded.get(world_key)
+        if isinstance(built, (int, float)) and isinstance(found, (int, float)) and abs(built - found) > 1e-9:
+            raise PantryError(
+                f"{model} is built for {world_key}={built} (model.{model_key}), but {other} has "
+                f"world.{world_key}={found}: it serves only its own world; train one with "
+                f"model.{model_key}={found} on data of that world"
+            )
+
+
 @dataclass
 class ModelConfig:
     """A network of `pantry.model` (DESIGN.md section 5); defaults are the paper's."""
@@ -231,7 +296,7 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         _finite(self, "model.")
-        choices = ("gnn", "mlp", "baseline", "relational", "attention", "geometric")
+        choices = tuple(MODEL_FACTS)
         _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
         _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
@@ -261,6 +326,10 @@ class ModelConfig:
     @property
     def in_features(self) -> int:
         return 9 if self.include_sizes else 6
+
+    def check_world(self, world: Any, model: str, other: str) -> None:
+        """:func:`check_world` for this model: refuse a world it was not built for."""
+        check_world(self.name, dataclasses.asdict(self), world, model, other)
 
 
 @dataclass
@@ -662,12 +731,47 @@ class ReproduceConfig:
     sim_episodes: int = 10
     sim_depth_noise: float = 0.005  # the noisy camera: depth noise std, as a fraction of the depth
     sim_dropout: float = 0.05  # and the fraction of pixels without a reading
+    # The rule-based reference (profile=beyond, pantry.evaluate.reference): a decision tree of
+    # at most `reference_depth` levels over geometric's features, fitted on the first seed's
+    # training split, scored on the evaluation data and the world variants. 0: skipped.
+    reference_depth: int = 0
+    # Worlds no model was trained on (profile=beyond, pantry.reproduce.worlds): name -> keys of
+    # `world` to change (any WorldConfig field; `catalog`: a conf/world/objects option;
+    # `size_scale`: every object's sizes times this). Each first seed's run is scored without
+    # retraining on `world_graphs` fresh states of `world_objects` objects and rolled out with
+    # `world_policy` for `world_episodes` episodes, beside the training world itself.
+    world_variants: dict[str, dict[str, Any]] = field(default_factory=dict)
+    world_objects: int = 10
+    world_graphs: int = 200
+    world_episodes: int = 20
+    world_policy: str = "masked"
+    world_seed: int = 4000
     world: WorldConfig = field(default_factory=WorldConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     sim_world: WorldConfig = field(default_factory=WorldConfig)
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
+        _require(
+            0 <= self.reference_depth <= 64, f"reference_depth must be in 0..64, got {self.reference_depth!r}"
+        )
+        for name, overrides in self.world_variants.items():
+            _require(
+                bool(name) and name.replace("_", "").replace(".", "").replace("-", "").isalnum(),
+                f"world_variants: {name!r} must be a folder name of letters, digits, '_', '.', '-'",
+            )
+            variant_world(self.world, dict(overrides), f"world_variants.{name}")
+        _require(
+            1 <= self.world_objects <= MAX_OBJECTS,
+            f"world_objects must be in 1..{MAX_OBJECTS}, got {self.world_objects!r}",
+        )
+        _require(self.world_graphs >= 1, f"world_graphs must be >= 1, got {self.world_graphs!r}")
+        _require(
+            1 <= self.world_episodes <= MAX_EPISODES,
+            f"world_episodes must be in 1..{MAX_EPISODES}, got {self.world_episodes!r}",
+        )
+        PolicyConfig(name=self.world_policy)  # names the bad policy
+        _require(self.world_seed >= 0, f"world_seed must be >= 0, got {self.world_seed!r}")
         _finite(self, "")
         for name in [*self.rollout_policies, *self.sim_policies]:
             PolicyConfig(name=name)  # names the bad policy
@@ -784,6 +888,33 @@ class ReproduceConfig:
         _require(
             len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
         )
+
+
+def variant_world(world: WorldConfig, overrides: dict[str, Any], what: str = "world variant") -> WorldConfig:
+    """`world` with `overrides` applied: WorldConfig fields, `catalog` (a conf/world/objects
+    option, replacing the objects) and `size_scale` (every object's sizes times it), validated
+    as any world is."""
+    changes = dict(overrides)
+    objects = dict(world.objects)
+    if "catalog" in changes:
+        path = find_config_dir() / "world" / "objects" / f"{changes.pop('catalog')}.yaml"
+        _require(path.is_file(), f"{what}: no catalog {str(path)!r}")
+        objects = {
+            k: [float(v) for v in size] for k, size in OmegaConf.to_object(OmegaConf.load(path)).items()
+        }
+    if "size_scale" in changes:
+        scale = changes.pop("size_scale")
+        _require(
+            isinstance(scale, (int, float)) and scale > 0, f"{what}: size_scale must be > 0, got {scale!r}"
+        )
+        objects = {k: [float(scale) * v for v in size] for k, size in objects.items()}
+    known = {f.name for f in dataclasses.fields(WorldConfig)}
+    unknown = sorted(set(changes) - known)
+    _require(not unknown, f"{what}: {unknown} are not world keys (nor catalog, size_scale)")
+    try:
+        return dataclasses.replace(world, **changes, objects=objects)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{what}: {str(err).splitlines()[0]}") from None
 
 
 def find_config_dir() -> Path:

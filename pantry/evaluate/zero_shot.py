@@ -12,7 +12,7 @@ import torch
 
 from pantry import keys
 from pantry.config import EvaluateConfig, ModelConfig
-from pantry.dataset import fingerprint
+from pantry.dataset import fingerprint, read_info
 from pantry.dataset.reader import dataset_file, dataset_folder
 from pantry.dataset.tensors import GraphDataset, load_dataset
 from pantry.errors import PantryError
@@ -124,6 +124,10 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     else:
         chosen = {}
         paths = evaluation_datasets(cfg, payload["config"]["data"], recorded=manifest.extra.get("data"))
+    for path in paths:  # the rule of train and rollout: a fixed world constant must match the data's
+        model_cfg.check_world(
+            recorded_world(path), f"run {cfg.run!r} (model={model_cfg.name})", f"dataset {str(path)!r}"
+        )
     checkpoint_sha = checkpoint_sha256(run)
     dataset_shas = [fingerprint(p) for p in paths]
     if cfg.split:
@@ -158,6 +162,12 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
         (staging / keys.PROVENANCE_FILE).write_text(provenance_json(inputs))
         (staging / keys.METRICS_JSON).write_text(strict_json(metrics))
     return rows
+
+
+def recorded_world(path: str) -> dict | None:
+    """The world a dataset was generated in, as its info.json records it (None: not recorded)."""
+    world = (read_info(path).get("config") or {}).get("world")
+    return world if isinstance(world, dict) else None
 
 
 # Keys that change how an evaluation runs or where it goes, not what it measures.

@@ -380,12 +380,8 @@ def resolve_config(cfg: RolloutConfig) -> tuple[RolloutConfig, TrainedRun | None
     if cfg.world_from_run:
         world, expert = run.world()
         cfg = dataclasses.replace(cfg, world=world, expert=expert)
-    clearance = run.model_config.clearance
-    if run.model_config.name == "geometric" and abs(clearance - cfg.world.gripper_clearance) > 1e-9:
-        raise PantryError(
-            f"run {str(run.path)!r} is a geometric model with clearance={clearance}, but the rollout's "
-            f"world has gripper_clearance={cfg.world.gripper_clearance}; train it on that world's data"
-        )
+    model = run.model_config
+    model.check_world(cfg.world, f"run {str(run.path)!r} (model={model.name})", "the rollout's world")
     return cfg, run
 
 

@@ -180,19 +180,13 @@ class Cohort:
 
 
 def check_clearance(cfg: TrainConfig) -> None:
-    """Refuse a geometric model whose clearance is not the gripper clearance of the world its
-    training data was generated in: its "hems in" relation would then disagree with the
-    expert's labels (a dataset without a recorded world is not checked)."""
-    if cfg.model.name != "geometric":
-        return
+    """Refuse a model with a world constant built in (geometric's clearance) whose value is not
+    that of the world its training data was generated in (`ModelConfig.check_world`, the rule
+    of evaluate and rollout too): its relations would disagree with the expert's labels. A
+    dataset without a recorded world is not checked."""
     for path in cfg.data:
-        world = (read_info(path).get("config") or {}).get("world") or {}
-        recorded = world.get("gripper_clearance") if isinstance(world, dict) else None
-        if isinstance(recorded, (int, float)) and abs(recorded - cfg.model.clearance) > 1e-9:
-            raise PantryError(
-                f"model.clearance={cfg.model.clearance} but {path} was generated with "
-                f"world.gripper_clearance={recorded}; pass model.clearance={recorded}"
-            )
+        world = (read_info(path).get("config") or {}).get("world")
+        cfg.model.check_world(world, f"model={cfg.model.name}", f"dataset {str(path)!r}")
 
 
 def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:

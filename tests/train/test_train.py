@@ -160,7 +160,10 @@ def test_mlp_refuses_other_object_counts(tmp_path) -> None:
 def test_geometric_refuses_a_clearance_other_than_its_datas_world(tmp_path) -> None:
     # conf/world/sim.yaml's gripper_clearance is 0.05 m, conf/model/geometric.yaml's 0.03 m
     write_dataset(tmp_path / "sim", generate_config("world=sim", "n_graphs=10", "n_objects=3"))
-    with pytest.raises(PantryError, match=r"model.clearance=0.03 but .*gripper_clearance=0.05"):
+    with pytest.raises(
+        PantryError,
+        match=r"model=geometric is built for gripper_clearance=0.03 \(model.clearance\), but .*world.gripper_clearance=0.05",
+    ):
         train(train_config(tmp_path / "sim", tmp_path / "run", "model=geometric", "epochs=1"))
     cfg = train_config(
         tmp_path / "sim", tmp_path / "run", "model=geometric", "model.clearance=0.05", "epochs=1"
@@ -174,7 +177,8 @@ def test_geometric_refuses_a_clearance_other_than_its_datas_world(tmp_path) -> N
     # rolled out on the world it learnt from it runs; on the paper's table (0.03 m) it is refused
     assert resolve_config(rollout())[0].world.gripper_clearance == 0.05
     with pytest.raises(
-        PantryError, match=r"clearance=0.05, but the rollout's world has gripper_clearance=0.03"
+        PantryError,
+        match=r"clearance=0.05 \(model.clearance\), but the rollout's world has world.gripper_clearance=0.03",
     ):
         resolve_config(rollout("world=table", "world_from_run=false"))
 
