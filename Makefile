@@ -29,8 +29,8 @@ test-all: setup
 	$(PY) -m pytest --runslow
 
 lint: setup
-	$(VENV)/bin/ruff check pantry tests benchmarks
-	$(VENV)/bin/ruff format --check pantry tests benchmarks
+	$(VENV)/bin/ruff check pantry tests benchmarks examples
+	$(VENV)/bin/ruff format --check pantry tests benchmarks examples
 
 # Every benchmark at a size that runs in under 5 minutes; one table in benchmarks/results.md.
 bench: setup

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 import pantry
@@ -277,6 +277,21 @@ def check_world(name: str, constants: dict[str, Any], world: Any, model: str, ot
             )
 
 
+BUILTIN_MODELS = tuple(MODEL_FACTS)  # the names `model._target_` networks cannot take
+
+
+def name_custom_model(cfg: DictConfig) -> None:
+    """Name a `model._target_` network after its class (lower case) unless `model.name` was
+    set to something that is not a built-in name, so that `out: runs/${model.name}_s${seed}`
+    and the report's rows say which network ran. Called before interpolations resolve."""
+    model = cfg.get("model") if isinstance(cfg, DictConfig) else None
+    if not isinstance(model, DictConfig) or not model.get("_target_"):
+        return
+    if model.get("name") in BUILTIN_MODELS:
+        with open_dict(model):
+            model.name = str(model._target_).rpartition(".")[2].lower()
+
+
 @dataclass
 class ModelConfig:
     """A network of `pantry.model` (DESIGN.md section 5); defaults are the paper's."""
@@ -293,10 +308,22 @@ class ModelConfig:
     norm: bool = False  # relational: LayerNorm on the node states after every round
     heads: int = 4  # attention: heads per layer (must divide hidden)
     clearance: float = 0.03  # geometric: the world's gripper_clearance, which its hemmed-in relation uses
+    # Your own network (pantry/model/custom.py): `model._target_=my_package.MyNet`, built by
+    # Hydra's instantiate with `args` (`+model.args.heads=4`); its name is the class name.
+    _target_: str = ""
+    args: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         _finite(self, "model.")
-        choices = tuple(MODEL_FACTS)
+        if self._target_:
+            _require(
+                self.name not in BUILTIN_MODELS,
+                f"model.name={self.name!r} is a built-in network's; name model._target_={self._target_} otherwise",
+            )
+            _require(self.name.isidentifier(), f"model.name must be a plain word, got {self.name!r}")
+            return
+        _require(not self.args, "model.args needs model._target_ (the class they are passed to)")
+        choices = BUILTIN_MODELS
         _require(self.name in choices, f"model.name must be one of {choices}, got {self.name!r}")
         _require(self.hidden >= 1, f"model.hidden must be >= 1, got {self.hidden!r}")
         _require(self.layers >= 1, f"model.layers must be >= 1, got {self.layers!r}")
@@ -329,6 +356,8 @@ class ModelConfig:
 
     def check_world(self, world: Any, model: str, other: str) -> None:
         """:func:`check_world` for this model: refuse a world it was not built for."""
+        if self._target_:  # the user's network is handed poses, goals and sizes, no world constant
+            return
         check_world(self.name, dataclasses.asdict(self), world, model, other)
 
 

@@ -19,7 +19,12 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from pantry.config import CONFIG_DIR_ENV, find_config_dir, register_configs  # noqa: F401 (re-exported)
+from pantry.config import (  # noqa: F401 (CONFIG_DIR_ENV re-exported)
+    CONFIG_DIR_ENV,
+    find_config_dir,
+    name_custom_model,
+    register_configs,
+)
 from pantry.errors import PantryError
 from pantry.progress import prefix_lines
 from pantry.provenance import record_invocation
@@ -64,6 +69,7 @@ def compose_config(stage: str, overrides: list[str], resolve: bool = True) -> Di
     try:
         with initialize_config_dir(str(find_config_dir()), version_base="1.3"):
             cfg = compose(stage, overrides=overrides)
+        name_custom_model(cfg)
         if resolve:
             OmegaConf.resolve(cfg)
     except (OmegaConfBaseException, hydra.errors.HydraException, ValueError) as err:
@@ -119,6 +125,7 @@ def job_overrides(argv: list[str]) -> list[list[str]]:
 def to_schema(cfg: DictConfig):
     """The typed dataclass for `cfg`, running every `__post_init__` check."""
     try:
+        name_custom_model(cfg)  # a sweep's job arrives straight from Hydra
         return OmegaConf.to_object(cfg)
     except (OmegaConfBaseException, ValueError) as err:
         raise PantryError(_one_line(err)) from None

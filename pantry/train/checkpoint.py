@@ -17,11 +17,14 @@ from pantry.atomic import write_bytes
 from pantry.config import ModelConfig
 from pantry.errors import PantryError
 from pantry.model import build_model
+from pantry.model.custom import build_custom
 from pantry.train.checkpoint_info import FORMAT, checked_payload, checkpoint_file, not_a_checkpoint
 from pantry.train.state import checkpoint_sha256  # noqa: F401 (re-exported)
 
 
 def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
+    if cfg._target_:  # the user's own network (pantry/model/custom.py)
+        return build_custom(cfg._target_, cfg.args, cfg.in_features)
     specific = {
         "mlp": {"n_objects": cfg.n_objects},
         "relational": {"aggr": cfg.aggr, "residual": cfg.residual, "norm": cfg.norm},

@@ -268,8 +268,10 @@ def resume(member: Member) -> None:
 def cohort_key(cfg: TrainConfig, status: str, run: RunData) -> tuple:
     """Runs with equal keys train in one stack: same content but the seed, same starting
     epoch, and training splits of one object count and one size."""
-    if not stackable([run.parts["train"]]):
-        return (cfg.out,)  # mixed object counts: alone
+    if not stackable([run.parts["train"]]) or cfg.model._target_:
+        # mixed object counts, or the user's own network (torch.func.vmap may not batch its
+        # ops, PyG's scatters among them): alone, through its plain forward
+        return (cfg.out,)
     content = json.dumps(content_config(cfg, ("seed",)), sort_keys=True)
     start = 0
     if status in ("resume", "extend"):
@@ -280,9 +282,11 @@ def cohort_key(cfg: TrainConfig, status: str, run: RunData) -> tuple:
 
 def build_cohort(members: list[Member]) -> Cohort:
     cfg = members[0].cfg
-    model = StackedModel(
-        [m.model for m in members], vectorise=stackable([m.run.parts["train"] for m in members])
-    )
+    vectorise = stackable([m.run.parts["train"] for m in members]) and not cfg.model._target_
+    try:
+        model = StackedModel([m.model for m in members], vectorise=vectorise)
+    except ValueError as err:  # a buffer (BatchNorm's running stats, say) in the user's network
+        raise PantryError(f"model {cfg.model.name}: {err}") from None
     optimiser = StackedAdam(model, lr=cfg.lr, fused=cfg.fused)
     for k, member in enumerate(members):
         if member.optimiser_state is not None:
