@@ -1,9 +1,9 @@
-# pantry merge shards=[datasets/big/0,datasets/big/1] out=datasets/big
+# pantry merge shards=[datasets/big_shards/0,datasets/big_shards/1] out=datasets/big
 defaults:
   - merge_schema
   - hydra: pantry
   - _self_
 
-shards: [datasets/big/0, datasets/big/1]
+shards: [datasets/big_shards/0, datasets/big_shards/1]
 out: datasets/big
 overwrite: false

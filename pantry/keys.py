@@ -14,21 +14,23 @@ LABEL_NAMES = ("target", "leave", "intermediate")
 N_CLASSES = len(LABEL_NAMES)
 
 # --- dataset files and schema (DESIGN.md section 4) ---------------------------
-# Version 2: files under data/ and meta/, a dataset card, features and stats in info.json,
-# non-null fields with per-field metadata. Version 1 (the flat layout) is still read.
-SCHEMA_VERSION = 2
-READABLE_SCHEMA_VERSIONS = (1, 2)
+# Version 3: one folder per table (data/nodes/, data/graphs/), so that any tool that opens a
+# folder of Parquet files gets one table whole. Version 2 kept both tables side by side in
+# data/, version 1 everything at the top; readers refuse both with the command that converts.
+SCHEMA_VERSION = 3
+READABLE_SCHEMA_VERSIONS = (3,)
 SCHEMA_VERSION_KEY = b"pantry.schema_version"
-DATA_DIR = "data"  # Parquet files only: pyarrow.dataset, duckdb and `datasets` open them here
+DATA_DIR = "data"
 META_DIR = "meta"
-NODES_FILE = "data/nodes.parquet"  # paths relative to the dataset folder
-GRAPHS_FILE = "data/graphs.parquet"
+NODES_DIR = "data/nodes"  # the nodes table: every *.parquet file here, in name order
+GRAPHS_DIR = "data/graphs"  # the graphs table, likewise
+NODES_FILE = "data/nodes/nodes-00000.parquet"  # the one file `pantry generate` writes per table
+GRAPHS_FILE = "data/graphs/graphs-00000.parquet"
 INFO_FILE = "meta/info.json"
 CARD_FILE = "README.md"  # the dataset card: Hugging Face `configs:` for the nodes and graphs tables
-LEGACY_FILES = {  # schema version 1 kept everything at the top of the folder
-    NODES_FILE: "nodes.parquet",
-    GRAPHS_FILE: "graphs.parquet",
-    INFO_FILE: "info.json",
+OLD_LAYOUTS = {  # schema version -> where it kept nodes, graphs and info.json
+    1: ("nodes.parquet", "graphs.parquet", "info.json"),
+    2: ("data/nodes.parquet", "data/graphs.parquet", "meta/info.json"),
 }
 CONFIG_NODES = "nodes"  # dataset-card config names (datasets.load_dataset(folder, CONFIG_NODES))
 CONFIG_GRAPHS = "graphs"

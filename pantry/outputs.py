@@ -152,7 +152,7 @@ def _pantry_temporary(name: str) -> bool:
 
 def _legacy_dataset(folder: Path) -> Manifest | None:
     """A dataset written before manifests: its info.json, the files its sha256 names, its card."""
-    for info_name in (keys.INFO_FILE, keys.LEGACY_FILES[keys.INFO_FILE]):
+    for info_name in (keys.INFO_FILE, keys.OLD_LAYOUTS[1][2]):
         try:
             info = json.loads((folder / info_name).read_text())
             break

@@ -1,4 +1,4 @@
-"""pantry merge shards=[datasets/big/0,datasets/big/1] out=datasets/big
+"""pantry merge shards=[datasets/big_shards/0,datasets/big_shards/1] out=datasets/big
 
 Merges the shards written by `pantry generate ... shard=K num_shards=N` into the
 dataset that one `pantry generate` without shards writes: the same bytes.

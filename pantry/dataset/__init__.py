@@ -7,10 +7,10 @@ PyTorch Geometric only when called.
 
 from pantry.dataset.generate import dataset_is_current, ensure_dataset, generate_tables, write_dataset
 from pantry.dataset.pyg import to_pyg
-from pantry.dataset.reader import dataset_file, fingerprint, is_dataset, read_info, read_tables
+from pantry.dataset.reader import dataset_files, fingerprint, is_dataset, read_info, read_tables
 
 __all__ = [
-    "dataset_file",
+    "dataset_files",
     "dataset_is_current",
     "ensure_dataset",
     "fingerprint",

@@ -337,7 +337,16 @@ def build_info(
             keys.CONFIG_NODES: column_stats(nodes, NODE_FEATURES),
             keys.CONFIG_GRAPHS: column_stats(graphs, GRAPH_FEATURES),
         },
-        "splits": {},  # a dataset is one pool; each training run saves its split in split.parquet
+        # One pool, the `train` split of the card (half-open id ranges); each training run
+        # splits it by episode itself and saves the membership in its split.parquet.
+        "splits": {
+            "train": {
+                "graph_id": [0, stats.states],
+                "episode_id": [0, stats.episodes],
+                "num_graphs": stats.states,
+                "num_nodes": int(len(labels)),
+            }
+        },
         "sha256": digests,
     }
     if cfg.num_shards > 1:
@@ -379,8 +388,8 @@ def _write_into(
     }
     digests = {name: hashlib.sha256(blob).hexdigest() for name, blob in blobs.items()}
     info = build_info(cfg, nodes, graphs, stats, digests)
-    (tmp / keys.DATA_DIR).mkdir()
-    (tmp / keys.META_DIR).mkdir()
+    for folder in (keys.NODES_DIR, keys.GRAPHS_DIR, keys.META_DIR):
+        (tmp / folder).mkdir(parents=True)
     for name, blob in blobs.items():
         (tmp / name).write_bytes(blob)
     (tmp / keys.INFO_FILE).write_text(strict_json(info))

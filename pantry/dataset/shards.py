@@ -1,7 +1,7 @@
 """Shards of one dataset merged into the dataset generated in one go, byte for byte.
 
-    pantry generate n_graphs=200000 block_size=1000 shard=0 num_shards=4 out=datasets/big/0   (... 1, 2, 3)
-    pantry merge shards=[datasets/big/0,datasets/big/1,datasets/big/2,datasets/big/3] out=datasets/big
+    pantry generate n_graphs=200000 block_size=1000 shard=0 num_shards=4 out=datasets/big_shards/0   (... 1, 2, 3)
+    pantry merge shards=[datasets/big_shards/0,datasets/big_shards/1,datasets/big_shards/2,datasets/big_shards/3] out=datasets/big
 
 A dataset is a sequence of blocks, each generated from its own random stream
 (`generate_block`); a shard holds a contiguous run of them with graph and
@@ -74,15 +74,30 @@ def _state_columns(nodes: pa.Table, graphs: pa.Table, n: int, names: list[str]) 
     }
 
 
+def _overlaps(a: Path, b: Path) -> bool:
+    return a == b or a.is_relative_to(b) or b.is_relative_to(a)
+
+
 def merge_shards(shards: list[str | Path], out: str | Path, overwrite: bool = False) -> dict:
-    """Merge the shard folders `shards` (all N of one dataset, any order) into folder `out`."""
+    """Merge the shard folders `shards` (all N of one dataset, any order) into folder `out`.
+
+    One unsharded dataset in an older layout merges into the current one, in place
+    with `out=` itself and `overwrite=true` (what its readers' error says to run).
+    """
     if not shards:
         raise PantryError("shards is empty: name the shard folders to merge, e.g. shards=[a,b]")
     check_out(out, "generate")  # a folder pantry did not write fails here, before any reading
+    target = Path(out).resolve()
+    inside = [str(p) for p in shards if len(shards) > 1 and _overlaps(Path(p).resolve(), target)]
+    if inside:
+        raise PantryError(
+            f"out={str(out)!r} is, holds or lies in shard {inside[0]!r}: the merge would replace a "
+            "shard it reads; write the merged dataset to a folder of its own"
+        )
     found: dict[int, tuple] = {}
     reference: dict | None = None
     for path in shards:
-        nodes, graphs, info = read_tables(path)
+        nodes, graphs, info = read_tables(path, old_layout=True)  # merging one converts it
         cfg = _config_of(info, repr(str(path)))
         shard = info.get("shard") or {"index": 0, "count": 1}
         content = {k: v for k, v in content_config(cfg).items() if k not in SHARD_KEYS}

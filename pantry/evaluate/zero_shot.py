@@ -13,7 +13,7 @@ import torch
 from pantry import keys
 from pantry.config import EvaluateConfig, ModelConfig
 from pantry.dataset import fingerprint, read_info
-from pantry.dataset.reader import dataset_file, dataset_folder
+from pantry.dataset.reader import dataset_folder, files_key
 from pantry.dataset.tensors import GraphDataset, load_dataset
 from pantry.errors import PantryError
 from pantry.evaluate.datasets import (  # noqa: F401 (re-exported: callers import them from here)
@@ -60,13 +60,9 @@ def _loaded(path: str) -> GraphDataset:
     every run of the protocol on the same evaluation datasets. Keyed as `fingerprint`
     keys its cache (inode, size, modification and change times of each file), so a
     dataset written anew is read anew; the scoring never modifies the tensors."""
-    folder = dataset_folder(path)
-    files = [dataset_file(folder, name) for name in (keys.INFO_FILE, keys.NODES_FILE, keys.GRAPHS_FILE)]
-    try:
-        stats = tuple((s.st_ino, s.st_size, s.st_mtime_ns, s.st_ctime_ns) for s in map(Path.stat, files))
-    except OSError:
+    key = files_key(dataset_folder(path))
+    if key is None:
         return load_dataset(path)  # the reader names what is missing
-    key = (str(folder.resolve()), stats)
     if key not in _LOADED:
         if len(_LOADED) >= LOADED_MAX:
             _LOADED.clear()

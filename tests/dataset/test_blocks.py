@@ -118,6 +118,12 @@ def test_merge_refuses_incomplete_or_foreign_shards(tmp_path: Path) -> None:
         merge_shards([tmp_path / "s0", tmp_path / "s1"], tmp_path / "mine")
     assert (tmp_path / "mine" / "notes.txt").read_text() == "keep me"
     assert not (tmp_path / "m").exists()
+    # out= one of its own shards (or a folder above or inside one): the shard would be replaced
+    before = {name: (tmp_path / "s1" / name).read_bytes() for name in FILES}
+    for out in (tmp_path / "s1", tmp_path / "s1" / "inner"):
+        with pytest.raises(PantryError, match="replace a shard it reads"):
+            merge_shards([tmp_path / "s0", tmp_path / "s1"], out, overwrite=True)
+    assert {name: (tmp_path / "s1" / name).read_bytes() for name in FILES} == before
 
 
 def test_shard_bounds_are_checked() -> None:

@@ -113,12 +113,26 @@ def test_unknown_schema_version_is_refused(dataset, tmp_path) -> None:
         (lambda p: None, "does not exist"),
         (lambda p: p.write_text("x"), "is not a folder"),
         (lambda p: p.mkdir(), "no meta/info.json"),
-        (lambda p: (p.mkdir(), (p / "info.json").write_text("{nope")), "not valid JSON"),
+        (
+            lambda p: ((p / keys.META_DIR).mkdir(parents=True), (p / keys.INFO_FILE).write_text("{nope")),
+            "not valid JSON",
+        ),
         (
             lambda p: (
                 p.mkdir(),
                 (p / "info.json").write_text('{"schema_version": 1}'),
-                (p / "nodes.parquet").write_text("junk"),
+                (p / "nodes.parquet").touch(),
+            ),
+            "schema-1 layout",
+        ),
+        (
+            lambda p: (
+                (p / keys.NODES_DIR).mkdir(parents=True),
+                (p / keys.META_DIR).mkdir(),
+                (p / keys.INFO_FILE).write_text(
+                    json.dumps({"schema_version": keys.SCHEMA_VERSION, "sha256": {keys.NODES_FILE: "0" * 64}})
+                ),
+                (p / keys.NODES_FILE).write_text("junk"),
             ),
             "not a readable Parquet file",
         ),

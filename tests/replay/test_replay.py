@@ -283,8 +283,8 @@ def write_dataset(folder: Path) -> tuple[pa.Table, pa.Table, dict]:
         "label_histogram": {"target": 3, "leave": 2, "intermediate": 1},
         "package_version": "0.1.0",
     }
-    (folder / keys.DATA_DIR).mkdir()
-    (folder / keys.META_DIR).mkdir()
+    for sub in (keys.NODES_DIR, keys.GRAPHS_DIR, keys.META_DIR):
+        (folder / sub).mkdir(parents=True)
     pq.write_table(nodes_t, folder / keys.NODES_FILE)
     pq.write_table(graphs_t, folder / keys.GRAPHS_FILE)
     # the reader checks every file against these digests
