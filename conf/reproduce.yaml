@@ -9,3 +9,4 @@ defaults:
 
 progress: auto     # a bar on a terminal, plain lines in a log; true | false
 jobs: 2
+overwrite: false  # replace datasets and runs made with another config (each stage's overwrite=true)

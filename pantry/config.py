@@ -731,6 +731,9 @@ class ReproduceConfig:
     train_options: dict[str, Any] = field(default_factory=dict)
     jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
     progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
+    # Replace datasets under data_root and runs under OUT that were made with another config
+    # (each stage's own overwrite=true); without it those are refused, as every stage does.
+    overwrite: bool = False
     # Closed-loop rollouts of the first seed's run of `rollout_model` (the paper's section 3.2 loop).
     rollout_model: str = "gnn"
     rollout_policies: list[str] = field(default_factory=lambda: ["expert", "model", "masked", "random"])

@@ -39,8 +39,12 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import errno
+import fcntl
+import hashlib
 import json
 import os
+import re
 import shutil
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -54,7 +58,13 @@ FORMAT = "pantry-output-1"
 STAGES = ("generate", "train", "evaluate", "rollout", "report", "reproduce")
 STAGING_TAG = ".pantry-staging"
 OLD_TAG = ".pantry-old"
-OWNER_FILE = ".pantry-owner"  # in a staging folder: the pid writing it
+OWNER_FILE = ".pantry-owner"  # in a staging folder: the pid writing it, flock-ed while it writes
+# What pantry's own temporaries look like, exactly: a hidden `.<name>.partial-<pid>` file
+# (pantry.atomic), a hidden `.<name>.pantry-staging` or `.<name>.pantry-old` folder. A user's
+# `notes.partial-1` or `x.pantry-old` is theirs, counted and never removed.
+_PARTIAL_RE = re.compile(r"^\..+" + re.escape(PARTIAL_TAG) + r"\d+$")
+_FOLDER_RE = re.compile(r"^\..+(" + re.escape(STAGING_TAG) + "|" + re.escape(OLD_TAG) + ")$")
+NAME_MAX = 255 - len(f".{STAGING_TAG}")  # room for the hidden staging sibling, the longest name
 # Outputs that may sit inside another stage's output, and go with it when it is replaced:
 # a run's evaluations and rollouts (derived from its checkpoint), a reproduce folder's all.
 NESTED = {"train": ("evaluate", "rollout"), "reproduce": STAGES}
@@ -84,6 +94,7 @@ class Manifest:
     config: dict | None = None  # what the stage compares to decide "same output"
     extra: dict = field(default_factory=dict)  # stage-specific facts (e.g. data fingerprints)
     legacy: bool = False  # a dataset written before manifests existed
+    sha256: dict[str, str] = field(default_factory=dict)  # file -> digest (none in older manifests)
 
     def to_json(self) -> str:
         body = {
@@ -93,6 +104,7 @@ class Manifest:
             "config": self.config,
             "files": self.files,
             **({"extra": self.extra} if self.extra else {}),
+            **({"sha256": self.sha256} if self.sha256 else {}),
         }
         return strict_json(body)
 
@@ -119,6 +131,31 @@ def out_path(out: str | Path, what: str = "out") -> Path:
     return Path(out)
 
 
+def writable_path(out: str | Path, what: str = "out") -> Path:
+    """`out` as a Path a stage may write, refused in one line when no output could live there.
+
+    Besides an empty path: `.`, `..` or `/` (an output replaces its folder whole, so it
+    needs a folder of its own with a parent to stage beside it), a symlink (the swap
+    would replace the link, not its target), a name too long for its staging sibling.
+    """
+    path = out_path(out, what)
+    shown = f"{what}={str(out)!r}"
+    if path.name in ("", ".", ".."):
+        raise PantryError(f"{shown} is not a folder of its own: name a new folder, e.g. {what}=results/x")
+    too_long = [p for p in path.parts if len(os.fsencode(p)) > NAME_MAX]
+    if too_long:
+        raise PantryError(
+            f"{what} has a name of {len(os.fsencode(too_long[0]))} bytes; at most {NAME_MAX} fit "
+            "(with the hidden staging folder beside it)"
+        )
+    if path.is_symlink():
+        raise PantryError(
+            f"{shown} is a symlink (to {os.readlink(path)!r}); name the folder itself, "
+            "so that replacing the output never replaces the link"
+        )
+    return path
+
+
 def staging_path(out: str | Path) -> Path:
     out = Path(out)
     return out.with_name(f".{out.name}{STAGING_TAG}")
@@ -143,11 +180,42 @@ def read_manifest(folder: str | Path) -> Manifest | None:
     if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
         raise PantryError(f"{str(path)!r} is not a pantry manifest: no file list")
     extra = body.get("extra") if isinstance(body.get("extra"), dict) else {}
-    return Manifest(body["stage"], files, body.get("config"), extra)
+    digests = body.get("sha256") if isinstance(body.get("sha256"), dict) else {}
+    return Manifest(body["stage"], files, body.get("config"), extra, sha256=digests)
 
 
-def _pantry_temporary(name: str) -> bool:
-    return name.endswith(STAGING_TAG) or name.endswith(OLD_TAG) or PARTIAL_TAG in name
+def verify_files(
+    folder: str | Path, manifest: Manifest, names: list[str] | None = None, what: str = ""
+) -> None:
+    """Check `names` (default: every file the manifest lists) against the manifest's digests.
+
+    One line naming the first file that is missing or changed since pantry wrote it. A
+    manifest from before digests were recorded checks nothing (its readers check content).
+    """
+    if not manifest.sha256:
+        return
+    folder = Path(folder)
+    for name in manifest.files if names is None else names:
+        recorded = manifest.sha256.get(name)
+        if recorded is None:
+            continue
+        actual = _sha256(folder / name)
+        if actual is None:
+            raise PantryError(f"{what or 'output'} {str(folder)!r} lacks {name}, which its manifest lists")
+        if actual != recorded:
+            raise PantryError(
+                f"{str(folder / name)!r} does not match the sha256 in its folder's {keys.MANIFEST_FILE} "
+                "(changed or corrupted since pantry wrote it); rerun the stage that made it"
+            )
+
+
+def _pantry_temporary(entry: Path) -> bool:
+    """True for exactly pantry's own temporaries (see _PARTIAL_RE, _FOLDER_RE), never a user's file."""
+    if entry.is_symlink():
+        return False
+    if entry.is_dir():
+        return bool(_FOLDER_RE.match(entry.name))
+    return bool(_PARTIAL_RE.match(entry.name))
 
 
 def _legacy_dataset(folder: Path) -> Manifest | None:
@@ -161,14 +229,37 @@ def _legacy_dataset(folder: Path) -> Manifest | None:
     else:
         return None
     digests = info.get("sha256") if isinstance(info, dict) else None
-    if not isinstance(digests, dict) or "schema_version" not in info:
+    if not isinstance(digests, dict) or not digests or "schema_version" not in info:
         return None
+    if not all(_table_file(str(name)) for name in digests):
+        return None  # an info.json that names other files is not a dataset's
     needed = {info_name, *map(str, digests)}
     present = {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()}
     if not needed <= present or not present <= needed | {keys.CARD_FILE}:
         return None
+    for name, digest in digests.items():  # and each file must be the one it names
+        if _sha256(folder / name) != digest:
+            return None
     config = info.get("config") if isinstance(info.get("config"), dict) else None
     return Manifest("generate", sorted(present), config, legacy=True)
+
+
+def _table_file(name: str) -> bool:
+    """A dataset table's file name, in any layout pantry has written."""
+    old = {f for version in keys.OLD_LAYOUTS.values() for f in version[:2]}
+    in_folder = name.startswith((f"{keys.NODES_DIR}/", f"{keys.GRAPHS_DIR}/")) and name.count("/") == 2
+    return name in old or (in_folder and name.endswith(".parquet"))
+
+
+def _sha256(path: Path) -> str | None:
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as handle:
+            for chunk in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(chunk)
+    except OSError:
+        return None
+    return digest.hexdigest()
 
 
 def foreign_files(folder: Path, manifest: Manifest) -> list[str]:
@@ -180,7 +271,7 @@ def foreign_files(folder: Path, manifest: Manifest) -> list[str]:
     def walk(directory: Path, prefix: str) -> None:
         for entry in sorted(directory.iterdir()):
             rel = f"{prefix}{entry.name}"
-            if _pantry_temporary(entry.name):
+            if _pantry_temporary(entry):
                 continue
             if entry.is_dir() and not entry.is_symlink():
                 nested = read_manifest(entry)
@@ -204,17 +295,44 @@ def settle(out: str | Path) -> None:
     side is unfinished); `.old` is removed; a staging folder that holds a manifest
     is either a new output that never got swapped in or, after an exchange, the old
     one: neither is what readers see, so it goes too. An unfinished staging folder
-    (no manifest) stays for its owner or for `resume`.
+    (no manifest) stays for its owner or for `resume`. Done under the parent folder's
+    lock (`_swap_lock`), so never in the middle of another writer's swap.
     """
     out = Path(out)
     old, staging = _old_path(out), staging_path(out)
-    if old.exists():
-        if not out.exists():
-            os.rename(staging if (staging / keys.MANIFEST_FILE).is_file() else old, out)
-        if old.exists():
-            shutil.rmtree(old)
-    if (staging / keys.MANIFEST_FILE).is_file():
-        shutil.rmtree(staging)
+    if not old.exists() and not staging.exists():
+        return
+    with _swap_lock(out):
+        if old.is_dir() and not old.is_symlink():
+            if not out.exists():
+                os.rename(staging if (staging / keys.MANIFEST_FILE).is_file() else old, out)
+            if old.exists():
+                shutil.rmtree(old)
+        if (staging / keys.MANIFEST_FILE).is_file() and not staging.is_symlink():
+            shutil.rmtree(staging)
+
+
+def _tidy(out: Path) -> None:
+    """settle(out) where the folder allows it: a reader's check in a read-only place changes nothing."""
+    with contextlib.suppress(OSError):
+        settle(out)
+
+
+@contextlib.contextmanager
+def _swap_lock(out: Path) -> Iterator[None]:
+    """An exclusive flock on `out`'s parent folder while a swap or a settle runs (each is
+    a few renames): the OS drops it when its holder dies, so a kill never leaves it held."""
+    parent = out.parent if str(out.parent) else Path(".")
+    try:
+        fd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        yield  # no parent yet (nothing to swap with) or not a folder: the renames say so
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def locate(out: str | Path) -> Path:
@@ -232,16 +350,17 @@ def check_out(out: str | Path, stage: str, what: str = "out") -> Manifest | None
 
     Raises one line, touching nothing, when it holds anything else.
     """
-    out = out_path(out, what)
+    out = writable_path(out, what)
     shown = f"{what}={str(out)!r}"
     if out.exists() and not out.is_dir():
         raise PantryError(f"{shown} exists and is not a folder")
+    _tidy(out)  # a kill's leftovers go now, also when the stage then finds OUT up to date
     where = locate(out)
     if not where.exists():
         return None
     manifest = read_manifest(where)
     if manifest is None:
-        entries = [e.name for e in sorted(where.iterdir()) if not _pantry_temporary(e.name)]
+        entries = [e.name for e in sorted(where.iterdir()) if not _pantry_temporary(e)]
         if not entries:
             return None
         legacy = _legacy_dataset(where) if stage == "generate" else None
@@ -294,21 +413,42 @@ def read_output(path: str | Path, stage: str, what: str | None = None) -> tuple[
     return where, manifest
 
 
-def _owner_alive(staging: Path) -> int | None:
-    """The pid of another live process that owns `staging`, if any."""
+def _owner_alive(staging: Path) -> int | str | None:
+    """The pid of another live process writing `staging`, if any.
+
+    The writer holds an flock on the staging folder's owner file for as long as it
+    writes; the OS releases it when the writer ends in any way, so a recorded pid that
+    some other process now has (pids are reused) never reads as a live writer.
+    """
+    owner = staging / OWNER_FILE
     try:
-        pid = int((staging / OWNER_FILE).read_text().strip())
-    except (OSError, ValueError):
-        return None
-    if pid == os.getpid():
+        fd = os.open(owner, os.O_RDONLY)
+    except OSError:
         return None
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        try:
+            return int(owner.read_text().strip())
+        except (OSError, ValueError):
+            return "unknown"
+    except OSError:
         return None
-    except PermissionError:
-        return pid
-    return pid
+    finally:
+        os.close(fd)
+    return None
+
+
+def _claim(staging: Path) -> int:
+    """Write this process's pid into `staging`'s owner file and hold its flock: the open fd."""
+    fd = os.open(staging / OWNER_FILE, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.write(fd, f"{os.getpid()}\n".encode())
+    except OSError:
+        os.close(fd)
+        raise
+    return fd
 
 
 def _listing(folder: Path) -> list[str]:
@@ -377,7 +517,7 @@ def commit_output(
     raises, `out` is untouched and the staging folder is removed, unless `resumable`
     (train: its checkpoints stay there for `resume=true`).
     """
-    out = out_path(out, what)
+    out = writable_path(out, what)
     existing = check_out(out, stage, what)
     if existing is not None and not overwrite and existing.config != config:
         raise PantryError(
@@ -398,26 +538,61 @@ def commit_output(
     other = _owner_alive(staging) if staging.exists() else None
     if other is not None:
         raise PantryError(f"another pantry process (pid {other}) is writing {what}={str(out)!r} right now")
-    if staging.exists() and not resume:
-        shutil.rmtree(staging)
     try:
+        if staging.exists() and not resume:
+            shutil.rmtree(staging)
         staging.mkdir(exist_ok=True)
         (staging / keys.MANIFEST_FILE).unlink(missing_ok=True)  # a resumed staging is unfinished again
-        (staging / OWNER_FILE).write_text(f"{os.getpid()}\n")
+        owner = _claim(staging)
     except OSError as err:
         raise PantryError(f"cannot create {what}={str(out)!r}: {err.strerror or err}") from None
     try:
-        yield staging
-    except BaseException:
-        if not resumable:
-            shutil.rmtree(staging, ignore_errors=True)
-        raise
-    # No handlers from here on: a kill at any point leaves what the next run can settle.
-    (staging / OWNER_FILE).unlink()
-    manifest = Manifest(stage, _listing(staging), config, extra or {})
-    write_bytes(staging / keys.MANIFEST_FILE, manifest.to_json().encode())  # last: marks it whole
-    _at("staged")
-    _swap_in(staging, out)
+        try:
+            yield staging
+        except BaseException as err:
+            if not resumable:
+                shutil.rmtree(staging, ignore_errors=True)
+            disk = disk_error(err)
+            if disk is not None:
+                raise PantryError(
+                    f"cannot write {what}={str(out)!r}: {disk} (the disk is full or a file size "
+                    "limit was hit); any earlier output there is untouched"
+                ) from None
+            raise
+        # No handlers from here on: a kill at any point leaves what the next run can settle.
+        with _swap_lock(out):
+            (staging / OWNER_FILE).unlink()
+            files = _listing(staging)
+            digests = {name: _sha256(staging / name) for name in files}
+            manifest = Manifest(stage, files, config, extra or {}, sha256=digests)
+            try:
+                write_bytes(staging / keys.MANIFEST_FILE, manifest.to_json().encode())  # last: marks it whole
+            except PantryError:
+                shutil.rmtree(staging, ignore_errors=True)
+                raise
+            _at("staged")
+            _swap_in(staging, out)
+    finally:
+        os.close(owner)
+
+
+_DISK_ERRNOS = {errno.EFBIG, errno.ENOSPC, errno.EDQUOT}
+_DISK_WORDS = ("File too large", "No space left on device", "Disk quota exceeded")
+
+
+def disk_error(err: BaseException | None) -> str | None:
+    """What to say when `err` (or an error it wraps, e.g. an MCAP writer's) is a full disk or
+    a file size limit; None for any other error, which stays as it is."""
+    seen = 0
+    while err is not None and seen < 8:
+        if isinstance(err, OSError) and err.errno in _DISK_ERRNOS:
+            return err.strerror or str(err)
+        text = str(err)
+        for words in _DISK_WORDS:
+            if words in text:
+                return words
+        err, seen = err.__cause__ or err.__context__, seen + 1
+    return None
 
 
 def claim_folder(

@@ -8,6 +8,8 @@ the old output or the new one, whole, and the next run must finish cleanly.
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
 import shutil
 from collections.abc import Callable
@@ -273,7 +275,124 @@ def test_a_live_writer_is_not_disturbed(base: Path, tmp_path) -> None:
     out = tmp_path / "ds"
     staging = outputs.staging_path(out)
     staging.mkdir()
-    (staging / outputs.OWNER_FILE).write_text("1\n")  # pid 1 is always alive
-    with pytest.raises(PantryError, match=r"another pantry process \(pid 1\)"):
-        _generate(base, out, 0)
+    (staging / outputs.OWNER_FILE).write_text("4242\n")
+    with open(staging / outputs.OWNER_FILE) as held:  # a writer holds this lock while it writes
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX)
+        with pytest.raises(PantryError, match=r"another pantry process \(pid 4242\)"):
+            _generate(base, out, 0)
     assert (staging / outputs.OWNER_FILE).is_file()
+
+
+def test_a_recorded_pid_that_is_alive_but_holds_no_lock_is_a_dead_writer(base: Path, tmp_path) -> None:
+    # pids are reused: pid 1 is always alive, yet it is not the writer that left this folder
+    out = tmp_path / "ds"
+    staging = outputs.staging_path(out)
+    staging.mkdir()
+    (staging / outputs.OWNER_FILE).write_text("1\n")
+    _generate(base, out, 0)
+    assert not staging.exists() and outputs.read_output(out, "generate")[1].stage == "generate"
+
+
+# --- the edges (issue 22): files that look like pantry's, paths no output can take --------
+
+
+@pytest.mark.parametrize("names", [["a.partial-1", "notes.txt"], ["x.pantry-old"], ["y.pantry-staging"]])
+def test_user_files_named_like_temporaries_alone_in_a_folder_are_refused(base, tmp_path, names) -> None:
+    out = tmp_path / "home"
+    out.mkdir()
+    for name in names:
+        (out / name).write_text("mine\n")
+    before = _snapshot(out)
+    with pytest.raises(PantryError, match="did not write"):
+        _generate(base, out, 0)
+    assert _snapshot(out) == before
+
+
+def test_user_files_named_like_temporaries_inside_an_output_block_its_replacement(base, tmp_path) -> None:
+    out = tmp_path / "ds"
+    _generate(base, out, 0)
+    (out / "draft.partial-3").write_text("mine\n")  # not hidden: not pantry's `.<name>.partial-<pid>`
+    (out / keys.DATA_DIR / "keep.pantry-old").write_text("mine\n")
+    before = _snapshot(out)
+    with pytest.raises(PantryError, match="manifest does not list"):
+        _generate(base, out, 1)
+    assert _snapshot(out) == before
+
+
+@pytest.mark.parametrize("info_name", ["info.json", keys.INFO_FILE])
+def test_an_info_json_naming_the_users_files_is_not_a_dataset(base, tmp_path, info_name) -> None:
+    out = tmp_path / "home"
+    (out / keys.META_DIR).mkdir(parents=True)
+    (out / "thesis.tex").write_text("years of work\n")
+    digest = hashlib.sha256(b"years of work\n").hexdigest()
+    (out / info_name).write_text(json.dumps({"schema_version": 2, "sha256": {"thesis.tex": digest}}))
+    before = _snapshot(out)
+    with pytest.raises(PantryError, match="did not write"):
+        _generate(base, out, 0)
+    assert _snapshot(out) == before
+
+
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [(".", "not a folder of its own"), ("/", "not a folder of its own"), ("..", "not a folder of its own"),
+     ("x" * 300, "a name of 300 bytes; at most 239 fit")],
+)  # fmt: skip
+def test_paths_no_output_can_take_are_one_line_errors(base, out, message) -> None:
+    with pytest.raises(PantryError, match=message) as err:
+        _generate(base, Path(out), 0)
+    assert "\n" not in str(err.value)
+
+
+def test_a_symlink_out_is_refused_and_neither_link_nor_target_changes(base, tmp_path) -> None:
+    target, link = tmp_path / "target", tmp_path / "link"
+    _generate(base, target, 0)
+    link.symlink_to(target)
+    before = _snapshot(target)
+    with pytest.raises(PantryError, match="is a symlink"):
+        _generate(base, link, 1)
+    assert link.is_symlink() and link.readlink() == target and _snapshot(target) == before
+
+
+def test_a_kill_at_the_first_rename_then_an_up_to_date_rerun_leaves_out_whole(
+    base, tmp_path, monkeypatch
+) -> None:
+    out = tmp_path / "ds"
+    _generate(base, out, 0)
+    monkeypatch.setattr(outputs, "use_exchange", False)
+
+    def kill(point: str) -> None:
+        if point == "moved_aside":
+            raise Killed(point)
+
+    monkeypatch.setattr(outputs, "kill_hook", kill)
+    with pytest.raises(Killed):
+        _generate(base, out, 1)
+    monkeypatch.setattr(outputs, "kill_hook", None)
+    assert not out.exists()  # the window: OUT moved aside, the new output staged
+    # the rerun asks for the output that was being written, finds it up to date, and still settles
+    cfg = generate_config("n_graphs=8", "seed=11", f"out={out}", "progress=false")
+    _, created = ensure_dataset(cfg)
+    assert not created and read_info(out)["seed"] == 11
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+def test_an_up_to_date_rerun_tidies_what_a_kill_left(base, tmp_path) -> None:
+    out = tmp_path / "ds"
+    _generate(base, out, 0)
+    shutil.copytree(out, outputs.staging_path(out))  # a finished staging never swapped in
+    shutil.copytree(out, tmp_path / f".{out.name}{outputs.OLD_TAG}")  # an old side never removed
+    _, created = ensure_dataset(generate_config("n_graphs=8", "seed=10", f"out={out}", "progress=false"))
+    assert not created and sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+def test_manifest_digests_name_every_file_and_catch_a_change(base, tmp_path) -> None:
+    out = tmp_path / "ds"
+    _generate(base, out, 0)
+    manifest = outputs.read_manifest(out)
+    assert sorted(manifest.sha256) == manifest.files
+    for name in manifest.files:  # against hashlib directly
+        assert manifest.sha256[name] == hashlib.sha256((out / name).read_bytes()).hexdigest()
+    outputs.verify_files(out, manifest)
+    (out / keys.CARD_FILE).write_text("edited\n")
+    with pytest.raises(PantryError, match="does not match the sha256 in its folder"):
+        outputs.verify_files(out, manifest)

@@ -230,7 +230,7 @@ def train_configs(
                     out=f"{cfg.out}/{root}/{name}{tag}_s{seed}",
                     progress=False,
                     model=model,
-                    **cfg.train_options,
+                    **{"overwrite": cfg.overwrite, **cfg.train_options},
                 )
             )
     return runs
@@ -495,7 +495,10 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     train_data = [f"{cfg.data_root}/n{n}_s{cfg.train_seed}" for n in cfg.train_objects]
     gens = [
-        generator_config(base, n, cfg.train_graphs, cfg.train_seed, path, cfg.progress)
+        dataclasses.replace(
+            generator_config(base, n, cfg.train_graphs, cfg.train_seed, path, cfg.progress),
+            overwrite=cfg.overwrite,
+        )
         for n, path in zip(cfg.train_objects, train_data, strict=True)
     ]
     evaluation = EvaluateConfig(
