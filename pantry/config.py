@@ -12,18 +12,15 @@ import math
 import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-import pantry
 from pantry.errors import PantryError
+from pantry.paths import CONFIG_DIR_ENV, find_config_dir  # noqa: F401 (re-exported: they live where the fast CLI reads them)
 from pantry.progress import progress_mode
-
-CONFIG_DIR_ENV = "PANTRY_CONFIG_DIR"
 
 
 def _require(ok: bool, message: str) -> None:
@@ -947,24 +944,6 @@ def variant_world(world: WorldConfig, overrides: dict[str, Any], what: str = "wo
         return dataclasses.replace(world, **changes, objects=objects)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{what}: {str(err).splitlines()[0]}") from None
-
-
-def find_config_dir() -> Path:
-    """The `conf/` folder: $PANTRY_CONFIG_DIR, else the checkout pantry runs from, else above cwd."""
-    if os.environ.get(CONFIG_DIR_ENV):
-        path = Path(os.environ[CONFIG_DIR_ENV]).resolve()
-        if not (path / "generate.yaml").is_file():
-            raise PantryError(
-                f"{CONFIG_DIR_ENV}={str(path)!r} is not a pantry conf folder (no generate.yaml)"
-            )
-        return path
-    candidates = [Path(pantry.__file__).resolve().parent.parent / "conf"]
-    cwd = Path.cwd().resolve()
-    candidates += [parent / "conf" for parent in (cwd, *cwd.parents)]
-    for path in candidates:
-        if (path / "generate.yaml").is_file():
-            return path
-    raise PantryError(f"cannot find pantry's conf/ folder: run inside the checkout or set {CONFIG_DIR_ENV}")
 
 
 def model_config(option: str, **overrides: Any) -> ModelConfig:

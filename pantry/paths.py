@@ -8,7 +8,33 @@ one of its ancestors.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+
+import pantry
+from pantry.errors import PantryError
+
+CONFIG_DIR_ENV = "PANTRY_CONFIG_DIR"
+
+
+def find_config_dir() -> Path:
+    """The `conf/` folder: $PANTRY_CONFIG_DIR, else the checkout pantry runs from, else above cwd.
+
+    Here, beside no Hydra or OmegaConf import, so that help and completion start quickly."""
+    if os.environ.get(CONFIG_DIR_ENV):
+        path = Path(os.environ[CONFIG_DIR_ENV]).resolve()
+        if not (path / "generate.yaml").is_file():
+            raise PantryError(
+                f"{CONFIG_DIR_ENV}={str(path)!r} is not a pantry conf folder (no generate.yaml)"
+            )
+        return path
+    candidates = [Path(pantry.__file__).resolve().parent.parent / "conf"]
+    cwd = Path.cwd().resolve()
+    candidates += [parent / "conf" for parent in (cwd, *cwd.parents)]
+    for path in candidates:
+        if (path / "generate.yaml").is_file():
+            return path
+    raise PantryError(f"cannot find pantry's conf/ folder: run inside the checkout or set {CONFIG_DIR_ENV}")
 
 
 def resolve_recorded(path: str | Path, near: Path) -> Path:

@@ -14,6 +14,10 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 # Rollouts check every move again in the transition (pantry.rollout.runner), so a policy that
 # calls an illegal move legal fails loudly here.
 os.environ.setdefault("PANTRY_CHECK_MOVES", "1")
+# The command line's help and completion snapshots (pantry.cli.fast) stay out of $HOME.
+os.environ.setdefault(
+    "PANTRY_CACHE_DIR", os.path.join(os.path.dirname(__file__), "..", ".pytest_cache", "pantry")
+)
 os.environ.setdefault(
     "HYPOTHESIS_STORAGE_DIRECTORY", os.path.join(os.path.dirname(__file__), "..", ".hypothesis")
 )

@@ -73,7 +73,10 @@ def compose_config(stage: str, overrides: list[str], resolve: bool = True) -> Di
         if resolve:
             OmegaConf.resolve(cfg)
     except (OmegaConfBaseException, hydra.errors.HydraException, ValueError) as err:
-        raise PantryError(_one_line(err)) from None
+        from pantry.cli.suggest import missing_option, unknown_key
+
+        line = _one_line(err)
+        raise PantryError(missing_option(err) or unknown_key(line, stage) or line) from None
     finally:
         GlobalHydra.instance().clear()
     return cfg

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import os
 import sys
 
+from pantry.cli import fast
 from pantry.errors import PantryError
 
 # stage -> (module, one-line summary). Modules load lazily so `pantry --help` is quick.
@@ -53,11 +55,11 @@ def _shell_completion(argv: list[str]) -> int:
     line typed so far in $COMP_LINE: a stage name is completed here, anything after
     it by Hydra with the stage's config (the line handed on starts at the stage).
     """
-    from pantry.cli.app import run_stage
-
     action = next((a for a in argv if "=" in a), "")
     if not action.startswith("query="):  # install= / uninstall=: the script does not depend on the stage
-        return run_stage("generate", list(argv), lambda cfg: None)
+        from pantry.cli.app import run_stage
+
+        return run_stage("generate", list(argv), _no_task)
     line = os.environ.get("COMP_LINE", "")
     words = line.split()
     typing_stage = len(words) < 2 or (len(words) == 2 and not line.endswith(" "))
@@ -68,8 +70,46 @@ def _shell_completion(argv: list[str]) -> int:
     stage = words[1]
     if stage not in STAGES or stage in NOT_HYDRA:
         return 0  # nothing to offer: the shell falls back to completing file names
-    os.environ["COMP_LINE"] = line[line.index(stage) :]
-    return run_stage(stage, list(argv), importlib.import_module(STAGES[stage][0]).run)
+    line = line[line.index(stage) :]
+    answer = fast.complete(line, _snapshot(stage))
+    if answer is not None:
+        print(" ".join(answer))
+        return 0
+    from pantry.cli.app import run_stage  # the earlier words change the config: Hydra answers
+
+    os.environ["COMP_LINE"] = line
+    return run_stage(stage, list(argv), _no_task)
+
+
+def _no_task(cfg: object) -> None:
+    """Completion and the install script need the config, never a stage's code (nor torch)."""
+
+
+def _snapshot(stage: str) -> dict:
+    from pantry.paths import find_config_dir
+
+    return fast.load_snapshot(stage, find_config_dir(), STAGES[stage][1])
+
+
+def _stage_help(stage: str, rest: list[str]) -> int | None:
+    """`pantry <stage> --help [overrides]` without the stage's code; None when Hydra's own
+    help was asked for (--hydra-help and other flags beside --help)."""
+    if any(a.startswith("-") and a not in ("-h", "--help") for a in rest):
+        return None
+    overrides = [a for a in rest if a not in ("-h", "--help")]
+    if not overrides:
+        print(_snapshot(stage)["help"])
+        return 0
+    from pantry.cli.app import print_stage_help
+
+    print_stage_help(stage, overrides, STAGES[stage][1])
+    return 0
+
+
+def _unknown_stage(stage: str) -> str:
+    close = difflib.get_close_matches(stage, list(STAGES), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown stage {stage!r}{hint} (stages: {', '.join(STAGES)})"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -88,9 +128,13 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     stage, rest = argv[0], argv[1:]
     if stage not in STAGES:
-        print(f"pantry: error: unknown stage {stage!r}; choose one of {', '.join(STAGES)}", file=sys.stderr)
+        print(f"pantry: error: {_unknown_stage(stage)}", file=sys.stderr)
         return 2
     try:
+        if stage not in NOT_HYDRA and any(a in ("-h", "--help") for a in rest):
+            code = _stage_help(stage, rest)
+            if code is not None:
+                return code
         module = importlib.import_module(STAGES[stage][0])
         if stage in NOT_HYDRA:
             return module.main(rest)
