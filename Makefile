@@ -8,11 +8,11 @@ export PYTHONDONTWRITEBYTECODE := 1
 .PHONY: setup demo test test-all lint bench clean
 
 # The venv is rebuilt when pyproject.toml changes. torch is pinned to the CPU build. The ray extra
-# (the Ray launcher, ~20 s to install) comes too, so its tests run in `make test` and CI.
+# (the Ray launcher, ~20 s to install) and the gym extra come too, so their tests run in `make test` and CI.
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,ray]'
+	$(PY) -m pip install -q -e '.[dev,ray,gym]'
 	-$(VENV)/bin/rerun analytics disable >/dev/null 2>&1
 	touch $@
 
