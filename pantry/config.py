@@ -19,6 +19,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from pantry.errors import PantryError
+from pantry.keys import WORLD_FEATURES
 from pantry.paths import CONFIG_DIR_ENV, find_config_dir  # noqa: F401 (re-exported: they live where the fast CLI reads them)
 from pantry.progress import progress_mode
 
@@ -235,6 +236,7 @@ MODEL_FACTS: dict[str, ModelFacts] = {
     "relational": ModelFacts(LEARNS_FROM_GEOMETRY),
     "attention": ModelFacts(LEARNS_FROM_GEOMETRY),
     "geometric": ModelFacts(GIVEN_PREDICATES, fixed_world=(("clearance", "gripper_clearance"),)),
+    "learned": ModelFacts(LEARNS_FROM_GEOMETRY, world_inputs=True),
 }
 # Not networks (no `pantry train`): a depth-limited decision tree over geometric's features
 # (pantry.evaluate.reference), fitted for the training world's clearance.
@@ -305,6 +307,7 @@ class ModelConfig:
     norm: bool = False  # relational: LayerNorm on the node states after every round
     heads: int = 4  # attention: heads per layer (must divide hidden)
     clearance: float = 0.03  # geometric: the world's gripper_clearance, which its hemmed-in relation uses
+    reach: float = 2.0  # learned: pairs whose footprints come closer than this many clearances pass messages
     # Your own network (pantry/model/custom.py): `model._target_=my_package.MyNet`, built by
     # Hydra's instantiate with `args` (`+model.args.heads=4`); its name is the class name.
     _target_: str = ""
@@ -333,14 +336,23 @@ class ModelConfig:
             f"model.aggr must be one of {aggrs} or several joined by '+', got {self.aggr!r}",
         )
         _require(
-            self.name in ("relational", "geometric") or self.aggr in ("add", "mean"),
+            self.name in ("relational", "geometric", "learned") or self.aggr in ("add", "mean"),
             f"model.aggr={self.aggr} needs model=relational; GraphConv ({self.name}) sums or averages",
         )
         _require(
             self.name != "geometric" or self.include_sizes,
             "model=geometric needs model.include_sizes=true: its relations are between boxes",
         )
+        _require(
+            self.name != "learned" or self.aggr == "max",
+            f"model=learned pools its messages by max only (a sum does not extrapolate), got aggr={self.aggr}",
+        )
+        _require(
+            self.name != "learned" or self.include_sizes,
+            "model=learned needs model.include_sizes=true: it compares boxes",
+        )
         _require(self.clearance > 0, f"model.clearance must be > 0, got {self.clearance!r}")
+        _require(self.reach > 0, f"model.reach must be > 0, got {self.reach!r}")
         _require(
             self.name != "attention" or (self.heads >= 1 and self.hidden % self.heads == 0),
             f"model.heads must be >= 1 and divide model.hidden={self.hidden}, got {self.heads!r}",
@@ -348,8 +360,13 @@ class ModelConfig:
         _require(self.n_objects >= 1, f"model.n_objects must be >= 1, got {self.n_objects!r}")
 
     @property
+    def include_world(self) -> bool:
+        """Whether the network takes its world's constants (keys.WORLD_FEATURES) as inputs."""
+        return self.name == "learned"
+
+    @property
     def in_features(self) -> int:
-        return 9 if self.include_sizes else 6
+        return (9 if self.include_sizes else 6) + (len(WORLD_FEATURES) if self.include_world else 0)
 
     def check_world(self, world: Any, model: str, other: str) -> None:
         """:func:`check_world` for this model: refuse a world it was not built for."""

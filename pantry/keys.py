@@ -53,6 +53,10 @@ N_OBJECTS = "n_objects"
 ACTION_NODE = "action_node"
 ACTION_KIND = "action_kind"
 DEST = ("dest_x", "dest_y", "dest_z")
+# The constants of a scene's world that a model may take as inputs (model=learned), in the
+# order they follow the node features: the work area (grown for the scene's object count),
+# the staging strip behind it, the sampler's gap and the gripper clearance (metres).
+WORLD_FEATURES = ("width", "depth", "staging_depth", "min_gap", "gripper_clearance")
 
 # --- run files (DESIGN.md section 7) ------------------------------------------
 CHECKPOINT_FILE = "checkpoint.pt"

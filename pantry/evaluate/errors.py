@@ -82,9 +82,9 @@ def error_rules(
 
     payload = load_checkpoint(run)
     model = model_from_checkpoint(payload).eval()
-    include_sizes = ModelConfig(**payload["config"]["model"]).include_sizes
+    model_cfg = ModelConfig(**payload["config"]["model"])
     data = load_dataset(dataset)
-    pred = predict_in_chunks(model, data, include_sizes).argmax(1).numpy()
+    pred = predict_in_chunks(model, data, model_cfg.include_sizes, model_cfg.include_world).argmax(1).numpy()
     y = data.y.numpy()
     pos, goal, sizes = exact_geometry(dataset)
     ptr = data.ptr.tolist()

@@ -37,17 +37,19 @@ METRIC_COLUMNS = [keys.ACCURACY, keys.LOSS, *keys.RECALL]
 PAIRS_PER_PASS = 2_000_000  # (graph, i, j) pairs per forward pass: n = 100 stays near 1 GB
 
 
-def predict_in_chunks(model: torch.nn.Module, data: GraphDataset, include_sizes: bool) -> torch.Tensor:
+def predict_in_chunks(
+    model: torch.nn.Module, data: GraphDataset, include_sizes: bool, include_world: bool = False
+) -> torch.Tensor:
     """Logits (N, C) of every node, a few graphs per pass: the pairwise networks hold
     (G, n, n, H) tensors, too large for a thousand 100-object scenes at once."""
     n = int(data.n_objects.max())
     per_pass = max(1, PAIRS_PER_PASS // (n * n))
     if data.n_graphs <= per_pass:
-        return predict(model, data.features(include_sizes), data.batch, data.n_graphs)
+        return predict(model, data.features(include_sizes, include_world), data.batch, data.n_graphs)
     parts = []
     for start in range(0, data.n_graphs, per_pass):
         part = data.subset(torch.arange(start, min(start + per_pass, data.n_graphs)))
-        parts.append(predict(model, part.features(include_sizes), part.batch, part.n_graphs))
+        parts.append(predict(model, part.features(include_sizes, include_world), part.batch, part.n_graphs))
     return torch.cat(parts)  # subsets in order: the nodes in the dataset's order
 
 
@@ -90,7 +92,7 @@ def score_dataset(
     if model_cfg.name == "mlp" and sizes != [model_cfg.n_objects]:
         # The MLP's input layer has room for exactly n objects: other scenes do not fit.
         return row | {"applicable": False} | dict.fromkeys(METRIC_COLUMNS + CONFUSION_COLUMNS)
-    logits = predict_in_chunks(model, data, model_cfg.include_sizes)
+    logits = predict_in_chunks(model, data, model_cfg.include_sizes, model_cfg.include_world)
     counts = confusion(logits.argmax(1), data.y).flatten().tolist()
     return row | {"applicable": True} | summarise(logits, data.y) | dict(zip(CONFUSION_COLUMNS, counts))
 

@@ -13,6 +13,7 @@ from pantry.model.baseline import Baseline
 from pantry.model.geometric import Geometric
 from pantry.model.gnn import GNN
 from pantry.model.graph_conv import GraphConv
+from pantry.model.learned import Learned
 from pantry.model.mlp import MLP
 from pantry.model.relational import Relational
 
@@ -23,6 +24,7 @@ MODELS: dict[str, type[nn.Module]] = {
     "relational": Relational,
     "attention": Attention,
     "geometric": Geometric,
+    "learned": Learned,
 }
 
 
@@ -41,6 +43,7 @@ __all__ = [
     "Geometric",
     "Baseline",
     "GraphConv",
+    "Learned",
     "Relational",
     "build_model",
 ]

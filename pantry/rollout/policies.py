@@ -84,16 +84,20 @@ class ExpertPolicy(Policy):
 class ModelScorer:
     """A trained network as a per-step function: poses in, class probabilities (n, C) out.
 
-    The feature buffer (pos, goal[, sizes]) is built once per episode; a step copies
+    The feature buffer (pos, goal[, sizes][, the world's constants]) is built once per
+    episode; a step copies
     the poses into it and runs the network's planning form for the episode's object
     count: `frozen_numpy(n)` where the network has one (gnn, mlp, baseline: numpy
     float32 and a numpy softmax, no torch call in a step at all), else `frozen(n)` or
     `forward` under `torch.inference_mode` (no autograd bookkeeping) and torch's softmax.
     """
 
-    def __init__(self, model: torch.nn.Module, include_sizes: bool) -> None:
+    def __init__(self, model: torch.nn.Module, include_sizes: bool, min_gap: float | None = None) -> None:
         self.model = model.eval()
         self.include_sizes = include_sizes
+        # a network that takes its world's constants (keys.WORLD_FEATURES) as inputs gets the
+        # scene's table and clearance and this min_gap (a sampler constant, not the table's)
+        self.min_gap = min_gap
         self._features = np.empty((0, 6), dtype=np.float32)
         self._x = torch.empty(0)
         self._batch = torch.empty(0, dtype=torch.int64)
@@ -102,7 +106,11 @@ class ModelScorer:
 
     def reset(self, scene: Scene) -> None:
         parts = [scene.pos, scene.goal] + ([scene.sizes] if self.include_sizes else [])
-        self._features = np.concatenate(parts, axis=1).astype(np.float32)  # (n, 6) or (n, 9)
+        if self.min_gap is not None:
+            t = scene.table
+            world = [t.width, t.depth, t.staging_depth, self.min_gap, t.gripper_clearance]  # WORLD_FEATURES
+            parts.append(np.tile(np.asarray(world, dtype=np.float64), (scene.n, 1)))
+        self._features = np.concatenate(parts, axis=1).astype(np.float32)  # (n, 6), (n, 9) or (n, 14)
         self._x = torch.from_numpy(self._features)  # shares the buffer
         self._batch = torch.zeros(scene.n, dtype=torch.int64)  # one complete graph
         if scene.n not in self._planners:

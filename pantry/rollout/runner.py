@@ -368,7 +368,8 @@ def build_policy(cfg: RolloutConfig, run: TrainedRun | None) -> Policy:
                 f"run {str(run.path)!r} is an mlp built for exactly {model_cfg.n_objects} objects; "
                 f"it cannot plan scenes of n_objects={cfg.n_objects}"
             )
-        scorer = ModelScorer(run.model, model_cfg.include_sizes)
+        min_gap = cfg.world.min_gap if model_cfg.include_world else None
+        scorer = ModelScorer(run.model, model_cfg.include_sizes, min_gap)
     return make_policy(cfg.policy.name, scorer)
 
 

@@ -36,7 +36,9 @@ class Bucket:
     y: torch.Tensor  # (S, G_n, n)
 
 
-def buckets_of(parts: Sequence[GraphDataset], include_sizes: bool) -> dict[int, Bucket]:
+def buckets_of(
+    parts: Sequence[GraphDataset], include_sizes: bool, include_world: bool = False
+) -> dict[int, Bucket]:
     """Each seed's split grouped by object count; every seed must hold as many graphs of each count."""
     counts = [dict(zip(*(t.tolist() for t in p.n_objects.unique(return_counts=True)))) for p in parts]
     if any(c != counts[0] for c in counts[1:]):
@@ -45,7 +47,9 @@ def buckets_of(parts: Sequence[GraphDataset], include_sizes: bool) -> dict[int, 
     for n in sorted(counts[0]):
         graphs = torch.stack([torch.nonzero(p.n_objects == n).flatten() for p in parts])  # (S, G_n)
         subs = [p.subset(g) for p, g in zip(parts, graphs)]
-        x = torch.stack([s.features(include_sizes).reshape(len(g), n, -1) for s, g in zip(subs, graphs)])
+        x = torch.stack(
+            [s.features(include_sizes, include_world).reshape(len(g), n, -1) for s, g in zip(subs, graphs)]
+        )
         y = torch.stack([s.y.reshape(len(g), n) for s, g in zip(subs, graphs)])
         found[n] = Bucket(n, graphs, x, y)
     return found
@@ -60,11 +64,11 @@ class Scored:
     y: torch.Tensor  # (S, N) in the split's node order
 
     @classmethod
-    def of(cls, parts: Sequence[GraphDataset], include_sizes: bool) -> Scored:
+    def of(cls, parts: Sequence[GraphDataset], include_sizes: bool, include_world: bool = False) -> Scored:
         first = parts[0]
         if any(not torch.equal(p.batch, first.batch) for p in parts[1:]):
             raise ValueError("stacked seeds need splits of the same graph sizes")
-        buckets = buckets_of(parts, include_sizes)
+        buckets = buckets_of(parts, include_sizes, include_world)
         ptr = first.ptr
         nodes = {
             n: (ptr[b.graphs[0]].unsqueeze(1) + torch.arange(n)).flatten()  # (G_n n,)
@@ -107,10 +111,10 @@ class Batches:
     count: torch.Tensor  # (G,) each graph's object count (the first seed's split)
 
     @classmethod
-    def of(cls, parts: Sequence[GraphDataset], include_sizes: bool) -> Batches:
+    def of(cls, parts: Sequence[GraphDataset], include_sizes: bool, include_world: bool = False) -> Batches:
         if not stackable(parts) and len(parts) != 1:
             raise ValueError("only training splits of one object count and size stack")
-        buckets = buckets_of(parts, include_sizes)
+        buckets = buckets_of(parts, include_sizes, include_world)
         first = parts[0]
         row = torch.empty(first.n_graphs, dtype=torch.int64)
         for b in buckets.values():

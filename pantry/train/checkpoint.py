@@ -30,6 +30,7 @@ def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
         "relational": {"aggr": cfg.aggr, "residual": cfg.residual, "norm": cfg.norm},
         "attention": {"heads": cfg.heads},
         "geometric": {"aggr": cfg.aggr, "clearance": cfg.clearance},
+        "learned": {"reach": cfg.reach},
     }.get(cfg.name, {"aggr": cfg.aggr})
     return build_model(
         cfg.name, in_features=cfg.in_features, hidden=cfg.hidden, layers=cfg.layers, **specific

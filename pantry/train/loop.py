@@ -31,6 +31,7 @@ from pantry.config import TrainConfig
 from pantry.dataset.reader import fingerprint, read_info
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
+from pantry.model import MODELS
 from pantry.outputs import check_out, commit_output, settle, staging_path, strict_json
 from pantry.parquet import parquet_bytes
 from pantry.progress import Progress
@@ -268,9 +269,9 @@ def resume(member: Member) -> None:
 def cohort_key(cfg: TrainConfig, status: str, run: RunData) -> tuple:
     """Runs with equal keys train in one stack: same content but the seed, same starting
     epoch, and training splits of one object count and one size."""
-    if not stackable([run.parts["train"]]) or cfg.model._target_:
-        # mixed object counts, or the user's own network (torch.func.vmap may not batch its
-        # ops, PyG's scatters among them): alone, through its plain forward
+    if not stackable([run.parts["train"]]) or not _vmappable(cfg):
+        # mixed object counts, the user's own network (torch.func.vmap may not batch its
+        # ops, PyG's scatters among them) or one vmap cannot batch: alone, its plain forward
         return (cfg.out,)
     content = json.dumps(content_config(cfg, ("seed",)), sort_keys=True)
     start = 0
@@ -280,9 +281,15 @@ def cohort_key(cfg: TrainConfig, status: str, run: RunData) -> tuple:
     return (content, start, tuple(sorted(run.split_sizes.items())))
 
 
+def _vmappable(cfg: TrainConfig) -> bool:
+    """Whether torch.func.vmap can stack seeds of the run's network: not the user's own, nor
+    model=learned (its data-dependent pair list): their seeds train alone, plain forward."""
+    return not cfg.model._target_ and getattr(MODELS[cfg.model.name], "stackable", True)
+
+
 def build_cohort(members: list[Member]) -> Cohort:
     cfg = members[0].cfg
-    vectorise = stackable([m.run.parts["train"] for m in members]) and not cfg.model._target_
+    vectorise = stackable([m.run.parts["train"] for m in members]) and _vmappable(cfg)
     try:
         model = StackedModel([m.model for m in members], vectorise=vectorise)
     except ValueError as err:  # a buffer (BatchNorm's running stats, say) in the user's network
@@ -291,10 +298,10 @@ def build_cohort(members: list[Member]) -> Cohort:
     for k, member in enumerate(members):
         if member.optimiser_state is not None:
             optimiser.load_seed(k, member.optimiser_state)
-    include_sizes = cfg.model.include_sizes
-    batches = Batches.of([m.run.parts["train"] for m in members], include_sizes)
+    include = cfg.model.include_sizes, cfg.model.include_world
+    batches = Batches.of([m.run.parts["train"] for m in members], *include)
     splits = members[0].run.parts
-    scored = {s: Scored.of([m.run.parts[s] for m in members], include_sizes) for s in splits}
+    scored = {s: Scored.of([m.run.parts[s] for m in members], *include) for s in splits}
     return Cohort(members, model, optimiser, batches, scored)
 
 
@@ -413,7 +420,7 @@ def final_metrics(member: Member, epoch: int, weights: dict[str, torch.Tensor]) 
     final: dict[str, float] = {}
     with torch.no_grad():
         for split, part in member.run.parts.items():
-            scored = Scored.of([part], cfg.model.include_sizes)
+            scored = Scored.of([part], cfg.model.include_sizes, cfg.model.include_world)
             logits = scored.logits(lambda x, batch, n_graphs: model(x[0], batch, n_graphs)[None])[0]
             row = summarise(logits, part.y)
             final |= {f"{split}_accuracy": row["accuracy"], f"{split}_loss": row["loss"]}

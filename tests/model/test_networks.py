@@ -64,7 +64,8 @@ def test_mlp_layers_are_the_papers() -> None:
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_output_shapes(name: str) -> None:
-    in_features = 9 if name == "geometric" else 6  # its relations need the box sizes
+    # geometric's relations need the box sizes; learned takes the world's constants too
+    in_features = {"geometric": 9, "learned": 14}.get(name, 6)
     x, batch, n_graphs = scenes([5] * 4, in_features)
     logits = build_model(name, in_features=in_features)(x, batch, n_graphs)
     assert logits.shape == (20, N_CLASSES) and logits.dtype == torch.float32
