@@ -109,7 +109,8 @@ def test_build_model_passes_kwargs_and_refuses_unknown_names() -> None:
     assert isinstance(model, GNN) and len(model.convs) == 3 and model.convs[0].in_channels == 9
     assert isinstance(build_model("mlp", n_objects=7), MLP)
     with pytest.raises(
-        ValueError, match=r"\['attention', 'baseline', 'geometric', 'gnn', 'mlp', 'relational'\], got 'gcn'"
+        ValueError,
+        match=r"\['attention', 'baseline', 'geometric', 'gnn', 'learned', 'mlp', 'relational'\], got 'gcn'",
     ):
         build_model("gcn")
 
