@@ -75,6 +75,13 @@ ROLLOUTS_FILE = "rollouts.parquet"  # the report's rollout table
 REPORT_FILE = "REPORT.md"
 CURVE_DIR = "curve"  # profile=beyond's learning-curve runs under OUT; the report reads only its table
 LEARNING_CURVE_FILE = "learning_curve.parquet"  # OUT/curve/: accuracy per model, training-set size, count
+WORLDS_DIR = (
+    "worlds"  # profile=beyond's unseen worlds under OUT (and data_root); the report reads its own table
+)
+REFERENCE_DIR = "reference"  # profile=beyond's rule-based reference under OUT: the decision tree's scores
+TREE_TABLE = "tree.parquet"  # OUT/reference/: one row per scored dataset (world '' = the evaluation data)
+TREE_INFO = "tree.json"  # OUT/reference/: the fitted tree's size, training nodes and seconds, its inputs
+WORLD_LABELS = "labels.json"  # OUT/worlds/<world>/: how the variant changes the expert's labels
 REPORT_INPUTS = "report_inputs.sha256"  # reproduce: what its report read (an unchanged one is kept)
 TRAIN_RRD = "train.rrd"
 MANIFEST_FILE = ".pantry-output.json"  # in every output folder: stage, config, files (pantry/outputs.py)

@@ -38,3 +38,23 @@ optimal_scenes: 20
 curve_models: [gnn, geometric]
 curve_graphs: [100, 300, 1000]  # per count: 1k, 3k, 10k states; the main runs are the 20k point
 curve_objects: [5, 15, 30]
+# The rule-based reference beside the networks (pantry.evaluate.reference): a CART tree of depth
+# 8 over geometric's inputs, fitted on seed 0's training split (about 2 s), scored on the same
+# fresh states and on the worlds below.
+reference_depth: 8
+# Worlds none of the models was trained in, each differing from table_large in one respect
+# (pantry.reproduce.worlds; README: how much each changes the expert's labels, measured): every
+# model's seed 0, not retrained, scored on 200 fresh states of 10 objects and rolled out
+# (policy=masked) for 20 episodes there, beside the training world itself.
+world_objects: 10
+world_graphs: 200
+world_episodes: 20
+world_variants:
+  table_0.6x0.45: {width: 0.6, depth: 0.45}  # a smaller work area: more crowded
+  table_1.2x0.9: {width: 1.2, depth: 0.9}  # a larger one: 9 % of its objects relabelled under the training table
+  levels_5: {max_levels: 5, p_stack: 0.6}  # stacks up to 5 high (training: 3)
+  cubes: {catalog: cubes}  # conf/world/objects/cubes.yaml instead of the YCB boxes
+  ycb_x1.3: {size_scale: 1.3}  # every YCB box 1.3x larger in each axis
+  min_gap_0: {min_gap: 0.0}  # table poses may touch (training: 1 cm apart)
+  clearance_0.06: {gripper_clearance: 0.06}  # twice the clearance: geometric and the tree refuse it
+

@@ -26,3 +26,12 @@ optimal_scenes: 2
 curve_models: [gnn, geometric]
 curve_graphs: [10, 20]
 curve_objects: [5]
+reference_depth: 8
+world_objects: 5
+world_graphs: 10
+world_episodes: 2
+world_variants:
+  table_1.2x0.9: {width: 1.2, depth: 0.9}
+  cubes: {catalog: cubes}
+  clearance_0.06: {gripper_clearance: 0.06}
+

@@ -19,6 +19,15 @@ PAIR_FEATURES = len(BOXES) ** 2 * len(RELATIONS)  # 40
 NODE_FEATURES = 11  # open, goal - pos (3), pos_z, goal_z, on table now / at goal, sizes (3)
 
 
+def node_features(pos: Tensor, goal: Tensor, size: Tensor) -> Tensor:
+    """(..., n, 11) what each object is on its own (translation invariant): open, goal - pos,
+    pos_z, goal_z, on the table now / at goal, sizes."""
+    is_open = ((goal - pos).abs() > EPS).any(dim=-1, keepdim=True)
+    on_table = torch.cat([pos[..., 2:3], goal[..., 2:3]], dim=-1) <= EPS
+    heights = torch.cat([pos[..., 2:3], goal[..., 2:3]], dim=-1)
+    return torch.cat([is_open.to(pos.dtype), goal - pos, heights, on_table.to(pos.dtype), size], dim=-1)
+
+
 def corners(pose: Tensor, size: Tensor) -> tuple[Tensor, Tensor]:
     """Lower and upper corners (..., 3) of boxes whose footprint centre and bottom are `pose`."""
     half = size * size.new_tensor([0.5, 0.5, 0.0])
@@ -35,7 +44,8 @@ def pair_relations(pos: Tensor, goal: Tensor, size: Tensor, clearance: float) ->
     `clearance` beyond that face), whether i's box rests on j's (bottom at j's top, centre
     of i's footprint on j's top face), and whether j's rests on i's. These are the world's
     own predicates (pantry/world/geometry.py), recomputed here in torch from the model's
-    inputs so that the network learns only how the expert combines them.
+    inputs: a model on them is *given* the relations the expert's rules are written in (a
+    depth-8 tree over them matches the network, pantry.evaluate.reference).
 
     Args:
         pos, goal, size: (G, n, 3) each.
@@ -205,11 +215,8 @@ class Geometric(nn.Module):
         return flat_output(self.forward_dense(dense, pairs), batch, rank)  # (N, C)
 
     def node_features(self, pos: Tensor, goal: Tensor, size: Tensor) -> Tensor:
-        """(G, n, 11) what each object is on its own (translation invariant)."""
-        is_open = ((goal - pos).abs() > EPS).any(dim=-1, keepdim=True)
-        on_table = torch.cat([pos[..., 2:3], goal[..., 2:3]], dim=-1) <= EPS
-        heights = torch.cat([pos[..., 2:3], goal[..., 2:3]], dim=-1)
-        return torch.cat([is_open.to(pos.dtype), goal - pos, heights, on_table.to(pos.dtype), size], dim=-1)
+        """(G, n, 11) what each object is on its own: :func:`node_features`."""
+        return node_features(pos, goal, size)
 
     def forward_dense(self, x: Tensor, pairs: Tensor) -> Tensor:
         """Logits (G, n, C) for scenes laid out as (G, n, 9); ``pairs[g, i, j]``: j may send to i."""

@@ -16,9 +16,14 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from pantry import keys
+from pantry.config import check_world, model_facts
+from pantry.errors import PantryError
 from pantry.provenance import read_provenance
+from pantry.report.collect import base_name
 from pantry.report.markdown import percent, ratio, table
 from pantry.report.tables import summary_stats
+
+REFERENCE = "tree (reference)"  # the rule-based reference's column
 
 
 def variant(run: str) -> str:
@@ -26,11 +31,57 @@ def variant(run: str) -> str:
     return run.rsplit("/", 1)[-1].rsplit("_s", 1)[0]
 
 
-def accuracy_lines(results: list[dict]) -> list[str]:
+def reference_rows(sweep: Path) -> list[dict]:
+    """OUT/reference/tree.parquet's rows (world, n_objects, n_graphs, accuracy, recalls), or []."""
+    path = sweep / keys.REFERENCE_DIR / keys.TREE_TABLE
+    return pq.read_table(path).to_pylist() if path.is_file() else []
+
+
+def reference_info(sweep: Path) -> dict:
+    path = sweep / keys.REFERENCE_DIR / keys.TREE_INFO
+    return json.loads(path.read_text()) if path.is_file() else {}
+
+
+def _model_names(results: list[dict]) -> dict[str, str]:
+    """conf/model option of every evaluated run -> its ModelConfig name (relational_plus: relational),
+    in the options' order."""
+    names = {variant(r["run"]): base_name(r["model"]) for r in results if r["source"] == "eval"}
+    return dict(sorted(names.items()))
+
+
+def facts_lines(results: list[dict], sweep: Path) -> list[str]:
+    """What each model of the section is handed (pantry.config.MODEL_FACTS, one source of truth)."""
+    names = _model_names(results)
+    if reference_rows(sweep):
+        names[REFERENCE] = "tree"
+    if not names:
+        return []
+    body = []
+    for option, name in names.items():
+        facts = model_facts(name)
+        built = ", ".join(f"{world} (model.{key})" for key, world in facts.fixed_world)
+        served = "any world (its constants are inputs)" if facts.world_inputs else (
+            f"only its own {built}" if built else "any world (none built in)"
+        )  # fmt: skip
+        body.append([option, facts.sees, served])
+    return [
+        "### What each model is handed",
+        "",
+        "*given the world's predicates*: pair relations computed by the world's own rules "
+        "(overlap, hems in within the clearance, rests on, carries); *learns from geometry*: "
+        "poses, goals, sizes and pairwise differences only. A model with a world constant built "
+        "in refuses data and worlds of another value (train, evaluate and rollout alike).",
+        "",
+        *table(["model", "handed", "serves"], body),
+    ]
+
+
+def accuracy_lines(results: list[dict], sweep: Path | None = None) -> list[str]:
     rows = [r for r in results if r["source"] == "eval" and r["applicable"] and r["accuracy"] is not None]
     if not rows:
         return []
     models = sorted({variant(r["run"]) for r in rows})
+    tree = {r["n_objects"]: r for r in reference_rows(sweep) if not r["world"]} if sweep else {}
     counts = sorted({r["n_objects"] for r in rows})
     body = []
     for n in counts:
@@ -42,16 +93,127 @@ def accuracy_lines(results: list[dict]) -> list[str]:
             cells.append(
                 "–" if stats is None else f"{percent(stats[1])} ({percent(stats[0])}–{percent(stats[2])})"
             )
+        if tree:
+            cells.append(percent(tree[n]["accuracy"]) if n in tree else "–")
         body.append([n, *cells])
     seeds = {m: len({r["seed"] for r in rows if variant(r["run"]) == m}) for m in models}
+    info = reference_info(sweep) if tree else {}
+    note = (
+        [
+            f"*{REFERENCE}*: a decision tree of depth {info.get('depth')} with {info.get('leaves')} "
+            f"leaves (CART, scikit-learn), fitted on the {info.get('nodes')} objects of the first "
+            f"seed's {info.get('train_states')} training states, over geometric's inputs: per object "
+            "its 11 features, the max and the sum of the 40 pair relations over its near neighbours, "
+            "their count (pantry.evaluate.reference); scored on the same fresh states.",
+            "",
+        ]
+        if tree
+        else []
+    )
     return [
         "### Fresh-state accuracy per object count, every model",
         "",
         "Mean (min–max) over seeds of the per-object accuracy on fresh states (new episodes, "
         f"another seed); seeds per model: {', '.join(f'{m} {k}' for m, k in seeds.items())}.",
         "",
-        *table(["objects", *models], body),
+        *note,
+        *table(["objects", *models, *([REFERENCE] if tree else [])], body),
     ]
+
+
+def _changes(changes: dict) -> str:
+    return ", ".join(f"{k}={v}" for k, v in changes.items()) or "–"
+
+
+def _histogram(shares: list[float]) -> str:
+    return " / ".join(f"{100 * v:.1f}" for v in shares)
+
+
+def worlds_lines(sweep: Path, results: list[dict]) -> list[str]:
+    """Every first-seed model, unchanged, in worlds it was not trained in (OUT/worlds/)."""
+    root = sweep / keys.WORLDS_DIR
+    if not root.is_dir():
+        return []
+    names = _model_names(results)
+    runs = sorted({r["run"] for r in results if r["source"] == "eval"})
+    first = {}  # option -> the run folder name of its first seed
+    for run in runs:
+        first.setdefault(variant(run), run.rsplit("/", 1)[-1])
+    tree = {r["world"]: r for r in reference_rows(sweep) if r["world"]}
+    body = []
+    folders = sorted((p for p in root.iterdir() if p.is_dir()), key=lambda p: (p.name != "training", p.name))
+    for folder in folders:
+        labels_path = folder / keys.WORLD_LABELS
+        labels = json.loads(labels_path.read_text()) if labels_path.is_file() else {}
+        world = labels.get("world")  # the training world's row has none: every model serves it
+        ours = labels.get("variant_states", {})
+        theirs = labels.get("training_states", {})
+        cells = [
+            folder.name,
+            _changes(labels.get("changes", {})) if labels else "(trained here)",
+            f"{percent(ours.get('relabelled_share'))} / {percent(theirs.get('relabelled_share'))}"
+            if labels
+            else "–",
+            _histogram(ours["label_share"]) if ours else "–",
+        ]
+        for option, name in names.items():
+            run = first.get(option)
+            cells.append(
+                _world_cell(folder / run if run else None, name, sweep / "train" / (run or ""), world)
+            )
+        if tree or reference_rows(sweep):
+            row = tree.get(folder.name)
+            if row is None and world is not None:
+                cells.append("refused")
+            else:
+                cells.append(percent(row["accuracy"]) if row else "–")
+        body.append(cells)
+    if not body:
+        return []
+    header = ["world", "changes", "relabelled", "labels T / L / I (%)", *names]
+    header += [f"{REFERENCE}, accuracy"] if reference_rows(sweep) else []
+    return [
+        "### Worlds no model was trained in",
+        "",
+        "Each model's first seed, not retrained, on fresh states and closed-loop episodes of "
+        "worlds that differ from its training world in one respect: per cell the per-object "
+        "accuracy / the closed-loop success (steps / expert's on solved episodes); *refused*: "
+        "the model has that world's constant built in with another value. *relabelled*: the "
+        "share of objects whose expert label changes when the same states are labelled under "
+        "the other world's rules, the variant's states under the training world's / the training "
+        "world's under the variant's (the rules read only the work area and the clearance); "
+        "*labels*: the variant's share of target / leave / intermediate.",
+        "",
+        *table(header, body),
+    ]
+
+
+def _world_cell(folder: Path | None, name: str, run: Path, world: dict | None) -> str:
+    if folder is None:
+        return "–"
+    if world is not None:
+        try:
+            check_world(name, _model_config(run), world, "", "")
+        except PantryError:
+            return "refused"
+    evaluation = folder / "eval" / keys.EVALUATION_FILE
+    accuracy = pq.read_table(evaluation).to_pylist()[0]["accuracy"] if evaluation.is_file() else None
+    rollout = next(iter(sorted(folder.glob("rollout_*/" + keys.METRICS_JSON))), None)
+    closed = "–"
+    if rollout is not None:
+        metrics = json.loads(rollout.read_text())
+        closed = f"{percent(metrics['success_rate'])} ({ratio(metrics.get('mean_steps_ratio'))})"
+    return f"{percent(accuracy)} / {closed}"
+
+
+def _model_config(run: Path) -> dict:
+    """The model section of a run's config.yaml (written by pantry train), {} if unreadable."""
+    from omegaconf import OmegaConf
+
+    try:
+        return dict(OmegaConf.to_container(OmegaConf.load(run / keys.CONFIG_YAML))["model"])
+    except (OSError, KeyError, TypeError, ValueError):
+        return {}
 
 
 def rollout_lines(sweep: Path, figure: str | None = None) -> list[str]:
@@ -207,7 +369,14 @@ def beyond_section(
     parts = [optimal_lines(sweep), strategy_lines(sweep), curve_lines(sweep, curve_figure)]
     if not any(parts) and not (sweep / "stage_seconds.json").is_file():
         return []
-    parts = [accuracy_lines(results), rollout_lines(sweep, steps_figure), *parts, timing_lines(sweep)]
+    parts = [
+        facts_lines(results, sweep),
+        accuracy_lines(results, sweep),
+        worlds_lines(sweep, results),
+        rollout_lines(sweep, steps_figure),
+        *parts,
+        timing_lines(sweep),
+    ]
     lines = ["## Beyond the paper", ""]
     for part in parts:
         lines += part

@@ -190,9 +190,13 @@ def _natural(path: Path) -> list:
 
 def _visible(path: Path, root: Path) -> bool:
     # Hidden folders hold unfinished outputs (`.name.pantry-staging`) or swapped-out old ones;
-    # a reproduce sweep's learning-curve runs are reported by their own table, not as runs.
+    # a reproduce sweep's learning-curve runs and unseen-world outputs are reported by their own
+    # tables, not as runs.
     parts = path.relative_to(root).parts
-    return not any(part.startswith(".") for part in parts) and parts[:1] != (keys.CURVE_DIR,)
+    return not any(part.startswith(".") for part in parts) and parts[:1] not in (
+        (keys.CURVE_DIR,),
+        (keys.WORLDS_DIR,),
+    )
 
 
 def _finished_outputs(root: Path) -> dict[Path, str]:

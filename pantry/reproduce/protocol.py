@@ -27,6 +27,7 @@ from pantry import keys
 from pantry.atomic import write_text
 from pantry.config import (
     EvaluateConfig,
+    GenerateConfig,
     PolicyConfig,
     ReproduceConfig,
     RolloutConfig,
@@ -38,10 +39,12 @@ from pantry.errors import PantryError
 from pantry.evaluate.datasets import evaluation_datasets, generator_config, previous_evaluation
 from pantry.outputs import claim_folder
 from pantry.provenance import read_provenance
+from pantry.reproduce.reference import fit_and_score, reference_done
 from pantry.train.state import checkpoint_sha256, finished, identity, untouched
 
 Log = Callable[[str], None]
 STAGE_SECONDS = "stage_seconds.json"  # wall time per stage, read by the report's beyond section
+OPTIMAL_TABLES = ("plan_lengths.parquet", "strategies.parquet")  # OUT/optimal/: plans against the shortest
 
 
 @dataclass(eq=False)
@@ -365,6 +368,9 @@ def _report_inputs(out: Path) -> str:
     found = [p for name in names for p in (out / "train").rglob(name)]
     # profile=beyond's tables beside the runs: plans against the shortest, the learning curve
     found += [*(out / "optimal").glob("*.parquet"), out / keys.CURVE_DIR / keys.LEARNING_CURVE_FILE]
+    # the rule-based reference and the unseen worlds (their labels, evaluations and rollouts)
+    found += [*(out / keys.REFERENCE_DIR).glob("*"), *(out / keys.WORLDS_DIR).glob("*/" + keys.WORLD_LABELS)]
+    found += [p for name in names for p in (out / keys.WORLDS_DIR).rglob(name)]
     for path in sorted(p for p in found if p.is_file()):
         digest.update(str(path.relative_to(out)).encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()
@@ -393,10 +399,10 @@ def _optimality(cfg: ReproduceConfig) -> None:
     out = Path(cfg.out) / "optimal"
     run = f"{cfg.out}/train/{cfg.rollout_model}_s0"
     tables = {
-        "plan_lengths.parquet": plan_length_rows(
+        OPTIMAL_TABLES[0]: plan_length_rows(
             run, cfg.world, cfg.expert, cfg.optimal_objects, cfg.optimal_scenes, cfg.optimal_seed
         ),
-        "strategies.parquet": strategy_rows(
+        OPTIMAL_TABLES[1]: strategy_rows(
             cfg.world, cfg.expert.grid_step, cfg.strategy_objects, cfg.optimal_scenes, cfg.optimal_seed
         ),
     }
@@ -490,7 +496,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     """Run the whole protocol into `cfg.out`; returns paths and headline figures."""
     start = time.perf_counter()
     # OUT holds the runs, evaluations, rollouts and report, each a committed output of its own.
-    claim_folder(cfg.out, "reproduce", files=("reproduce.yaml", keys.REPORT_INPUTS, STAGE_SECONDS))
+    claim_folder(cfg.out, "reproduce", files=protocol_files(cfg))
     log = _recording(log, stage_seconds := {})
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     train_data = [f"{cfg.data_root}/n{n}_s{cfg.train_seed}" for n in cfg.train_objects]
@@ -536,6 +542,21 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         "finals": [{"model": Path(run.out).name.rsplit("_s", 1)[0]} | final for run, final in trained],
         "report": str(Path(cfg.out) / "report"),
     }
+
+
+def protocol_files(cfg: ReproduceConfig) -> tuple[str, ...]:
+    """The files the protocol writes into OUT beside its nested outputs (runs, evaluations,
+    rollouts, the report), for OUT's manifest: without them a second run would find them
+    unlisted and refuse the folder. Labels of worlds an earlier profile had stay listed."""
+    from pantry.reproduce.reference import TREE_INFO, TREE_TABLE
+
+    files = ["reproduce.yaml", keys.REPORT_INPUTS, STAGE_SECONDS]
+    files += [f"optimal/{name}" for name in OPTIMAL_TABLES]
+    files += [f"{keys.CURVE_DIR}/{keys.LEARNING_CURVE_FILE}"]
+    files += [f"{keys.REFERENCE_DIR}/{name}" for name in (TREE_TABLE, TREE_INFO)]
+    worlds = set(cfg.world_variants) | {p.parent.name for p in (Path(cfg.out) / keys.WORLDS_DIR).glob("*/*")}
+    files += [f"{keys.WORLDS_DIR}/{name}/{keys.WORLD_LABELS}" for name in sorted(worlds)]
+    return tuple(files)
 
 
 def runs_by_model(runs: list[TrainConfig]) -> list[list[TrainConfig]]:
@@ -617,6 +638,69 @@ class _Plan:
                     self.first.append(task)
         self.first += list(solves.values())
 
+        self.worlds: list[Task] = []  # unseen worlds: data, evaluations, scenes, rollouts
+        self.world_data_tasks: list[Task] = []  # the first of them: each world's data
+        self.world_paths: dict[str, str] = {}  # world name -> its dataset
+        self.reference: list[Task] = []  # the decision tree, once the data it reads is there
+        if cfg.world_variants:
+            self._plan_worlds(cfg, groups)
+        if cfg.reference_depth:
+            job = lambda: (cfg, train_data, self.eval_data(), self.world_data())  # noqa: E731
+            self.reference.append(
+                Task(
+                    "rule-based reference",
+                    fit_and_score,
+                    job,
+                    (*self.generate, *self.world_data_tasks),
+                    current=reference_done,
+                )  # fmt: skip
+            )
+
+    def _plan_worlds(self, cfg: ReproduceConfig, groups: list[list[TrainConfig]]) -> None:
+        """Per world: its data and label measure, then each model's first seed scored there
+        and rolled out on scenes the expert solves once; a model refused there gets no job."""
+        from pantry.reproduce.worlds import evaluation_config, rollout_config, world_dataset, worlds
+
+        chosen = [
+            (t, run) for t, group in zip(self.train, groups) for run in group if run.seed == cfg.seeds[0]
+        ]
+        jobs: list[Task] = []
+        training: Task | None = None  # the training world's data: each variant is measured against it
+        for name, world in worlds(cfg).items():
+            gen = world_dataset(cfg, name, world)
+            self.world_paths[name] = gen.out
+            if training is None:
+                data = training = Task(
+                    "unseen worlds: data", _generated, _constant(gen), current=_generated_there
+                )
+                training_out = gen.out
+            else:
+                job = _constant((cfg, name, gen, training_out))
+                data = Task("unseen worlds: data", _world_data, job, (training,), current=_world_data_there)
+            self.world_data_tasks.append(data)
+            served = []
+            for trained, run in chosen:
+                try:
+                    run.model.check_world(world, "", "")
+                except PantryError:
+                    continue  # refused by the rule of every stage; the report says so
+                served.append((trained, rollout_config(cfg, name, world, run.out)))
+                job = _constant(evaluation_config(cfg, name, run.out, gen.out))
+                jobs.append(Task("unseen worlds: evaluate", evaluate_run, job, (trained, data),
+                                 current=previous_evaluation))  # fmt: skip
+            todo = [job for _, job in served if _rollout_done(job) is None]
+            solve = Task("unseen worlds: rollout", _solve_scenes, _constant(todo[0])) if todo else None
+            jobs += [solve] if solve else []
+            for trained, job in served:
+                scenes = _result_of(solve)
+                jobs.append(Task("unseen worlds: rollout", _rollout, lambda job=job, scenes=scenes: (job, scenes()),
+                                 (trained, *([solve] if solve else [])), current=_rollout_there))  # fmt: skip
+        self.worlds = self.world_data_tasks + jobs
+
+    def world_data(self) -> dict[str, str]:
+        """The world datasets' paths (by world name), once generated; {} without variants."""
+        return dict(self.world_paths)
+
     def _evaluation(self, run: TrainConfig) -> Callable[[], EvaluateConfig]:
         return lambda: dataclasses.replace(
             self.evaluation, run=run.out, out=f"{run.out}/eval", data=list(self.eval_data())
@@ -630,7 +714,47 @@ class _Plan:
 
     def tasks(self) -> list[Task]:
         rest = [t for t in self.train if t not in self.first]
-        return [*self.first, *self.rollout, *rest, *self.generate, *self.evaluate]
+        return [
+            *self.first,
+            *self.rollout,
+            *rest,
+            *self.generate,
+            *self.evaluate,
+            *self.worlds,
+            *self.reference,
+        ]
+
+
+def _generated(gen: GenerateConfig) -> str:
+    ensure_dataset(gen)
+    return gen.out
+
+
+def _generated_there(gen: GenerateConfig) -> str | None:
+    from pantry.dataset import dataset_is_current
+
+    return gen.out if dataset_is_current(gen) else None
+
+
+def _world_data(job: tuple) -> str:
+    """Generate one world's dataset and measure how its labels change (pantry.reproduce.worlds)."""
+    from pantry.reproduce.worlds import labels_done, write_labels
+
+    cfg, name, gen, training = job
+    ensure_dataset(gen)
+    if labels_done(cfg, name, gen.out, training) is None:
+        write_labels(cfg, name, gen.out, training)
+    return gen.out
+
+
+def _world_data_there(job: tuple) -> str | None:
+    from pantry.dataset import dataset_is_current
+    from pantry.reproduce.worlds import labels_done
+
+    cfg, name, gen, training = job
+    if dataset_is_current(gen) and labels_done(cfg, name, gen.out, training) is not None:
+        return gen.out
+    return None
 
 
 def _constant(value: object) -> Callable[[], object]:

@@ -227,3 +227,35 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     assert (
         "figures/rollout_steps.png" in report and (out / "report" / "figures" / "rollout_steps.png").is_file()
     )
+    # what each model is handed, from pantry.config.MODEL_FACTS
+    assert "| geometric | given the world's predicates | only its own gripper_clearance" in report
+    assert "| relational_plus | learns from geometry | any world (none built in) |" in report
+    # the rule-based reference: fitted once, scored on every evaluation count and on the worlds
+    # whose clearance is its own; its cells are tree.parquet's values
+    tree = pq.read_table(out / "reference" / "tree.parquet").to_pylist()
+    assert sorted(r["n_objects"] for r in tree if not r["world"]) == [1, 5, 12]
+    assert {r["world"] for r in tree if r["world"]} == {"training", "table_1.2x0.9", "cubes"}
+    accuracy_rows = report.split("### Fresh-state accuracy per object count, every model", 1)[1]
+    five = next(line for line in accuracy_rows.splitlines() if line.startswith("| 5 |"))
+    tree5 = next(r for r in tree if r["n_objects"] == 5 and not r["world"])
+    assert five.rstrip(" |").endswith(f"{100 * tree5['accuracy']:.1f} %")
+    # unseen worlds: no model retrained, geometric (a fixed clearance) refused in the 0.06 m world
+    worlds = report.split("### Worlds no model was trained in", 1)[1].split("###", 1)[0]
+    row = next(line for line in worlds.splitlines() if line.startswith("| clearance_0.06 |"))
+    assert row.count("refused") == 2  # geometric and the tree
+    assert not (out / "worlds" / "clearance_0.06" / "geometric_s0").exists()
+    assert not list((out / "worlds").rglob("checkpoint.pt"))
+    gnn = pq.read_table(out / "worlds" / "cubes" / "gnn_s0" / "eval" / "evaluation.parquet").to_pylist()[0]
+    assert gnn["n_objects"] == 5 and gnn["n_graphs"] == 10
+    cubes = next(line for line in worlds.splitlines() if line.startswith("| cubes |"))
+    assert f"{100 * gnn['accuracy']:.1f} %" in cubes
+    labels = json.loads((out / "worlds" / "table_1.2x0.9" / "labels.json").read_text())
+    assert labels["training_states"]["relabelled_share"] == 0.0  # the larger table holds every goal
+    tree_info = (out / "reference" / "tree.json").read_text()
+    # a second run is up to date: no stage trains, scores or rolls out again
+    again: list[str] = []
+    reproduce(
+        to_schema(compose_config("reproduce", ["profile=beyond_smoke", f"out={out}", "progress=false"])),
+        again.append,
+    )
+    assert (out / "reference" / "tree.json").read_text() == tree_info
