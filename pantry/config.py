@@ -226,6 +226,13 @@ class ModelFacts:
     fixed_world: tuple[tuple[str, str], ...] = ()
     world_inputs: bool = False  # the world's constants are inputs: one model serves any world
 
+    def serves(self) -> str:
+        """Which worlds the model serves, as README, docs and REPORT.md say it."""
+        if self.world_inputs:
+            return "any world (its constants are inputs)"
+        built = ", ".join(f"{world} (model.{key})" for key, world in self.fixed_world)
+        return f"only its own {built}" if built else "any world (none built in)"
+
 
 # Every network of pantry.model (its registry, pantry.model.MODELS, has these names) and the
 # rule-based references beside them, by ModelConfig.name (relational_plus is a relational).

@@ -59,11 +59,7 @@ def facts_lines(results: list[dict], sweep: Path) -> list[str]:
     body = []
     for option, name in names.items():
         facts = model_facts(name)
-        built = ", ".join(f"{world} (model.{key})" for key, world in facts.fixed_world)
-        served = "any world (its constants are inputs)" if facts.world_inputs else (
-            f"only its own {built}" if built else "any world (none built in)"
-        )  # fmt: skip
-        body.append([option, facts.sees, served])
+        body.append([option, facts.sees, facts.serves()])
     return [
         "### What each model is handed",
         "",
