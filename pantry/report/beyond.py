@@ -16,7 +16,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from pantry import keys
-from pantry.config import check_world, model_facts
+from pantry.config import MODEL_FACTS, check_world, model_facts
 from pantry.errors import PantryError
 from pantry.provenance import read_provenance
 from pantry.report.collect import base_name
@@ -58,7 +58,11 @@ def facts_lines(results: list[dict], sweep: Path) -> list[str]:
         return []
     body = []
     for option, name in names.items():
-        facts = model_facts(name)
+        try:
+            facts = model_facts(name)
+        except PantryError:  # a model._target_ network of your own: poses, goals and sizes
+            body.append([option, "your own network (poses, goals, sizes)", "any world (none built in)"])
+            continue
         body.append([option, facts.sees, facts.serves()])
     return [
         "### What each model is handed",
@@ -136,6 +140,9 @@ def worlds_lines(sweep: Path, results: list[dict]) -> list[str]:
     for run in runs:
         first.setdefault(variant(run), run.rsplit("/", 1)[-1])
     tree = {r["world"]: r for r in reference_rows(sweep) if r["world"]}
+    # the training world's own label shares: its states' labels, as every variant's labels.json has them
+    measured = [json.loads(p.read_text()) for p in sorted(root.glob(f"*/{keys.WORLD_LABELS}"))]
+    trained_here = next((m["training_states"]["label_share"] for m in measured), None)
     body = []
     folders = sorted((p for p in root.iterdir() if p.is_dir()), key=lambda p: (p.name != "training", p.name))
     for folder in folders:
@@ -150,7 +157,7 @@ def worlds_lines(sweep: Path, results: list[dict]) -> list[str]:
             f"{percent(ours.get('relabelled_share'))} / {percent(theirs.get('relabelled_share'))}"
             if labels
             else "–",
-            _histogram(ours["label_share"]) if ours else "–",
+            _histogram(ours["label_share"]) if ours else _histogram(trained_here) if trained_here else "–",
         ]
         for option, name in names.items():
             run = first.get(option)
@@ -187,7 +194,7 @@ def worlds_lines(sweep: Path, results: list[dict]) -> list[str]:
 def _world_cell(folder: Path | None, name: str, run: Path, world: dict | None) -> str:
     if folder is None:
         return "–"
-    if world is not None:
+    if world is not None and name in MODEL_FACTS:  # your own network has no world constant built in
         try:
             check_world(name, _model_config(run), world, "", "")
         except PantryError:
