@@ -368,8 +368,9 @@ class ModelConfig:
 
     @property
     def include_world(self) -> bool:
-        """Whether the network takes its world's constants (keys.WORLD_FEATURES) as inputs."""
-        return self.name == "learned"
+        """Whether the network takes its world's constants (keys.WORLD_FEATURES) as inputs
+        (MODEL_FACTS' world_inputs: the same record the world check reads)."""
+        return not self._target_ and MODEL_FACTS[self.name].world_inputs
 
     @property
     def in_features(self) -> int:

@@ -8,7 +8,7 @@ train_objects: [1, 3, 5]
 train_graphs: 40
 eval_objects: [1, 5, 12]
 eval_graphs: 20
-models: [gnn, relational_plus, geometric]
+models: [gnn, relational_plus, geometric, learned]
 seeds: 1
 epochs: 2
 batch_size: 32

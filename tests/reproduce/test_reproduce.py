@@ -203,7 +203,8 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
         lines.append,
     )
     results = pq.read_table(out / "report" / keys.RESULTS_FILE).to_pylist()
-    assert {r["run"] for r in results} == {f"train/{m}_s0" for m in ("gnn", "relational_plus", "geometric")}
+    models = ("gnn", "relational_plus", "geometric", "learned")
+    assert {r["run"] for r in results} == {f"train/{m}_s0" for m in models}
     assert {r["n_objects"] for r in results if r["source"] == "eval"} == {1, 5, 12}
     rollouts = pq.read_table(out / "report" / keys.ROLLOUTS_FILE).to_pylist()
     assert {(r["policy"], r["n_objects"]) for r in rollouts} == {
@@ -244,6 +245,10 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     row = next(line for line in worlds.splitlines() if line.startswith("| clearance_0.06 |"))
     assert row.count("refused") == 2  # geometric and the tree
     assert not (out / "worlds" / "clearance_0.06" / "geometric_s0").exists()
+    # learned takes the clearance as an input: the one run serves that world too
+    served = out / "worlds" / "clearance_0.06" / "learned_s0"
+    assert (served / "eval" / "evaluation.parquet").is_file() and (served / "rollout_masked_n5").is_dir()
+    assert "| learned | learns from geometry | any world (its constants are inputs) |" in report
     assert not list((out / "worlds").rglob("checkpoint.pt"))
     gnn = pq.read_table(out / "worlds" / "cubes" / "gnn_s0" / "eval" / "evaluation.parquet").to_pylist()[0]
     assert gnn["n_objects"] == 5 and gnn["n_graphs"] == 10
