@@ -529,7 +529,9 @@ class CameraConfig:
     far: float = 3.0
     eye: list[float] = field(default_factory=lambda: [0.4, -0.55, 1.25])  # in front, above, looking down
     target: list[float] = field(default_factory=lambda: [0.4, 0.45, 0.0])  # the table's centre
-    second_view: bool = False  # also render from the mirrored pose behind the table
+    # Where the first view misses an object, the camera moves to the mirrored pose behind the table
+    # and looks again (perception=camera); false: one view only.
+    second_view: bool = True
     # Depth noise: Gaussian, its std grows with distance (std = noise * depth); dropout: pixels lost.
     depth_noise: float = 0.0
     dropout: float = 0.0
@@ -584,6 +586,10 @@ class SimConfig:
     goal_tol: float = 0.01
     goal_tilt_tol: float = 0.1
     goal_yaw_tol: float = 0.1
+    # The planner's "at its goal" (pantry.sim.belief): a measured pose this close (metres) to the
+    # goal is planned as at it; half the verdict's goal_tol, so a reading must be 5 mm wrong to
+    # turn an object off its goal into a believed success (the verdict counts those).
+    accept_tol: float = 0.005
     # A deviation from the world's rule, for simulated rollouts only: sampled stacks keep their
     # top box's centre this far inside the carrier (physics tips a box balanced on an edge).
     stack_inset: float = 0.005
@@ -616,7 +622,15 @@ class SimConfig:
             0 < self.finger_stroke <= 0.1,
             f"sim.finger_stroke must be in (0, 0.1] m, got {self.finger_stroke!r}",
         )
-        for name in ("place_tol", "disturb_tol", "tilt_tol", "goal_tol", "goal_tilt_tol", "goal_yaw_tol"):
+        for name in (
+            "place_tol",
+            "disturb_tol",
+            "tilt_tol",
+            "goal_tol",
+            "goal_tilt_tol",
+            "goal_yaw_tol",
+            "accept_tol",
+        ):
             value = getattr(self, name)
             _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
 

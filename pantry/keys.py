@@ -173,11 +173,13 @@ SIM_UNREACHABLE = "unreachable"  # IK cannot reach a waypoint gripper-down
 SIM_SLIPPED = "slipped"  # no grasp, or the box settled beyond place_tol of its destination
 SIM_UNSTABLE = "unstable"  # the placed box tipped over
 SIM_DISTURBED = "disturbed"  # "disturbed k": object k moved during the move
-SIM_FAILURES = (SIM_COLLISION, SIM_UNREACHABLE, SIM_SLIPPED, SIM_UNSTABLE, SIM_DISTURBED)
+SIM_NOT_FOUND = "not_found"  # an object no view has shown this episode: nothing to plan on
+SIM_FAILURES = (SIM_COLLISION, SIM_UNREACHABLE, SIM_SLIPPED, SIM_UNSTABLE, SIM_DISTURBED, SIM_NOT_FOUND)
 OUTCOME_MOVE_FAILED = "move_failed"  # an episode's outcome when the arm's move failed (failure column: why)
 # the robot believed the scene solved, but the settled simulator has an object off its goal
 OUTCOME_OFF_GOAL = "off_goal"
-SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED, OUTCOME_OFF_GOAL)
+OUTCOME_NOT_FOUND = SIM_NOT_FOUND  # perception never found an object (failure column: not_found)
+SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED, OUTCOME_OFF_GOAL, OUTCOME_NOT_FOUND)
 # episodes.parquet columns and metrics.json keys of a simulated rollout
 SIM_FAILURE = "failure"
 SIM_POSE_ERROR_MEDIAN = "pose_error_median"

@@ -24,6 +24,7 @@ tilt_tol: 0.1
 goal_tol: 0.01  # the episode's verdict: each settled body this close to its goal pose (metres),
 goal_tilt_tol: 0.1  # this upright (radians)
 goal_yaw_tol: 0.1  # and turned this little from the goal's yaw (radians): pantry.sim.goal
+accept_tol: 0.005  # the planner reads a measured pose this close to its goal as at it (pantry.sim.belief)
 stack_inset: 0.005  # simulated rollouts only: sampled stacks keep the top box this far inside its carrier
 stack_within: true  # simulated rollouts only: a sampled stack's top box has its whole footprint on its carrier
 camera:
@@ -34,6 +35,6 @@ camera:
   far: 3.0
   eye: [0.4, -0.55, 1.25]
   target: [0.4, 0.45, 0.0]
-  second_view: false
+  second_view: true  # look again from the mirrored pose behind the table for what the first view missed
   depth_noise: 0.0
   dropout: 0.0

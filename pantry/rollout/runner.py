@@ -244,6 +244,9 @@ def run_episode(
     while True:
         if world is not None:  # the policy sees what the robot believes, measured anew each step
             state = world.observe(state)
+            if len(world.lost):  # an object no view has shown: nothing to plan on
+                result.reason = keys.OUTCOME_NOT_FOUND
+                break
         if state.solved():
             result.success, result.reason = True, "solved"
             break

@@ -5,18 +5,18 @@
     state = world.observe(state)      # what the policy sees this step
     reason = world.execute(i, dest)   # "" or a keys.SIM_FAILURES reason
 
-The policy plans on the robot's belief, a pantry Scene. Each step perception (or
-the simulator's own poses, with perception=truth) measures where the objects are;
-each measured height is first put on the support under it (the table, or the
-believed top of the box under its footprint centre); then a measured pose within
-`SNAP_TOL` (widened under depth noise, `NOISE_GATE`) of the object's goal or of
-where the robot last believed it is taken to be that pose (data association: the
-world's rules compare poses to 1e-6, no sensor does), else the measurement itself
-is believed. An object perception missed (its
-top hidden under the box it carries, or behind another) keeps its last belief: a
-remembered pose, not a measured one. The belief at an episode's start is the
-scene's start state: the robot is told the layout it starts from, as pantry's
-scene says, and the camera checks it.
+The policy plans on the robot's belief, a pantry Scene. The robot starts knowing
+only the catalog (the objects' sizes) and their goals: its first belief comes from
+the camera. Each step perception (pantry.sim.perception; or the simulator's own
+poses, with perception=truth) detects every object afresh; where the first view
+misses one, the camera looks again from the second (`sim.camera.second_view`). The
+belief of a seen object is its measurement, after a move too (the command only
+says where to look for it first); an object not seen keeps its last measurement,
+a remembered pose (the log's perceived pose is null there); one never seen leaves
+nothing to plan on, and the episode ends `not_found`. The planner is handed
+`pantry.sim.belief.plan_view` of the belief: heights on supports, an object
+measured within `sim.accept_tol` of its goal read as at it, flush neighbours
+apart. The episode's success is the settled simulator's verdict (`finish`).
 """
 
 from __future__ import annotations
@@ -31,18 +31,14 @@ from pantry.config import RolloutConfig
 from pantry.expert.intermediate import qualifying, staging_grid, table_grid
 from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.arm import Arm, judge
+from pantry.sim.belief import plan_view
 from pantry.sim.camera import Camera
-from pantry.sim.goal import GoalVerdict, judge_goal
+from pantry.sim.goal import GoalVerdict, judge_goal, signed_yaws
 from pantry.sim.perception import perceive
 from pantry.sim.scene import SimScene
 from pantry.sim.stability import stands
 from pantry.world import Scene
 
-SNAP_TOL = 0.01  # metres: a measurement this close to the goal or the belief is taken as it
-# Under depth noise the gate widens by this many of a pixel's depth std at the object's range: the
-# top face's band then takes in side-face pixels, and the estimate drifts by several mm toward the
-# camera (0.5 % noise: 10 mm off a staged cracker box made the belief jump, and the grasp slipped).
-NOISE_GATE = 2.0
 PARK_TRIES = 8  # other qualifying intermediate poses the arm tries when it cannot make the chosen one
 PARK_SPACING = 0.03  # metres between the intermediate poses tried (the grid's neighbours fail alike)
 USUAL, TIGHT = (False,), (True,)  # Arm.move's grasp searches: the usual one, the tight fallback alone
@@ -65,6 +61,7 @@ class SimStats:
 
     failure: str = ""  # "" or the reason of the move that failed
     pose_errors: list[float] = field(default_factory=list)  # metres, per seen object per step
+    yaw_errors: list[float] = field(default_factory=list)  # radians, per seen object per step
     missed: int = 0  # object-steps perception did not see
     drift: float = 0.0  # metres: the largest gap between the settled world and the planner's state
     path_length: float = 0.0  # metres the hand travelled
@@ -93,12 +90,15 @@ class SimWorld:
         self.cfg = cfg
         self.sim = SimScene(cfg.sim)
         self.arm = Arm(self.sim) if cfg.executor == "arm" else None
+        # The second view (the camera moved to the mirrored pose) looks for what the first missed.
         self.cameras = [Camera(cfg.sim.camera)]
         if cfg.sim.camera.second_view:
             self.cameras.append(Camera(cfg.sim.camera, mirrored=True))
         self.background = set()
         self.rng = np.random.default_rng(0)
-        self.belief: np.ndarray | None = None
+        self.belief = np.zeros((0, 3))  # (n, 3) the last measurement of each object; NaN: never seen
+        self.prior = np.zeros((0, 3))  # where perception looks for each object first (identity ties)
+        self.lost = np.zeros(0, dtype=int)  # objects never seen this episode: nothing to plan on
         self.stats = SimStats()
         self.frames: list = []
         self.observations = 0  # observe() calls this episode: observation k is of step k
@@ -116,7 +116,9 @@ class SimWorld:
             self.arm.go_home()
         self.sim.settle()
         self.rng = np.random.default_rng(seed)
-        self.belief = scene.pos.copy()
+        self.belief = np.full((scene.n, 3), np.nan)  # nothing known until the camera looks
+        self.prior = self.belief.copy()
+        self.lost = np.zeros(0, dtype=int)
         self.stats = SimStats()
         self.observations = 0
         self.last = None
@@ -127,41 +129,49 @@ class SimWorld:
         self.stats.cost.append(cost)
         truth = self.sim.poses()
         self.stats.drift = max(self.stats.drift, float(np.abs(truth - state.pos).max()))
+        yaw = np.zeros(state.n)
         if self.cfg.perception == "camera":
-            self.frames = [camera.render(self.sim.client, self.rng) for camera in self.cameras]
-            cost.render = sum(f.render_time for f in self.frames)
-            estimate = perceive(self.frames, self.cameras, self.background, state.sizes, self.belief)
-            cost.perception = estimate.time
-            measured, seen = estimate.pos, estimate.seen
-            errors = np.linalg.norm(measured[seen] - truth[seen], axis=1)
-            self.stats.pose_errors += errors.tolist()
-            self.stats.missed += int((~seen).sum())
-            # A partly hidden top face shifts the estimate by up to half the hidden part.
-            hidden = np.clip(state.sizes[:, :2] - estimate.extent, 0.0, None) / 2
-            ranges = np.linalg.norm(np.where(seen[:, None], measured, 0.0) - self.cameras[0].eye, axis=1)
-            gate = SNAP_TOL + NOISE_GATE * self.cfg.sim.camera.depth_noise * ranges
+            estimate = self._look(state.sizes, cost)
+            measured, seen, yaw = estimate.pos, estimate.seen, estimate.yaw
         else:
             measured, seen = truth, np.ones(state.n, dtype=bool)
-            hidden = np.zeros((state.n, 2))
-            gate = np.full(state.n, SNAP_TOL)
+        # Look-alikes are one to the robot: the simulator's names for their bodies follow the robot's.
+        self.sim.follow(np.where(seen[:, None], measured, self.belief))
+        truth = self.sim.poses()
+        if self.cfg.perception == "camera":
+            self.stats.pose_errors += np.linalg.norm(measured[seen] - truth[seen], axis=1).tolist()
+            offsets = yaw[seen] - signed_yaws(self.sim)[seen]
+            self.stats.yaw_errors += np.abs((offsets + np.pi / 4) % (np.pi / 2) - np.pi / 4).tolist()
+            self.stats.missed += int((~seen).sum())
         self._record(state.n, truth, measured, seen)
-        tol = np.concatenate([hidden, np.zeros((state.n, 1))], axis=1) + gate[:, None]  # (n, 3)
-        # Boxes rest on the table or on a box: each measured height goes onto the support under
-        # it before it is compared, so a height error alone never moves a box off its goal.
-        proposed = self.belief.copy()
-        proposed[seen] = measured[seen]
-        proposed = _on_supports(proposed, state.sizes)
-        belief = self.belief.copy()
-        for i in np.flatnonzero(seen):
-            if (np.abs(proposed[i] - state.goal[i]) <= tol[i]).all():
-                belief[i] = state.goal[i]
-            elif (np.abs(proposed[i] - self.belief[i]) > tol[i]).any():
-                belief[i] = proposed[i]
-        belief = _on_supports(belief, state.sizes)
-        self.belief = belief
+        # Seen: the measurement. Not seen: where it was last measured, a remembered pose; never seen:
+        # unknown, and the episode cannot be planned (SimWorld.lost).
+        self.belief[seen] = measured[seen]
+        self.lost = np.flatnonzero(np.isnan(self.belief).any(axis=1))
+        self.prior = self.belief.copy()
         out = state.copy()
-        out.pos = belief.copy()
+        if len(self.lost):
+            if not self.stats.failure:
+                self.stats.failure = keys.SIM_NOT_FOUND
+            return out
+        out.pos = plan_view(self.belief, state.sizes, state.goal, state.table, self.cfg.sim.accept_tol)
         return out
+
+    def _look(self, sizes: np.ndarray, cost: StepCost):
+        """Every object detected afresh from the first view; any not found looked for from the second."""
+        self.frames = [self.cameras[0].render(self.sim.client, self.rng)]
+        estimate = perceive(self.frames, self.cameras[:1], self.background, sizes, self.prior)
+        cost.perception += estimate.time
+        if not estimate.seen.all() and len(self.cameras) > 1:
+            frame = self.cameras[1].render(self.sim.client, self.rng)
+            again = perceive([frame], self.cameras[1:], self.background, sizes, self.prior)
+            cost.perception += again.time
+            self.frames.append(frame)
+            found = again.seen & ~estimate.seen
+            estimate.pos[found], estimate.yaw[found] = again.pos[found], again.yaw[found]
+            estimate.seen = estimate.seen | found
+        cost.render = sum(f.render_time for f in self.frames)
+        return estimate
 
     def finish(self, state: Scene) -> bool:
         """The episode's verdict: settle the simulator and judge every body against its goal.
@@ -171,7 +181,7 @@ class SimWorld:
         success the simulator contradicts cannot be reported.
         """
         self.sim.settle()
-        self.stats.belief_solved = bool(state.solved())
+        self.stats.belief_solved = not len(self.lost) and bool(state.solved())
         self.stats.verdict = judge_goal(self.sim, state.goal, self.cfg.sim)
         return self.stats.verdict.solved
 
@@ -238,8 +248,8 @@ class SimWorld:
                 i, before, self.sim.poses(), self.sim.tilts(), np.asarray(dest, float), self.cfg.sim
             )
         cost.arm = time.perf_counter() - clock
-        if not reason:
-            self.belief[i] = self.placed
+        if not reason:  # the next look measures where it is; the command only says where to look first
+            self.prior[i] = self.placed
         elif not self.stats.failure:
             self.stats.failure = reason
         return reason
@@ -260,22 +270,6 @@ class SimWorld:
                 if len(out) == PARK_TRIES:
                     return out
         return out
-
-
-def _on_supports(pos: np.ndarray, sizes: np.ndarray) -> np.ndarray:
-    """Heights put exactly on the table or on the top of the box under each footprint centre."""
-    out = pos.copy()
-    for i in np.argsort(pos[:, 2], kind="stable"):
-        if out[i, 2] <= SNAP_TOL:
-            out[i, 2] = 0.0
-            continue
-        tops = out[:, 2] + sizes[:, 2]
-        under = (np.abs(out[:, :2] - out[i, :2]) <= sizes[:, :2] / 2).all(axis=1)
-        under[i] = False
-        candidates = np.flatnonzero(under & (np.abs(tops - out[i, 2]) <= SNAP_TOL))
-        if len(candidates):
-            out[i, 2] = tops[candidates[np.argmin(np.abs(tops[candidates] - out[i, 2]))]]
-    return out
 
 
 FAILURES = keys.SIM_FAILURES

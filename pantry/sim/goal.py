@@ -43,17 +43,22 @@ class GoalVerdict:
         return bool(self.at_goal.all())
 
 
-def yaw_offsets(sim: SimScene) -> np.ndarray:
-    """(n,) each body's turn about the vertical from axis-aligned, folded by its footprint's symmetry."""
+def signed_yaws(sim: SimScene) -> np.ndarray:
+    """(n,) each body's turn about the vertical, radians in (-pi, pi] (its x axis from world x)."""
     out = np.empty(len(sim.body_ids))
     for i, body in enumerate(sim.body_ids):
         _, quat = p.getBasePositionAndOrientation(body, physicsClientId=sim.client)
         x_axis = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)[:, 0]
-        yaw = float(np.arctan2(x_axis[1], x_axis[0]))
-        period = np.pi / 2 if abs(sim.sizes[i, 0] - sim.sizes[i, 1]) <= SQUARE_TOL else np.pi
-        folded = yaw % period
-        out[i] = min(folded, period - folded)
+        out[i] = float(np.arctan2(x_axis[1], x_axis[0]))
     return out
+
+
+def yaw_offsets(sim: SimScene) -> np.ndarray:
+    """(n,) each body's turn from axis-aligned, folded by its footprint's symmetry (a half or quarter turn)."""
+    square = np.abs(sim.sizes[:, 0] - sim.sizes[:, 1]) <= SQUARE_TOL
+    period = np.where(square, np.pi / 2, np.pi)
+    folded = signed_yaws(sim) % period
+    return np.minimum(folded, period - folded)
 
 
 def judge_goal(sim: SimScene, goal: np.ndarray, cfg: SimConfig) -> GoalVerdict:

@@ -145,6 +145,31 @@ class SimScene:
         for i in range(len(self.body_ids)):
             self.set_pose(i, pos[i])
 
+    def follow(self, believed: np.ndarray) -> None:
+        """Rename the bodies of look-alike objects (one size) after the robot's belief of them.
+
+        Objects of one size are one to anyone looking, so which of their bodies is "object i" is
+        a name, and the robot's perception gives it: the body nearest the believed pose of i (one
+        assignment per size; NaN rows keep their names). Nothing moves; the per-move judge and the
+        verdict then speak of the objects the robot moved.
+        """
+        from scipy.optimize import linear_sum_assignment
+
+        poses = self.poses()
+        _, group = np.unique(self.sizes, axis=0, return_inverse=True)
+        group = group.ravel()
+        order = np.arange(len(self.body_ids))
+        for g in np.unique(group):
+            members = np.flatnonzero((group == g) & ~np.isnan(believed).any(axis=1))
+            if len(members) < 2:
+                continue
+            cost = np.linalg.norm(np.asarray(believed)[members][:, None] - poses[members][None], axis=2)
+            rows, cols = linear_sum_assignment(cost)
+            order[members[rows]] = members[cols]
+        if (order != np.arange(len(order))).any():
+            self.body_ids = [self.body_ids[k] for k in order]
+            self.object_of = {body: i for i, body in enumerate(self.body_ids)}
+
     # --- physics ----------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         for _ in range(n):

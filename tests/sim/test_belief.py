@@ -1,32 +1,28 @@
-"""The robot's belief over a stack whose carrier's top is hidden by the box it carries.
-
-Two tomato soup cans (66 x 66 x 101 mm), one exactly on the other, both at their goals, in the
-table's front right corner: the camera (in front of the table, at x = 0.4) sees the lower can's
-front and left sides up to the seam and none of its top. Its "top face" used to be the upper
-band of those two sides, 14 mm low and 3.5 mm off in y; the belief took that for a move off the
-goal, and the expert then labelled the upper can `intermediate` (it rests on an object that must
-move), put it back once the lower one was seen again, and so on: the loop of rollout scene 20.
-"""
+"""The robot's belief: measured, never copied from the simulator or the command, never snapped onto the goal."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.expert import label_state
-from pantry.rollout import sim_world
 from pantry.rollout.sim_world import SimWorld
-from pantry.sim.perception import Estimate
+from pantry.sim.belief import plan_view
+from pantry.sim.perception import Detection, identify
 from pantry.world import Scene, Table
+from pantry.world.transition import configuration_violation
 
 CAN = [0.066, 0.066, 0.101]
 PUDDING = [0.035, 0.110, 0.089]
 
 
 def corner_stack() -> Scene:
-    """The two cans at their goals, and a pudding box that still has to move (so not solved)."""
+    """Two tomato soup cans, one exactly on the other at their goals in the table's front right
+    corner (the lower can's top wholly hidden), and a pudding box that still has to move."""
     sizes = np.array([CAN, CAN, PUDDING])
     pos = np.array([[0.7137, 0.0501, 0.0], [0.7137, 0.0501, 0.101], [0.3, 0.3, 0.0]])
     goal = pos.copy()
@@ -42,52 +38,111 @@ def world():
     world.close()
 
 
-def test_the_hidden_carrier_keeps_its_goal_and_the_box_on_it_is_left_standing(world):
+def test_the_first_belief_comes_from_the_camera_and_finds_the_hidden_carrier(world):
+    # The robot starts with nothing; the lower can's instance shows only its sides, its height says
+    # it is a can, and it stands under the can on it: both read at their goals, left standing.
     scene = corner_stack()
     world.reset(scene, [0, 0, 0])
+    assert np.isnan(world.belief).all()  # no copy of the true poses
     belief = world.observe(scene)
+    assert not np.isnan(world.last.perceived).any()
+    assert np.abs(world.belief - world.sim.poses()).max() < 4e-3
+    np.testing.assert_array_equal(belief.pos[:2], scene.goal[:2])  # within accept_tol: at the goal
     labels = label_state(belief)
-    assert labels[1] == keys.LEAVE and labels[0] == keys.LEAVE  # the old belief: 1 intermediate
-    assert np.isnan(world.last.perceived[0]).all()  # the lower can: reported missing
-    np.testing.assert_array_equal(belief.pos[:2], scene.goal[:2])  # remembered, at its goal
+    assert labels[0] == labels[1] == keys.LEAVE
 
 
-def test_a_height_error_alone_does_not_move_a_box_off_its_goal(world, monkeypatch):
-    # The old perception's reading of the hidden carrier: 14 mm low and 3.5 mm off in y. Put on
-    # the table under it, the reading is within the 1 cm association of the goal.
+def test_after_a_move_the_belief_is_the_measurement_not_the_command(world, monkeypatch):
+    # A sloppy placement: the box lands 3 cm from where it was sent. The belief follows the camera.
     scene = corner_stack()
     world.reset(scene, [0, 0, 0])
-    reading = scene.pos.copy()
-    reading[0] += [-0.0013, -0.0035, -0.0142]
+    state = world.observe(scene)
+    set_pose = world.sim.set_pose
+    monkeypatch.setattr(world.sim, "set_pose", lambda i, pose: set_pose(i, np.asarray(pose) + [0.03, 0, 0]))
+    dest = scene.goal[2]
+    assert world.execute(2, dest, 0.0) in ("", keys.SIM_SLIPPED)  # the per-move judge may see the slip
+    monkeypatch.setattr(world.sim, "set_pose", set_pose)
+    state.pos[2] = dest
+    belief = world.observe(state)
+    truth = world.sim.poses()[2]
+    assert np.linalg.norm(world.belief[2] - truth) < 4e-3
+    assert belief.pos[2, 0] == pytest.approx(truth[0], abs=4e-3)  # 3 cm off its goal: not at it
+    assert not belief.at_goal()[2]
 
-    def perceive(*_args, **_kwargs):
-        seen = np.ones(3, dtype=bool)
-        extent = scene.sizes[:, :2].copy()
-        return Estimate(reading, seen, extent, np.full(3, 100), 0.0)
 
-    monkeypatch.setattr(sim_world, "perceive", perceive)
-    belief = world.observe(scene)
-    np.testing.assert_array_equal(belief.pos, scene.pos)  # the cans at their goals, as they are
-    assert label_state(belief)[1] == keys.LEAVE
+def test_nothing_is_snapped_onto_the_goal_beyond_accept_tol():
+    # accept_tol 5 mm: a reading 4 mm off its goal is planned at it; 7 mm off stays the reading,
+    # with or without depth noise (no noise gate). A height 14 mm low is put on its support.
+    sizes = np.array([CAN, PUDDING])
+    goal = np.array([[0.3, 0.3, 0.0], [0.6, 0.3, 0.0]])
+    measured = goal + [[0.004, 0.0, 0.0], [0.0, 0.007, -0.0]]
+    pos = plan_view(measured, sizes, goal, Table(), 0.005)
+    np.testing.assert_array_equal(pos[0], goal[0])
+    np.testing.assert_allclose(pos[1], measured[1])
+    low = np.array([[0.3, 0.3, 0.0], [0.3, 0.3, CAN[2] - 0.014]])
+    pos = plan_view(low, np.array([CAN, CAN]), low + [0.2, 0, 0], Table(), 0.005)
+    assert pos[1, 2] == CAN[2]
 
 
-@pytest.mark.parametrize("noise, moved", [(0.0, True), (0.005, False)])
-def test_under_depth_noise_a_reading_12_mm_off_is_not_taken_for_a_move(noise, moved, monkeypatch):
-    # Noise-free, a reading 12 mm off the belief is a move (the gate is 1 cm); at 0.5 % depth
-    # noise the gate widens by twice a pixel's depth std at the box's range (1.5 m: 15 mm).
-    overrides = ["perception=camera", "executor=teleport", "world=sim", f"sim.camera.depth_noise={noise}"]
-    world = SimWorld(to_schema(compose_config("rollout", overrides)))
-    try:
-        scene = corner_stack()
-        world.reset(scene, [0, 0, 0])
-        reading = scene.pos.copy()
-        reading[2, 1] -= 0.012
+def test_flush_neighbours_read_into_each_other_are_planned_touching():
+    # Two boxes flush along x, measured 1.2 mm into each other: the one not at its goal gives way.
+    sizes = np.array([PUDDING, PUDDING])
+    goal = np.array([[0.2, 0.3, 0.0], [0.5, 0.5, 0.0]])
+    measured = np.array([[0.2, 0.3, 0.0], [0.2 + 0.035 - 0.0012, 0.3, 0.0]])
+    pos = plan_view(measured, sizes, goal, Table(), 0.005)
+    assert configuration_violation(sizes, pos, Table()) is None
+    np.testing.assert_array_equal(pos[0], goal[0])
+    assert pos[1, 0] - pos[0, 0] == pytest.approx(0.035, abs=1e-6)
 
-        def perceive(*_args, **_kwargs):
-            return Estimate(reading, np.ones(3, dtype=bool), scene.sizes[:, :2].copy(), np.full(3, 100), 0.0)
 
-        monkeypatch.setattr(sim_world, "perceive", perceive)
-        belief = world.observe(scene)
-        assert belief.pos[2, 1] == pytest.approx(scene.pos[2, 1] - 0.012 if moved else scene.pos[2, 1])
-    finally:
-        world.close()
+def _det(centre, top, extent, level=True) -> Detection:
+    extent = np.asarray(extent, float)
+    return Detection(
+        np.asarray(centre, float),
+        0.0,
+        top,
+        extent,
+        -extent / 2,
+        extent / 2,
+        np.zeros((2, 2), bool),
+        100,
+        level,
+    )
+
+
+def test_identity_survives_two_boxes_of_one_size():
+    # Two pudding boxes and a can. Without a prior the two boxes are interchangeable, but each gets
+    # its own detection; with a prior each keeps its own, however close they stand.
+    sizes = np.array([PUDDING, CAN, PUDDING])
+    detections = [_det([0.30, 0.3], 0.089, [0.035, 0.11]), _det([0.34, 0.3], 0.089, [0.035, 0.11])]
+    detections.append(_det([0.6, 0.5], 0.101, [0.066, 0.066]))
+    blind = identify(detections, sizes, np.full((3, 3), np.nan))
+    assert blind[1] == 2 and sorted([blind[0], blind[2]]) == [0, 1]
+    prior = np.array([[0.345, 0.3, 0.0], [0.6, 0.5, 0.0], [0.295, 0.3, 0.0]])
+    assert identify(detections, sizes, prior) == [1, 2, 0]
+    prior[[0, 2]] = prior[[2, 0]]
+    assert identify(detections, sizes, prior) == [0, 2, 1]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.sampled_from([0, 1, 2]), min_size=1, max_size=6),
+    st.lists(st.tuples(st.floats(0.05, 0.75), st.floats(0.05, 0.85), st.sampled_from([0, 1, 2])), max_size=8),
+)
+def test_no_detection_is_ever_given_to_two_objects(kinds, seen):
+    # Whatever the catalog and the detections (look-alikes, too many or too few), the assignment is
+    # one to one, and a detection only goes to an object whose height puts it on a support.
+    catalog = np.array([PUDDING, CAN, [0.085, 0.085, 0.033]])
+    sizes = catalog[kinds]
+    detections = [_det([x, y], catalog[k, 2], catalog[k, :2]) for x, y, k in seen]
+    assigned = identify(detections, sizes, np.full((len(sizes), 3), np.nan))
+    used = [d for d in assigned if d is not None]
+    assert len(used) == len(set(used))
+    for i, d in enumerate(assigned):
+        if d is not None:
+            assert abs(detections[d].top - sizes[i, 2]) <= 0.015
+    per_kind = {k: sum(1 for x in seen if x[2] == k) for k in range(3)}
+    for k in range(3):  # every kind gets as many detections as it has objects or detections
+        objects = [i for i, kind in enumerate(kinds) if kind == k]
+        got = sum(assigned[i] is not None for i in objects)
+        assert got == min(len(objects), per_kind[k])

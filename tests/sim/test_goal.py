@@ -185,3 +185,21 @@ def test_a_box_knocked_during_the_episode_where_the_robot_cannot_see_it_is_never
         assert not row["success"] and row[keys.SIM_BELIEF_SOLVED]
         assert row["reason"] == keys.OUTCOME_OFF_GOAL
     assert metrics[keys.METRICS_SIM]["false_successes"] == len(knocked)
+
+
+def test_a_box_knocked_during_the_episode_in_view_is_seen_and_put_back(tmp_path, monkeypatch):
+    # The same push, seen by the robot: it replans from what it sees, and the verdict agrees.
+    observe = SimWorld.observe
+
+    def knocking(world: SimWorld, state: Scene) -> Scene:
+        if world.observations == 1:
+            at_goal = np.flatnonzero(np.abs(world.sim.poses() - state.goal).max(axis=1) < 1e-3)
+            if len(at_goal):
+                _knock(world, int(at_goal[0]), state.goal)
+        return observe(world, state)
+
+    monkeypatch.setattr(SimWorld, "observe", knocking)
+    overrides = ["perception=camera", "executor=teleport", "n_objects=4", "episodes=6"]
+    metrics, rows, final = _rollout(tmp_path, monkeypatch, *overrides)
+    _consistent(rows, final)
+    assert metrics[keys.METRICS_SIM]["false_successes"] == 0

@@ -130,6 +130,9 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
         assert placed[0] >= 0.09 + 0.03 - 1e-9 and placed[1] >= scene.table.depth  # on the strip, apart
         apply_move(scene, 0, placed)  # a legal move of the world (raises otherwise)
         assert np.abs(world.sim.poses()[0] - placed).max() < 3e-3
-        assert np.array_equal(world.belief[0], placed)
+        # the belief waits for the next look (a measurement); the command says only where to look first
+        assert np.array_equal(world.prior[0], placed) and np.abs(world.belief[0] - pos[0]).max() < 1e-3
+        world.observe(apply_move(state, 0, placed))
+        assert np.array_equal(world.belief[0], world.sim.poses()[0])  # perception=truth measures exactly
     finally:
         world.close()

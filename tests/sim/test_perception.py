@@ -59,15 +59,73 @@ def test_depth_at_chosen_pixels_matches_the_pinhole_model(sim, rollout_cfg):
 
 
 def test_noise_free_poses_are_recovered_within_4_mm(sim, rollout_cfg):
-    # Spread out, nothing hides anything: every object is seen and placed within 4 mm.
+    # Spread out, nothing hides anything: every object is seen and placed within 4 mm, with no prior.
     sizes = [[0.06, 0.158, 0.21], [0.085, 0.085, 0.033], [0.05, 0.097, 0.082], [0.038, 0.089, 0.175]]
     pos = [[0.15, 0.2, 0.0], [0.6, 0.2, 0.0], [0.2, 0.7, 0.0], [0.6, 0.75, 0.0]]
     scene = scene_of(sizes, pos)
     sim.load(scene)
     camera = Camera(rollout_cfg.sim.camera)
-    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes, scene.pos)
+    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes)
     assert estimate.seen.all()
     assert np.linalg.norm(estimate.pos - scene.pos, axis=1).max() <= 4e-3
+    assert np.abs(estimate.yaw).max() <= np.radians(1.0)
+
+
+def _matched_errors(estimate, truth: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """Per object, metres from the truth, look-alikes (one size) matched to their nearest bodies."""
+    from scipy.optimize import linear_sum_assignment
+
+    body = np.arange(len(sizes))
+    _, group = np.unique(sizes, axis=0, return_inverse=True)
+    for g in np.unique(group.ravel()):
+        members = np.flatnonzero(group.ravel() == g)
+        if len(members) > 1 and estimate.seen[members].all():
+            cost = np.linalg.norm(estimate.pos[members][:, None] - truth[members][None], axis=2)
+            rows, cols = linear_sum_assignment(cost)
+            body[members[rows]] = members[cols]
+    return np.linalg.norm(estimate.pos - truth[body], axis=1)
+
+
+def test_every_pose_of_rendered_scenes_is_recovered_from_no_belief(sim):
+    # world=sim scenes of 5 objects (stacks of two, look-alikes among them), settled, one view and no
+    # prior at all: every object found, each within 6 mm of where the simulator has it, and
+    # look-alikes never given the same detection.
+    from pantry.cli.app import compose_config, to_schema
+
+    cfg = to_schema(compose_config("rollout", ["perception=camera", "executor=arm", "world=sim"]))
+    camera = Camera(cfg.sim.camera)
+    errors, stacked = [], 0
+    for k in range(4):
+        scene = sample_scene(np.random.default_rng([2000, k]), 5, cfg.world, cfg.sim.stack_inset, True)
+        sim.load(scene)
+        sim.settle()
+        truth = sim.poses()
+        stacked += int((truth[:, 2] > 1e-3).sum())
+        estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes)
+        assert estimate.seen.all()
+        assert len({tuple(row) for row in estimate.pos.round(6)}) == scene.n  # no detection used twice
+        errors += _matched_errors(estimate, truth, scene.sizes).tolist()
+    assert stacked >= 2
+    assert max(errors) <= 6e-3 and np.median(errors) <= 2e-3
+
+
+@pytest.mark.parametrize("yaw", [0.05, -0.12, 0.3])
+def test_yaw_is_read_from_the_top_face(sim, rollout_cfg, yaw):
+    import pybullet as p
+
+    sizes = [[0.06, 0.158, 0.21], [0.085, 0.085, 0.033], [0.05, 0.097, 0.082]]
+    pos = [[0.2, 0.3, 0.0], [0.6, 0.25, 0.0], [0.45, 0.65, 0.0]]
+    scene = scene_of(sizes, pos)
+    sim.load(scene)
+    for i in range(scene.n):  # each box turned about its vertical axis through its centre
+        centre, _ = p.getBasePositionAndOrientation(sim.body_ids[i], physicsClientId=sim.client)
+        quat = p.getQuaternionFromEuler([0.0, 0.0, yaw])
+        p.resetBasePositionAndOrientation(sim.body_ids[i], centre, quat, physicsClientId=sim.client)
+    camera = Camera(rollout_cfg.sim.camera)
+    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes)
+    assert estimate.seen.all()
+    assert np.abs(estimate.yaw - yaw).max() <= np.radians(1.5)
+    assert np.linalg.norm(estimate.pos - scene.pos, axis=1).max() <= 5e-3
 
 
 def median_error(sim, rollout_cfg, noise: float, dropout: float) -> float:
@@ -91,25 +149,32 @@ def test_errors_grow_with_depth_noise(sim, rollout_cfg):
 
 
 def test_a_hidden_object_is_reported_missing_not_invented(sim, rollout_cfg):
-    # A 25 cm wall between the camera (in front, y < 0) and a tuna can just behind it.
+    # A 25 cm wall between the camera (in front, y < 0) and a tuna can just behind it: the first view
+    # misses the can; the second, from behind the table, finds it.
     sizes = [[0.3, 0.05, 0.25], [0.085, 0.085, 0.033], [0.05, 0.097, 0.082]]
     pos = [[0.4, 0.4, 0.0], [0.4, 0.48, 0.0], [0.15, 0.7, 0.0]]
     scene = scene_of(sizes, pos)
     sim.load(scene)
     camera = Camera(rollout_cfg.sim.camera)
-    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes, scene.pos)
+    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes)
     assert estimate.seen.tolist() == [True, False, True]
     assert np.isnan(estimate.pos[1]).all()
+    behind = Camera(rollout_cfg.sim.camera, mirrored=True)
+    again = perceive([behind.render(sim.client)], [behind], set(sim.table_ids), scene.sizes)
+    assert again.seen[1] and np.linalg.norm(again.pos[1] - scene.pos[1]) <= 4e-3
 
 
-def test_a_box_under_another_of_its_footprint_is_missing_not_misplaced(sim, rollout_cfg):
-    # Two sugar boxes, one exactly on the other: the lower one's top face is wholly hidden and
-    # the camera sees only its front side, whose upper edge is no top face (it lies 44.5 mm,
-    # half the box's depth, in front of the footprint centre).
+def test_a_box_under_another_of_its_footprint_is_found_under_it(sim, rollout_cfg):
+    # Two sugar boxes, one exactly on the other: the lower one's top face is wholly hidden and the
+    # camera sees only its front side. Its instance is there, its height says which catalog object
+    # it is, and it stands under the box on it; the upper box's face is level and seen.
     sugar = [0.038, 0.089, 0.175]
-    scene = scene_of([sugar, sugar], [[0.4, 0.083, 0.0], [0.4, 0.083, 0.175]])
+    scene = scene_of(
+        [sugar, sugar, [0.05, 0.097, 0.082]], [[0.4, 0.083, 0.0], [0.4, 0.083, 0.175], [0.6, 0.5, 0]]
+    )
     sim.load(scene)
     camera = Camera(rollout_cfg.sim.camera)
-    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes, scene.pos)
-    assert estimate.seen.tolist() == [False, True]
-    assert np.linalg.norm(estimate.pos[1] - scene.pos[1]) < 4e-3
+    estimate = perceive([camera.render(sim.client)], [camera], set(sim.table_ids), scene.sizes)
+    assert estimate.seen.all()
+    errors = _matched_errors(estimate, scene.pos, scene.sizes)
+    assert errors.max() < 4e-3
