@@ -16,7 +16,9 @@ eval_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 20, 30, 50, 10
 eval_graphs: 300
 # geometric is the best model (README: the per-model sweep); attention is left out here: 78 s
 # per epoch on 28k states, below relational_plus, it alone took most of the 30 minutes
-models: [gnn, relational_plus, geometric]
+# learned: the network that finds the relations from raw geometry (pantry/model/learned.py),
+# on the same 20k states as the others (the goals of issue 21 are for 200k states)
+models: [gnn, relational_plus, geometric, learned]
 seeds: 3
 epochs: 10
 batch_size: 128
@@ -35,7 +37,7 @@ rollout_episodes: [200, 200, 60, 20, 6]  # what fits beside the rest; the issue'
 optimal_objects: [2, 3, 4, 5, 6]
 strategy_objects: [5, 15, 30]
 optimal_scenes: 20
-curve_models: [gnn, geometric]
+curve_models: [gnn, geometric, learned]
 curve_graphs: [100, 300, 1000]  # per count: 1k, 3k, 10k states; the main runs are the 20k point
 curve_objects: [5, 15, 30]
 # The rule-based reference beside the networks (pantry.evaluate.reference): a CART tree of depth
