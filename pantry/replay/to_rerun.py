@@ -25,6 +25,7 @@ from pantry import keys
 from pantry.atomic import temporary_path
 from pantry.expert.planner import choose_from
 from pantry.replay.blueprint import replay_blueprint
+from pantry.replay.columns import Rows
 from pantry.rollout.foxglove_scene import (
     GOAL_COLOR,
     ILLEGAL_COLOR,
@@ -34,6 +35,10 @@ from pantry.rollout.foxglove_scene import (
     table_boxes,
 )
 from pantry.rollout.records import Episode, StepRecord, Table
+
+# A file needs no low latency: rows of one entity gather into large chunks, so the per-chunk
+# schema and index overhead is paid a few times per entity, not once every 8 ms of logging.
+FILE_BATCHING = rr.ChunkBatcherConfig(flush_tick=3600.0, flush_num_bytes=64 * 2**20, flush_num_rows=2**20)
 
 
 @dataclass
@@ -90,77 +95,103 @@ EXPERT_COLOR = (0.10, 0.45, 0.95, 1.0)  # the expert's move, when it differs fro
 
 
 def _object_text(i: int, step: StepRecord, predicted: int | None) -> str:
-    """The box label: index, the model's class and the expert's, and the probabilities."""
+    """The box label: index, the model's class and the expert's (the probabilities are in the
+    hover: in the label they would change, and be logged again, at every step)."""
     expert = None if step.labels is None else keys.LABEL_NAMES[int(step.labels[i])]
     if predicted is None:
         return f"{i} {expert or '?'}"
     model = keys.LABEL_NAMES[predicted]
     mark = "" if expert is None else (" ✓" if model == expert else " ✗")
-    probs = " ".join(f"{name[0]}={step.probs[i, c]:.2f}" for c, name in enumerate(keys.LABEL_NAMES))
-    return f"{i} model={model} expert={expert or '?'}{mark} ({probs})"
+    return f"{i} model={model} expert={expert or '?'}{mark}"
 
 
-def _log_objects(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> int:
+class _Shown:
+    """What the viewer shows of each object of the current episode, so that a step adds only
+    what changed: a moved object's transform, a box whose colour or label changed, hover
+    values that changed. Rerun shows the latest value of each component (latest-at), so
+    every step still reads whole wherever the timeline is scrubbed to."""
+
+    def __init__(self, n: int) -> None:
+        self.centers: list[np.ndarray | None] = [None] * n
+        self.look: list[tuple | None] = [None] * n
+        self.hover: list[dict | None] = [None] * n
+
+
+def _object_fields(step: StepRecord, i: int, guess: int | None, judged: bool) -> tuple:
+    """(colour, label, hover) of object i in `step`."""
+    if judged:
+        color = CORRECT_COLOR if guess == int(step.labels[i]) else WRONG_COLOR
+    else:
+        classes = step.classes
+        color = class_color(None if classes is None else int(classes[i]))
+    hover: dict = {}
+    if step.labels is not None:
+        hover["expert"] = keys.LABEL_NAMES[int(step.labels[i])]
+    if guess is not None:
+        hover["model"] = keys.LABEL_NAMES[guess]
+        hover |= {f"p_{name}": float(step.probs[i, c]) for c, name in enumerate(keys.LABEL_NAMES)}
+    return tuple(_rgba8(color)), _object_text(i, step, guess), hover
+
+
+def _log_objects(rows: Rows, episode: Episode, step: StepRecord, shown: _Shown) -> int:
     """Boxes coloured by correctness when the model predicted and the expert labelled
-    (by class otherwise); returns the number of wrong predictions."""
+    (by class otherwise), each component only when it changed; returns the wrong predictions."""
     header = episode.header
     predicted = None if step.probs is None else np.argmax(step.probs, axis=1)
     judged = predicted is not None and step.labels is not None
     wrong = 0
     for i in range(header.n_objects):
+        path = f"{keys.ENTITY_OBJECTS}/{i}"
         guess = None if predicted is None else int(predicted[i])
-        if judged:
-            ok = guess == int(step.labels[i])
-            wrong += not ok
-            color = CORRECT_COLOR if ok else WRONG_COLOR
+        wrong += judged and guess != int(step.labels[i])
+        center = box_center(step.poses[i], header.sizes[i])
+        if shown.centers[i] is None or not np.array_equal(center, shown.centers[i]):
+            rows.add(path, rr.Transform3D, translation=center)  # the box moves as a whole
+            shown.centers[i] = center
+        color, label, hover = _object_fields(step, i, guess, judged)
+        if shown.look[i] is None:  # the episode's first step: the whole box, at its transform
+            rows.add(
+                path, rr.Boxes3D, centers=np.zeros(3), half_sizes=header.sizes[i] / 2.0,
+                colors=np.array(color, np.uint8), labels=label, fill_mode="solid",
+            )  # fmt: skip
+            rows.add(path, rr.AnyValues, object_type=header.object_types[i], **hover)
         else:
-            classes = step.classes
-            color = class_color(None if classes is None else int(classes[i]))
-        box = rr.Boxes3D(
-            centers=[box_center(step.poses[i], header.sizes[i])],
-            half_sizes=[header.sizes[i] / 2.0],
-            colors=[_rgba8(color)],
-            labels=[_object_text(i, step, guess)],
-            fill_mode="solid",
-        )
-        hover = {"object_type": header.object_types[i]}
-        if step.labels is not None:
-            hover["expert"] = keys.LABEL_NAMES[int(step.labels[i])]
-        if guess is not None:
-            hover["model"] = keys.LABEL_NAMES[guess]
-            hover |= {f"p_{name}": float(step.probs[i, c]) for c, name in enumerate(keys.LABEL_NAMES)}
-        rec.log(f"{keys.ENTITY_OBJECTS}/{i}", box, rr.AnyValues(**hover))
+            if (color, label) != shown.look[i]:
+                rows.add(path, rr.Boxes3D, colors=np.array(color, np.uint8), labels=label)
+            if hover != shown.hover[i]:
+                rows.add(path, rr.AnyValues, **hover)
+        shown.look[i], shown.hover[i] = (color, label), hover
     return wrong
 
 
-def _log_expert_move(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> int | None:
+def _log_expert_move(rows: Rows, episode: Episode, step: StepRecord) -> int | None:
     """Mark the object the expert would move (its goal arrow for a target move); returns it."""
     header = episode.header
     if step.labels is None or not np.any((step.labels == keys.TARGET) | (step.labels == keys.INTERMEDIATE)):
-        rec.log(keys.ENTITY_EXPERT_MOVE, rr.Clear(recursive=False))
+        rows.clear(keys.ENTITY_EXPERT_MOVE, recursive=False)
         return None
     node, kind = choose_from(step.poses, header.goals, step.labels)
     if step.move is not None and step.move.node == node:  # same object: the policy's arrow says it
-        rec.log(keys.ENTITY_EXPERT_MOVE, rr.Clear(recursive=False))
+        rows.clear(keys.ENTITY_EXPERT_MOVE, recursive=False)
         return node
     tail = box_center(step.poses[node], header.sizes[node])
+    color = np.array(_rgba8(EXPERT_COLOR), np.uint8)
     if kind == keys.TARGET:
         head = box_center(header.goals[node], header.sizes[node])
-        mark = rr.Arrows3D(
-            origins=[tail],
-            vectors=[head - tail],
-            colors=[_rgba8(EXPERT_COLOR)],
-            labels=["expert"],
-            radii=0.003,
-        )
+        rows.add(
+            keys.ENTITY_EXPERT_MOVE, rr.Arrows3D, origins=tail, vectors=head - tail, colors=color,
+            labels="expert", radii=0.003,
+        )  # fmt: skip
     else:  # the intermediate pose is the expert's scan; the object is what matters
         top = tail + np.array([0.0, 0.0, header.sizes[node][2] / 2.0 + 0.02])
-        mark = rr.Points3D([top], colors=[_rgba8(EXPERT_COLOR)], labels=["expert: intermediate"], radii=0.01)
-    rec.log(keys.ENTITY_EXPERT_MOVE, mark)
+        rows.add(
+            keys.ENTITY_EXPERT_MOVE, rr.Points3D, positions=top, colors=color,
+            labels="expert: intermediate", radii=0.01,
+        )  # fmt: skip
     return node
 
 
-def _log_probs(rec: rr.RecordingStream, step: StepRecord, expert_node: int | None) -> None:
+def _log_probs(rows: Rows, step: StepRecord, expert_node: int | None) -> None:
     if step.probs is None:
         return
     colors = {keys.ENTITY_PROBS_CHOSEN: CORRECT_COLOR, keys.ENTITY_PROBS_EXPERT: EXPERT_COLOR}
@@ -169,41 +200,40 @@ def _log_probs(rec: rr.RecordingStream, step: StepRecord, expert_node: int | Non
         (keys.ENTITY_PROBS_EXPERT, expert_node),
     ):
         if node is None:
-            rec.log(path, rr.Clear(recursive=False))
+            rows.clear(path, recursive=False)
         else:
-            rec.log(path, rr.BarChart(step.probs[node].astype(np.float32), color=_rgba8(colors[path])))
+            rows.add(
+                path, rr.BarChart, values=step.probs[node], color=np.array(_rgba8(colors[path]), np.uint8)
+            )
 
 
-def _log_step(rec: rr.RecordingStream, episode: Episode, step: StepRecord) -> None:
+def _log_step(rows: Rows, episode: Episode, step: StepRecord, shown: _Shown) -> None:
     header = episode.header
-    wrong = _log_objects(rec, episode, step)
+    wrong = _log_objects(rows, episode, step, shown)
     if step.probs is not None and step.labels is not None:
-        rec.log(f"{keys.ENTITY_ERRORS}/{header.episode}", rr.Scalars(float(wrong)))
+        rows.add(f"{keys.ENTITY_ERRORS}/{header.episode}", rr.Scalars, scalars=float(wrong))
     if step.move is None:
-        rec.log(keys.ENTITY_MOVE, rr.Clear(recursive=False))
+        rows.clear(keys.ENTITY_MOVE, recursive=False)
     else:
         m = step.move
         tail = box_center(step.poses[m.node], header.sizes[m.node])
         head = box_center(m.dest, header.sizes[m.node])
         color = LABEL_COLORS[m.kind] if step.legal else ILLEGAL_COLOR
-        arrow = rr.Arrows3D(
-            origins=[tail],
-            vectors=[head - tail],
-            colors=[_rgba8(color)],
-            labels=[f"chosen: {keys.LABEL_NAMES[m.kind]}"],
-            radii=0.004,
-        )
-        rec.log(keys.ENTITY_MOVE, arrow)
+        rows.add(
+            keys.ENTITY_MOVE, rr.Arrows3D, origins=tail, vectors=head - tail,
+            colors=np.array(_rgba8(color), np.uint8), labels=f"chosen: {keys.LABEL_NAMES[m.kind]}", radii=0.004,
+        )  # fmt: skip
         level = rr.TextLogLevel.INFO if step.legal else rr.TextLogLevel.WARN
-        rec.log(keys.ENTITY_MOVE_LOG, rr.TextLog(_move_text(episode, step), level=level))
-    expert_node = _log_expert_move(rec, episode, step)
-    _log_probs(rec, step, expert_node)
+        rows.add(keys.ENTITY_MOVE_LOG, rr.TextLog, text=_move_text(episode, step), level=level)
+    expert_node = _log_expert_move(rows, episode, step)
+    _log_probs(rows, step, expert_node)
 
 
-def log_episode(rec: rr.RecordingStream, episode: Episode, tick: int) -> int:
-    """Log one episode from `tick` on; returns the first tick after it."""
+def log_episode(rec: rr.RecordingStream, rows: Rows, episode: Episode, tick: int) -> int:
+    """Add one episode's rows from `tick` on (a simulated one's camera goes to `rec` at once);
+    returns the first tick after it."""
     header = episode.header
-    _set_time(rec, tick, header.episode, 0)
+    rows.set_time(tick, header.episode, 0)
     for path in (
         keys.ENTITY_OBJECTS,
         keys.ENTITY_GOALS,
@@ -211,42 +241,37 @@ def log_episode(rec: rr.RecordingStream, episode: Episode, tick: int) -> int:
         keys.ENTITY_EXPERT_MOVE,
         keys.ENTITY_PROBS,
     ):
-        rec.log(path, rr.Clear(recursive=True))
+        rows.clear(path, recursive=True)
     for i in range(header.n_objects):
-        goal = rr.Boxes3D(
-            centers=[box_center(header.goals[i], header.sizes[i])],
-            half_sizes=[header.sizes[i] / 2.0],
-            colors=[_rgba8(GOAL_COLOR)],
+        rows.add(
+            f"{keys.ENTITY_GOALS}/{i}", rr.Boxes3D, centers=box_center(header.goals[i], header.sizes[i]),
+            half_sizes=header.sizes[i] / 2.0, colors=np.array(_rgba8(GOAL_COLOR), np.uint8),
             fill_mode="majorwireframe",  # faint outline: the goal must not hide the object
-        )
-        rec.log(f"{keys.ENTITY_GOALS}/{i}", goal)
+        )  # fmt: skip
     if episode.sim:  # a simulated rollout: camera, perception, gripper (pantry.replay.sim_view)
         from pantry.replay.sim_view import log_sim_episode_start
 
+        _set_time(rec, tick, header.episode, 0)
         log_sim_episode_start(rec, header)
-    rec.log(
-        keys.ENTITY_MOVE_LOG,
-        rr.TextLog(
-            f"episode {header.episode}: policy {header.policy}, {header.n_objects} objects, "
-            f"seed {header.seed}",
-            level=rr.TextLogLevel.DEBUG,
-        ),
-    )
+    text = f"episode {header.episode}: policy {header.policy}, {header.n_objects} objects, seed {header.seed}"
+    rows.add(keys.ENTITY_MOVE_LOG, rr.TextLog, text=text, level=rr.TextLogLevel.DEBUG)
     last = -1
+    shown = _Shown(header.n_objects)
     for step in episode.steps:
         # The step number, not the list position, places a state: gaps stay visible.
         last = step.step
-        _set_time(rec, tick + step.step, header.episode, step.step)
-        _log_step(rec, episode, step)
+        rows.set_time(tick + step.step, header.episode, step.step)
+        _log_step(rows, episode, step, shown)
         if step.step in episode.sim:
             from pantry.replay.sim_view import log_sim_step
 
+            _set_time(rec, tick + step.step, header.episode, step.step)
             log_sim_step(rec, header, episode.sim[step.step])
     end = tick + last + 1
     if episode.outcome is not None:
-        _set_time(rec, end, header.episode, last + 1)
+        rows.set_time(end, header.episode, last + 1)
         text, level = _outcome_text(episode)
-        rec.log(keys.ENTITY_MOVE_LOG, rr.TextLog(text, level=level))
+        rows.add(keys.ENTITY_MOVE_LOG, rr.TextLog, text=text, level=level)
         end += 1
     return end
 
@@ -256,21 +281,23 @@ def log_episodes(rec: rr.RecordingStream, episodes: Iterable[Episode]) -> Replay
     rec.log(keys.ENTITY_WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     tick = n_episodes = n_steps = 0
     table: Table | None = None
+    rows = Rows()
     for episode in episodes:
         if table is None:
             # One rollout or dataset has one table config; the first episode's stands for all.
             table = episode.header.table
             _log_table(rec, table)
-        tick = log_episode(rec, episode, tick)
+        tick = log_episode(rec, rows, episode, tick)
         n_episodes += 1
         n_steps += len(episode.steps)
+    rows.send(rec)
     return ReplaySummary(episodes=n_episodes, steps=n_steps)
 
 
 def save_rrd(episodes: Iterable[Episode], path: str | Path) -> ReplaySummary:
     """Write the episodes and the replay blueprint to an `.rrd` file, atomically."""
     episodes = list(episodes)
-    rec = rr.RecordingStream(keys.RERUN_APP_ID)
+    rec = rr.RecordingStream(keys.RERUN_APP_ID, batcher_config=FILE_BATCHING)
     with temporary_path(path) as tmp:
         rec.save(tmp, default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes)))
         summary = log_episodes(rec, episodes)

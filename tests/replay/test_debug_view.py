@@ -65,9 +65,10 @@ def test_objects_are_coloured_by_correctness_with_both_labels(tmp_path: Path) ->
     colours = {i: _column(found[f"{keys.ENTITY_OBJECTS}/{i}"], "colors")[0][0] for i in range(3)}
     assert colours == {0: _rgba8(CORRECT_COLOR), 1: _rgba8(WRONG_COLOR), 2: _rgba8(WRONG_COLOR)}
     label = _column(found[f"{keys.ENTITY_OBJECTS}/1"], "labels")[0][0]
-    assert "model=leave" in label and "expert=target" in label and "l=0.70" in label
+    assert "model=leave" in label and "expert=target" in label
     hover = found[f"{keys.ENTITY_OBJECTS}/1"]
     assert _column(hover, "expert")[0] == ["target"] and _column(hover, "model")[0] == ["leave"]
+    assert _column(hover, "p_leave")[0] == [0.7]  # the probabilities: in the hover
     # errors: 2 wrong objects at the one step of episode 0
     assert _column(found[f"{keys.ENTITY_ERRORS}/0"], "scalars")[0] == [2.0]
 

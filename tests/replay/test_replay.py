@@ -96,8 +96,7 @@ def expected_rows(episodes: list[Episode]) -> Counter:
     want: Counter = Counter()
     for e in episodes:
         n = e.header.n_objects
-        for i in range(n):
-            want[f"{keys.ENTITY_OBJECTS}/{i}"] += len(e.steps)
+        for i in range(n):  # objects: only what changed (assert_every_step_shown checks them)
             want[f"{keys.ENTITY_GOALS}/{i}"] += 1
         want[keys.ENTITY_MOVE] += 1 + len(e.steps)  # the episode's clear, then arrow or clear
         want[keys.ENTITY_MOVE_LOG] += 1 + sum(s.move is not None for s in e.steps) + 1
@@ -108,6 +107,60 @@ def expected_rows(episodes: list[Episode]) -> Counter:
                 want[keys.ENTITY_PROBS_EXPERT] += 1
                 want[f"{keys.ENTITY_ERRORS}/{e.header.episode}"] += 1
     return want
+
+
+def object_rows(rrd: Path) -> dict[str, list[tuple[int, int, str, object]]]:
+    """entity -> (tick, row order, component, value) of every object row, in the order sent."""
+    found: dict[str, list] = {}
+    order = 0
+    for chunk in RrdReader(rrd).stream():
+        path = chunk.entity_path.lstrip("/")
+        if not path.startswith(f"{keys.ENTITY_OBJECTS}/") or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        ticks = batch.column(keys.TIMELINE_TICK).to_pylist()
+        for name in batch.schema.names:
+            component = name.rsplit(":", 1)[-1]
+            if component in ("translation", "colors", "labels", "half_sizes"):
+                for tick, value in zip(ticks, batch.column(name).to_pylist()):
+                    found.setdefault(path, []).append((tick, order, component, value))
+                    order += 1
+    return found
+
+
+def latest(rows: list, component: str, tick: int) -> object:
+    """What Rerun shows of `component` at `tick`: the latest row at or before it (latest-at)."""
+    before = [(t, o, v) for t, o, c, v in rows if c == component and t <= tick and v is not None]
+    assert before, f"nothing of {component} at tick {tick}"
+    return max(before, key=lambda r: (r[0], r[1]))[2]
+
+
+def assert_every_step_shown(rrd: Path, episodes: list[Episode]) -> None:
+    """At every step's tick each object shows at its pose, with its size, in its colour: the
+    state reads whole though only what changed was logged."""
+    from pantry.replay.to_rerun import CORRECT_COLOR, WRONG_COLOR
+    from pantry.rollout.foxglove_scene import box_center, class_color
+
+    def rgba(color) -> int:
+        r, g, b, a = (round(255 * c) for c in color)
+        return (r << 24) | (g << 16) | (b << 8) | a
+
+    found, tick = object_rows(rrd), 0
+    for e in episodes:
+        for step in e.steps:
+            at = tick + step.step
+            for i in range(e.header.n_objects):
+                rows = found[f"{keys.ENTITY_OBJECTS}/{i}"]
+                want = box_center(step.poses[i], e.header.sizes[i])
+                assert np.allclose(latest(rows, "translation", at), want, atol=1e-6)
+                assert np.allclose(latest(rows, "half_sizes", at)[0], e.header.sizes[i] / 2, atol=1e-6)
+                if step.probs is not None:
+                    right = int(np.argmax(step.probs[i])) == int(step.labels[i])
+                    color = CORRECT_COLOR if right else WRONG_COLOR
+                else:
+                    color = class_color(int(step.classes[i]))
+                assert latest(rows, "colors", at) == [rgba(color)]
+        tick += e.steps[-1].step + 1 + (e.outcome is not None)
 
 
 def _has_real_reader() -> bool:
@@ -138,6 +191,11 @@ def test_save_writes_a_verified_rrd_with_a_row_per_step_per_object(
     temporal, static, timelines = rows(out)
     want = expected_rows(EPISODES)
     assert {k: temporal[k] for k in want} == dict(want)
+    assert_every_step_shown(out, EPISODES)
+    # only what changed: a moved box's transform, not every box at every step
+    moves = sum(s.move is not None for e in EPISODES for s in e.steps)
+    first = sum(e.header.n_objects for e in EPISODES)
+    assert sum(c == "translation" for r in object_rows(out).values() for *_, c, _ in r) <= first + moves
     assert static[keys.ENTITY_TABLE] == 1 and static[keys.ENTITY_STAGING] == 1
     assert {keys.TIMELINE_TICK, keys.TIMELINE_EPISODE, keys.TIMELINE_STEP} <= timelines
     assert RrdReader(out).blueprints()  # the layout travels with the recording
@@ -149,13 +207,13 @@ def test_every_episode_is_reachable_on_the_tick_timeline(tmp_path: Path, log_pat
     main([str(log_path), "--save", str(out)])
     ticks, episodes = [], []
     for chunk in RrdReader(out).stream():
-        if chunk.entity_path.lstrip("/") == f"{keys.ENTITY_OBJECTS}/0":
+        if chunk.entity_path.lstrip("/") == keys.ENTITY_MOVE:  # a clear or an arrow at every step
             batch = chunk.to_record_batch()
             ticks += batch.column(keys.TIMELINE_TICK).to_pylist()
             episodes += batch.column(keys.TIMELINE_EPISODE).to_pylist()
     assert sorted(set(episodes)) == [0, 1, 2]
     # episode 0: ticks 0-3, outcome 4; episode 1: 5-9, outcome 10; episode 2: 11-13
-    assert sorted(ticks) == [0, 1, 2, 3, 5, 6, 7, 8, 9, 11, 12, 13]
+    assert sorted(set(ticks)) == [0, 1, 2, 3, 5, 6, 7, 8, 9, 11, 12, 13]
 
 
 def test_without_a_sink_it_saves_beside_the_input(log_path: Path, capsys) -> None:
@@ -169,10 +227,12 @@ def test_episode_selects_one_episode(tmp_path: Path, log_path: Path) -> None:
     out = tmp_path / "one.rrd"
     main([str(log_path), "--episode", "1", "--save", str(out)])
     temporal, _, _ = rows(out)
-    want = expected_rows([EPISODES[1]])
-    assert {k: temporal[k] for k in temporal if k.startswith("world/objects/")} == {
-        k: v for k, v in want.items() if k.startswith("world/objects/")
+    assert {k for k in temporal if k.startswith("world/objects/")} == {
+        "world/objects/0",
+        "world/objects/1",
+        "world/objects/2",
     }
+    assert_every_step_shown(out, [EPISODES[1]])
     assert not any(k.startswith(f"{keys.ENTITY_PROBS}/") for k in temporal)  # 1 has no probs
     assert not any(k.startswith(f"{keys.ENTITY_ERRORS}/") for k in temporal)
 
@@ -197,6 +257,7 @@ def test_a_truncated_log_replays_its_complete_chunks(tmp_path: Path, log_path, c
     assert recovered == EPISODES[:2]
     want = expected_rows(recovered)
     assert {k: temporal[k] for k in want} == dict(want)
+    assert_every_step_shown(out, recovered)
 
 
 def test_bad_inputs_are_user_errors(tmp_path: Path) -> None:
@@ -341,8 +402,7 @@ def test_dataset_folder_becomes_expert_episodes(tmp_path: Path, monkeypatch) -> 
     out = tmp_path / "n2.rrd"
     assert main([str(tmp_path / "n2"), "--save", str(out)]) == 0
     verify(out)
-    temporal, _, _ = rows(out)
-    assert temporal[f"{keys.ENTITY_OBJECTS}/0"] == 3 + 1
+    assert_every_step_shown(out, episodes_from_dataset(tmp_path / "n2"))  # 3 states + the solved one
 
 
 @pytest.mark.skipif(not _has_real_reader(), reason="pantry.dataset.reader.read_tables not yet")
