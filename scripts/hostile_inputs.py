@@ -473,36 +473,105 @@ def edge_cases(work: Path, good_data: Path, good_run: Path) -> None:
 
     # bad values that gave tracebacks or crashes
     cat = "bad values, one line each"
-    edge(cat, "train lr=1e300", ["train", f"data={data}", "lr=1e300", "epochs=1", f"out={root / 'lr'}", "progress=false"], root, beside=root / "lr")
+    edge(
+        cat,
+        "train lr=1e300",
+        ["train", f"data={data}", "lr=1e300", "epochs=1", f"out={root / 'lr'}", "progress=false"],
+        root,
+        beside=root / "lr",
+    )
     for stage, extra in (
         ("train", [f"data={data}", "epochs=1"]),
         ("evaluate", [f"run={run}", *ev]),
         ("rollout", ["n_objects=3", "episodes=1"]),
     ):
         out = root / f"threads_{stage}"
-        edge(cat, f"{stage} threads=100000", [stage, *extra, "threads=100000", f"out={out}", "progress=false"], root, beside=out)
-    edge(cat, "rollout log_start=huge", ["rollout", "n_objects=3", "episodes=1", "log_start=99999999999999999999999", f"out={root / 'ls'}", "progress=false"], root, beside=root / "ls")
+        edge(
+            cat,
+            f"{stage} threads=100000",
+            [stage, *extra, "threads=100000", f"out={out}", "progress=false"],
+            root,
+            beside=out,
+        )
+    edge(
+        cat,
+        "rollout log_start=huge",
+        [
+            "rollout",
+            "n_objects=3",
+            "episodes=1",
+            "log_start=99999999999999999999999",
+            f"out={root / 'ls'}",
+            "progress=false",
+        ],
+        root,
+        beside=root / "ls",
+    )
     mcap = work / "roll" / keys.ROLLOUT_MCAP
     edge(cat, "replay --connect garbage", ["replay", str(mcap), "--connect", "garbage://x"], root)
     for stage, extra in (("generate", ["n_graphs=8"]), ("train", [f"data={data}", "epochs=1"])):
-        edge(cat, f"{stage} +foo=1", [stage, *extra, "+foo=1", f"out={root / ('foo_' + stage)}", "progress=false"], root)
-    edge(cat, "generate world.objects={}", ["generate", "n_graphs=8", "world.objects={}", f"out={root / 'noobj'}", "progress=false"], root)
-    edge(cat, "train data=[D,D]", ["train", f"data=[{data},{data}]", "epochs=1", f"out={root / 'dd'}", "progress=false"], root)
-    edge(cat, "evaluate on the run's own training data", ["evaluate", f"run={run}", f"data=[{data}]", f"out={root / 'own'}", "progress=false"], root)
+        edge(
+            cat,
+            f"{stage} +foo=1",
+            [stage, *extra, "+foo=1", f"out={root / ('foo_' + stage)}", "progress=false"],
+            root,
+        )
+    edge(
+        cat,
+        "generate world.objects={}",
+        ["generate", "n_graphs=8", "world.objects={}", f"out={root / 'noobj'}", "progress=false"],
+        root,
+    )
+    edge(
+        cat,
+        "train data=[D,D]",
+        ["train", f"data=[{data},{data}]", "epochs=1", f"out={root / 'dd'}", "progress=false"],
+        root,
+    )
+    edge(
+        cat,
+        "evaluate on the run's own training data",
+        ["evaluate", f"run={run}", f"data=[{data}]", f"out={root / 'own'}", "progress=false"],
+        root,
+    )
 
     # old outputs under a full disk: the old output must stay whole
     cat = "full disk (ulimit -f 20)"
     ds = root / "disk_ds"
     succeeds(["generate", "n_graphs=30", "seed=1", f"out={ds}", "progress=false"])
-    edge(cat, "generate overwrite=true", ["generate", "n_graphs=400", "seed=2", "overwrite=true", f"out={ds}", "progress=false"], root, keep=(ds,), fsize=20 * 1024, beside=ds)
+    edge(
+        cat,
+        "generate overwrite=true",
+        ["generate", "n_graphs=400", "seed=2", "overwrite=true", f"out={ds}", "progress=false"],
+        root,
+        keep=(ds,),
+        fsize=20 * 1024,
+        beside=ds,
+    )
     roll = root / "disk_roll"
     succeeds(["rollout", "n_objects=3", "episodes=2", f"out={roll}", "progress=false"])
-    edge(cat, "rollout overwrite=true", ["rollout", "n_objects=4", "episodes=20", "overwrite=true", f"out={roll}", "progress=false"], root, keep=(roll,), fsize=20 * 1024, beside=roll)
+    edge(
+        cat,
+        "rollout overwrite=true",
+        ["rollout", "n_objects=4", "episodes=20", "overwrite=true", f"out={roll}", "progress=false"],
+        root,
+        keep=(roll,),
+        fsize=20 * 1024,
+        beside=roll,
+    )
     rep = root / "disk_report"
     succeeds(["report", f"sweep={good_run.parent}", f"out={rep}"])
     (root / "other_sweep").mkdir()
     shutil.copytree(good_run, root / "other_sweep" / "r")
-    edge(cat, "report overwrite=true", ["report", f"sweep={root / 'other_sweep'}", "overwrite=true", f"out={rep}"], root, keep=(rep,), fsize=20 * 1024, beside=rep)
+    edge(
+        cat,
+        "report overwrite=true",
+        ["report", f"sweep={root / 'other_sweep'}", "overwrite=true", f"out={rep}"],
+        root,
+        keep=(rep,),
+        fsize=20 * 1024,
+        beside=rep,
+    )
 
     # bad checkpoints: evaluate, rollout and report each refuse them
     cat = "bad checkpoints (evaluate, rollout, report)"
@@ -526,7 +595,9 @@ def edge_cases(work: Path, good_data: Path, good_run: Path) -> None:
     spoils = {
         "1% of bytes flipped": lambda f: _flip_share(f, 0.01),
         "50% of bytes flipped": lambda f: _flip_share(f, 0.5),
-        "all weights NaN": rewritten(lambda p: [t.fill_(float("nan")) for t in p["model"].values() if t.is_floating_point()]),
+        "all weights NaN": rewritten(
+            lambda p: [t.fill_(float("nan")) for t in p["model"].values() if t.is_floating_point()]
+        ),
         "one weight NaN": rewritten(lambda p: p["model"][first].view(-1).__setitem__(0, float("nan"))),
         "half of one tensor NaN": rewritten(half_nan),
         "wrong shape": rewritten(lambda p: p["model"].update({first: torch.zeros(2, 2)})),
@@ -538,7 +609,20 @@ def edge_cases(work: Path, good_data: Path, good_run: Path) -> None:
         shutil.copytree(good_run, bad)
         spoil(bad / keys.CHECKPOINT_FILE)
         edge(cat, f"evaluate: {what}", ["evaluate", f"run={bad}", *ev, f"out={root / f'ck_ev{i}'}"], root)
-        edge(cat, f"rollout: {what}", ["rollout", f"run={bad}", "policy=model", "n_objects=3", "episodes=1", f"out={root / f'ck_ro{i}'}", "progress=false"], root)
+        edge(
+            cat,
+            f"rollout: {what}",
+            [
+                "rollout",
+                f"run={bad}",
+                "policy=model",
+                "n_objects=3",
+                "episodes=1",
+                f"out={root / f'ck_ro{i}'}",
+                "progress=false",
+            ],
+            root,
+        )
         edge(cat, f"report: {what}", ["report", f"sweep={sweep}", f"out={root / f'ck_rep{i}'}"], root)
 
     cat = "bad rollouts.mcap (report)"
@@ -548,16 +632,29 @@ def edge_cases(work: Path, good_data: Path, good_run: Path) -> None:
         shutil.copytree(good_run, sweep / "run")
         shutil.copytree(work / "roll", sweep / "roll")
         (sweep / "roll" / keys.ROLLOUT_MCAP).write_bytes(blob)
-        edge(cat, f"report: {what} rollouts.mcap", ["report", f"sweep={sweep}", f"out={root / f'mc_rep{i}'}"], root)
+        edge(
+            cat,
+            f"report: {what} rollouts.mcap",
+            ["report", f"sweep={sweep}", f"out={root / f'mc_rep{i}'}"],
+            root,
+        )
 
     # user files at the edges: none may be lost
     cat = "user files at the edges"
-    for i, names in enumerate((["a.partial-1", "notes.txt"], ["x.pantry-old"], ["y.pantry-staging"], ["z.partial-9"])):
+    for i, names in enumerate(
+        (["a.partial-1", "notes.txt"], ["x.pantry-old"], ["y.pantry-staging"], ["z.partial-9"])
+    ):
         home = root / f"tmpnames{i}"
         home.mkdir()
         for n in names:
             (home / n).write_text("mine\n")
-        edge(cat, f"generate out= a folder of {names}", ["generate", "n_graphs=8", f"out={home}", "overwrite=true", "progress=false"], root, keep=(home,))
+        edge(
+            cat,
+            f"generate out= a folder of {names}",
+            ["generate", "n_graphs=8", f"out={home}", "overwrite=true", "progress=false"],
+            root,
+            keep=(home,),
+        )
     inside = root / "ds_with_mine"
     succeeds(["generate", "n_graphs=8", f"out={inside}", "progress=false"])
     (inside / "draft.partial-3").write_text("mine\n")
@@ -571,18 +668,52 @@ def edge_cases(work: Path, good_data: Path, good_run: Path) -> None:
         (home / "thesis.tex").write_text("years of work\n")
         digest = hashlib.sha256(b"years of work\n").hexdigest()
         (home / info_name).write_text(json.dumps({"schema_version": 2, "sha256": {"thesis.tex": digest}}))
-        edge(cat, f"a foreign {info_name} naming the user's files", ["generate", "n_graphs=8", f"out={home}", "overwrite=true", "progress=false"], root, keep=(home,))
+        edge(
+            cat,
+            f"a foreign {info_name} naming the user's files",
+            ["generate", "n_graphs=8", f"out={home}", "overwrite=true", "progress=false"],
+            root,
+            keep=(home,),
+        )
     shards = root / "shards"
     for k in range(2):
-        succeeds(["generate", "n_graphs=20", "block_size=10", f"shard={k}", "num_shards=2", f"out={shards / str(k)}", "progress=false"])
-    edge(cat, "merge out= one of its shards", ["merge", f"shards=[{shards / '0'},{shards / '1'}]", f"out={shards / '0'}", "overwrite=true"], root, keep=(shards,))
+        succeeds(
+            [
+                "generate",
+                "n_graphs=20",
+                "block_size=10",
+                f"shard={k}",
+                "num_shards=2",
+                f"out={shards / str(k)}",
+                "progress=false",
+            ]
+        )
+    edge(
+        cat,
+        "merge out= one of its shards",
+        ["merge", f"shards=[{shards / '0'},{shards / '1'}]", f"out={shards / '0'}", "overwrite=true"],
+        root,
+        keep=(shards,),
+    )
     target = root / "link_target"
     succeeds(["generate", "n_graphs=8", f"out={target}", "progress=false"])
     link = root / "link"
     link.symlink_to(target)
-    edge(cat, "out= a symlink", ["generate", "n_graphs=9", f"out={link}", "overwrite=true", "progress=false"], root, keep=(link, target))
+    edge(
+        cat,
+        "out= a symlink",
+        ["generate", "n_graphs=9", f"out={link}", "overwrite=true", "progress=false"],
+        root,
+        keep=(link, target),
+    )
     for out in (".", "/", "x" * 300):
-        edge(cat, f"out={out[:12]}{'...' if len(out) > 12 else ''}", ["generate", "n_graphs=8", f"out={out}", "progress=false"], root, keep=(root / "tmpnames0",))
+        edge(
+            cat,
+            f"out={out[:12]}{'...' if len(out) > 12 else ''}",
+            ["generate", "n_graphs=8", f"out={out}", "progress=false"],
+            root,
+            keep=(root / "tmpnames0",),
+        )
 
     # kills and reruns
     cat = "kills, reruns, stale writers"
@@ -613,20 +744,54 @@ def edge_cases(work: Path, good_data: Path, good_run: Path) -> None:
     (up.parent / f".{up.name}.pantry-old" / keys.MANIFEST_FILE).write_text("{}")
     staged = up.parent / f".{up.name}.pantry-staging"
     shutil.copytree(up, staged)
-    edge(cat, "an up-to-date rerun tidies a kill's staging and old folders", ["generate", "n_graphs=8", f"out={up}", "progress=false"], root, works=True, beside=up)
+    edge(
+        cat,
+        "an up-to-date rerun tidies a kill's staging and old folders",
+        ["generate", "n_graphs=8", f"out={up}", "progress=false"],
+        root,
+        works=True,
+        beside=up,
+    )
     stale = root / "stale_ds"
     staging = stale.parent / f".{stale.name}.pantry-staging"
     staging.mkdir()
     (staging / ".pantry-owner").write_text(f"{os.getppid()}\n")  # a live pid that is not a pantry writer
-    edge(cat, "a staging folder whose recorded pid is alive but not a writer", ["generate", "n_graphs=8", f"out={stale}", "progress=false"], root, works=True, beside=stale)
-    edge(cat, "reproduce overwrite=true is a key", ["reproduce", "overwrite=true", "--cfg", "job"], root, works=True)
+    edge(
+        cat,
+        "a staging folder whose recorded pid is alive but not a writer",
+        ["generate", "n_graphs=8", f"out={stale}", "progress=false"],
+        root,
+        works=True,
+        beside=stale,
+    )
+    edge(
+        cat,
+        "reproduce overwrite=true is a key",
+        ["reproduce", "overwrite=true", "--cfg", "job"],
+        root,
+        works=True,
+    )
     far = root / "elsewhere"
     far.mkdir()
     rel_root = work
     rel_data = os.path.relpath(good_data, rel_root)
     rel_run = rel_root / "rel_sweep" / "rel_run"
     succeeds(["train", f"data={rel_data}", f"out={rel_run}", "epochs=1", "progress=false"])
-    edge(cat, "evaluate a run (relative data path) from another folder", ["evaluate", f"run={rel_run}", "n_objects=[2]", "n_graphs=5", f"data_root={work / 'eval'}", f"out={root / 'far_ev'}", "progress=false"], far, works=True)
+    edge(
+        cat,
+        "evaluate a run (relative data path) from another folder",
+        [
+            "evaluate",
+            f"run={rel_run}",
+            "n_objects=[2]",
+            "n_graphs=5",
+            f"data_root={work / 'eval'}",
+            f"out={root / 'far_ev'}",
+            "progress=false",
+        ],
+        far,
+        works=True,
+    )
 
 
 def _flip_share(path: Path, share: float) -> None:

@@ -2,12 +2,14 @@
 
     .venv/bin/python scripts/probe_learned.py RUN DATASET [GRAPHS]
 
-For the pairs the network passed messages over in GRAPHS states of DATASET (default 600),
+For the pairs the network passed messages over in GRAPHS states of DATASET (default 1000),
 fit a linear probe (logistic regression on standardised activations) and a depth-3 decision
-tree from each round's pair activations e_ij to each predicate of the world, computed by the
-world's own functions (pantry/world/geometry.py) on the dataset's float64 geometry:
+tree from each round's pair activations e_ij and messages m_ij (pantry/model/learned.py) to
+each predicate of the world, computed by the world's own functions (pantry/world/geometry.py)
+on the dataset's float64 geometry:
 
-- overlap: j's goal box shares volume with i's box now (the expert's "stands in a goal");
+- overlap: j's goal box shares volume with i's box now (i stands in j's goal; j is then
+  never at its goal, so this is the expert's "stands in an open object's goal");
 - hems_in: j's box now blocks a side of i's box for the gripper (side_cover);
 - hems_in_at_goal: j's goal box would block a side of i's box (the "surrounds" rule);
 - rests_on: i rests on j now; carries: j rests on i now.
@@ -77,7 +79,7 @@ def probes(features: np.ndarray, target: np.ndarray, train: np.ndarray) -> tuple
     )
 
 
-def main(run: str, dataset: str, graphs: int = 600) -> None:
+def main(run: str, dataset: str, graphs: int = 1000) -> None:
     payload = load_checkpoint(run)
     cfg = ModelConfig(**payload["config"]["model"])
     if cfg.name != "learned":
@@ -94,8 +96,12 @@ def main(run: str, dataset: str, graphs: int = 600) -> None:
     clearance = float(data.world[0, -1])
     truth = predicates(pos, goal, size, i, j, clearance)
     train = data.batch.numpy()[i] < data.n_graphs // 2
-    sources = {"raw offsets (24)": pairs.inputs.numpy()}
-    sources |= {f"round {k + 1} e_ij ({h.shape[1]})": h.numpy() for k, h in enumerate(pairs.hidden)}
+    sources = {"raw offsets r_ij (24)": pairs.inputs.numpy()}
+    for k, (e, m) in enumerate(zip(pairs.hidden, pairs.messages, strict=True)):
+        sources[f"round {k + 1}: e_ij ({e.shape[1]})"] = e.numpy()
+        sources[f"round {k + 1}: m_ij ({m.shape[1]})"] = m.numpy()
+    every = torch.cat(pairs.hidden + pairs.messages, dim=1)
+    sources[f"every round's e_ij and m_ij ({every.shape[1]})"] = every.numpy()
     print(
         f"{len(i)} pairs of {data.n_graphs} states of {dataset} ({int(train.sum())} to fit, the rest to score)"
     )

@@ -25,7 +25,8 @@ class Pairs:
     receiver: Tensor  # (E,) node index of i
     sender: Tensor  # (E,) node index of j
     inputs: Tensor  # (E, 24) the raw corner offsets r_ij the network was given
-    hidden: list[Tensor]  # per round, (E, H) the pair layer's activations
+    hidden: list[Tensor]  # per round, (E, H) the pair layer's activations e_ij
+    messages: list[Tensor]  # per round, (E, H) the messages ReLU(M e_ij) that are max-pooled
 
 
 def unit_of(x: Tensor) -> Tensor:
@@ -202,6 +203,7 @@ class Learned(nn.Module):
         h = self.embed(node_inputs(x)).relu()  # (N, H)
         index = receiver.unsqueeze(1).expand(-1, self.hidden)  # (E, H)
         kept: list[Tensor] = []
+        sent: list[Tensor] = []
         for lin_r, lin_s, lin_p, lin_m, update, norm in zip(
             self.lin_receiver, self.lin_sender, self.lin_pair, self.lin_message, self.update, self.norms,
             strict=True,
@@ -211,10 +213,12 @@ class Learned(nn.Module):
             if keep:
                 kept.append(hidden.detach())
             messages = lin_m(hidden).relu()  # (E, H), >= 0: a node without pairs pools zeros
+            if keep:
+                sent.append(messages.detach())
             pooled = h.new_zeros(h.shape).scatter_reduce(0, index, messages, "amax", include_self=True)
             h = norm(h + update(torch.cat([h, pooled], dim=1)))  # (N, H)
         out = self.head(h)
-        return out, (Pairs(receiver, sender, pairs, kept) if keep else None)
+        return out, (Pairs(receiver, sender, pairs, kept, sent) if keep else None)
 
     def extra_repr(self) -> str:
         return f"in_features={self.in_features}, hidden={self.hidden}, reach={self.reach}"

@@ -212,3 +212,17 @@ def test_trains_from_a_generated_dataset_with_its_worlds_constants(tmp_path: Pat
                  "progress=false"]  # fmt: skip
     final = train(to_schema(compose_config("train", overrides)))
     assert 0.0 <= final["train_accuracy"] <= 1.0
+
+
+def test_kept_pairs_are_the_forward_passs_own() -> None:
+    # what the probe reads (scripts/probe_learned.py): the same logits, one (E, H) activation
+    # and message per round, on exactly the pairs candidate_pairs finds
+    net = network(10)
+    x, batch, g = scenes([4, 7], seed=11)
+    logits, pairs = net.run(x, batch, g, keep=True)
+    torch.testing.assert_close(logits, net(x, batch, g))
+    receiver, sender = candidate_pairs(*boxes(x), batch, g, reach=2.0)
+    assert torch.equal(pairs.receiver, receiver) and torch.equal(pairs.sender, sender)
+    assert len(pairs.hidden) == len(pairs.messages) == 3
+    assert all(h.shape == (len(receiver), 16) for h in pairs.hidden + pairs.messages)
+    assert pairs.inputs.shape == (len(receiver), 24) and bool((torch.cat(pairs.messages) >= 0).all())
