@@ -617,7 +617,11 @@ class SimConfig:
         for name in ("solver_iterations", "control_steps"):
             value = getattr(self, name)
             _require(value >= 1, f"sim.{name} must be >= 1, got {value!r}")
-        _require(self.settle_steps >= 0, f"sim.settle_steps must be >= 0, got {self.settle_steps!r}")
+        _require(
+            self.settle_steps >= 1,
+            f"sim.settle_steps must be >= 1 (physics steps after every placement and before the verdict), "
+            f"got {self.settle_steps!r}",
+        )
         _require(
             0 < self.finger_stroke <= 0.1,
             f"sim.finger_stroke must be in (0, 0.1] m, got {self.finger_stroke!r}",

@@ -153,6 +153,7 @@ TOPIC_SIM_PERCEPTION = "/pantry/sim/perception"  # per step: true and perceived 
 TOPIC_CAMERA_CALIBRATION = "/pantry/sim/camera/calibration"  # foxglove.CameraCalibration, per step
 TOPIC_CAMERA_DEPTH = "/pantry/sim/camera/depth"  # foxglove.RawImage 16UC1, millimetres; 0 = no reading
 TOPIC_CAMERA_SEGMENTATION = "/pantry/sim/camera/segmentation"  # foxglove.RawImage mono8, SEG_* codes
+TOPIC_CAMERA_RGB = "/pantry/sim/camera/rgb"  # foxglove.RawImage rgb8, the rendered colour image
 TOPIC_GRIPPER = "/pantry/sim/gripper"  # foxglove.PoseInFrame, the hand along each move, in time
 SCHEMA_SIM_PERCEPTION = "pantry.Perception"
 SCHEMA_CAMERA_CALIBRATION = "foxglove.CameraCalibration"
@@ -164,6 +165,7 @@ SEG_NONE, SEG_TABLE, SEG_ARM = 0, 255, 254  # segmentation codes; object i is i 
 ENTITY_CAMERA = "world/camera"  # rr.Transform3D + rr.Pinhole
 ENTITY_CAMERA_DEPTH = "world/camera/depth"  # rr.DepthImage
 ENTITY_CAMERA_SEGMENTATION = "world/camera/segmentation"  # rr.SegmentationImage
+ENTITY_CAMERA_RGB = "world/camera/rgb"  # rr.Image: the rendered colour image
 ENTITY_GRIPPER_PATH = "world/gripper/path"  # rr.LineStrips3D: the hand's path of the step's move
 ENTITY_GRIPPER = "world/gripper/hand"  # rr.Points3D: where the hand ends the move
 ENTITY_PERCEIVED = "world/perceived"  # world/perceived/<i>: wireframe boxes where perception put them

@@ -10,13 +10,16 @@ from pantry import keys
 def replay_blueprint(sim: bool = False) -> rrb.Blueprint:
     """The 3-D scene on the left; on the right the selected step's class probabilities (the
     moved object's and the expert's), the errors per step of each episode, and the move log.
-    With `sim` (a simulated rollout) the camera's depth and segmentation sit under the scene.
+    With `sim` (a simulated rollout) the camera's colour, depth and segmentation sit under the scene.
     Scrub on `tick`."""
     scene = rrb.Spatial3DView(name="scene", origin=keys.ENTITY_WORLD)
     if sim:
         scene = rrb.Vertical(
             scene,
             rrb.Horizontal(
+                rrb.Spatial2DView(
+                    name="rgb", origin=keys.ENTITY_CAMERA, contents=[f"{keys.ENTITY_CAMERA_RGB}"]
+                ),
                 rrb.Spatial2DView(
                     name="depth", origin=keys.ENTITY_CAMERA, contents=[f"{keys.ENTITY_CAMERA_DEPTH}"]
                 ),

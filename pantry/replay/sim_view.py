@@ -5,9 +5,9 @@ boxes where perception put them beside where the simulator has them.
     log_sim_step(rec, header, obs)        # at the step's time (tick / episode / step timelines)
 
 Entities (keys.ENTITY_*): `world/camera` (rr.Transform3D: its pose in the world, and
-rr.Pinhole, OpenCV axes) with `world/camera/depth` (rr.DepthImage, metres) and
-`world/camera/segmentation` (rr.SegmentationImage, object i as class i + 1) under
-it, so the viewer projects both into the 3-D scene; `world/gripper/path`
+rr.Pinhole, OpenCV axes) with `world/camera/rgb` (rr.Image, the colour image),
+`world/camera/depth` (rr.DepthImage, metres) and `world/camera/segmentation`
+(rr.SegmentationImage, object i as class i + 1) under it, so the viewer projects both into the 3-D scene; `world/gripper/path`
 (rr.LineStrips3D, the hand's path during the move chosen at the step) and
 `world/gripper/hand` (where it ended); `world/perceived/<i>` and `world/true/<i>`
 (wireframe boxes: perceived in orange, the simulator's truth in white).
@@ -34,6 +34,7 @@ SIM_ENTITIES = (
     keys.ENTITY_GRIPPER,
     keys.ENTITY_CAMERA_DEPTH,
     keys.ENTITY_CAMERA_SEGMENTATION,
+    keys.ENTITY_CAMERA_RGB,
 )
 
 
@@ -88,6 +89,8 @@ def log_sim_step(rec: rr.RecordingStream, header: EpisodeHeader, obs: SimObserva
         rec.log(keys.ENTITY_CAMERA_DEPTH, rr.DepthImage(obs.depth, meter=1.0))
     if obs.segmentation is not None:
         rec.log(keys.ENTITY_CAMERA_SEGMENTATION, rr.SegmentationImage(obs.segmentation))
+    if obs.rgb is not None:
+        rec.log(keys.ENTITY_CAMERA_RGB, rr.Image(obs.rgb, color_model="RGB"))
     _boxes(rec, keys.ENTITY_PERCEIVED, header, obs.perceived, PERCEIVED_COLOR)
     _boxes(rec, keys.ENTITY_TRUE, header, obs.truth, TRUE_COLOR)
     if len(obs.gripper):

@@ -370,6 +370,9 @@ class RolloutLogWriter:
         if obs.segmentation is not None:
             seg = np.asarray(obs.segmentation, np.uint8)
             self._add(keys.TOPIC_CAMERA_SEGMENTATION, tick, sim_log.to_raw_image(seg, "mono8", time_ns))
+        if obs.rgb is not None:
+            rgb = np.asarray(obs.rgb, np.uint8)
+            self._add(keys.TOPIC_CAMERA_RGB, tick, sim_log.to_raw_image(rgb, "rgb8", time_ns))
 
     def write_gripper(self, episode: int, step: int, positions: np.ndarray, orientations: np.ndarray) -> None:
         """Log the hand's poses along the move of `step`, spread over the time up to the next step."""

@@ -8,8 +8,8 @@
 Per step, at the step's log time: `pantry.Perception` (the simulator's true poses,
 the perceived ones, null where perception saw nothing, and the camera's pose in the
 world), then Foxglove's `CameraCalibration`, the depth image (`RawImage` 16UC1,
-millimetres, 0 = no reading) and the segmentation (`RawImage` mono8: 0 nothing,
-object i as i + 1, SEG_TABLE, SEG_ARM). The hand's poses along the move chosen at
+millimetres, 0 = no reading), the segmentation (`RawImage` mono8: 0 nothing,
+object i as i + 1, SEG_TABLE, SEG_ARM) and the colour image (`RawImage` rgb8). The hand's poses along the move chosen at
 that step follow as `PoseInFrame` messages spread over the time up to the next step,
 so Foxglove plays the gripper moving. Only the first camera is logged. The Foxglove
 schemas are the official JSON Schemas (pantry/rollout/schemas/, from foxglove-sdk).
@@ -65,6 +65,7 @@ SIM_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name,
     ),
     keys.TOPIC_CAMERA_DEPTH: (keys.SCHEMA_RAW_IMAGE, _official(keys.SCHEMA_RAW_IMAGE)),
     keys.TOPIC_CAMERA_SEGMENTATION: (keys.SCHEMA_RAW_IMAGE, _official(keys.SCHEMA_RAW_IMAGE)),
+    keys.TOPIC_CAMERA_RGB: (keys.SCHEMA_RAW_IMAGE, _official(keys.SCHEMA_RAW_IMAGE)),
     keys.TOPIC_GRIPPER: (keys.SCHEMA_POSE_IN_FRAME, _official(keys.SCHEMA_POSE_IN_FRAME)),
 }
 
@@ -84,6 +85,7 @@ class SimObservation:
     camera_orientation: np.ndarray | None = None  # (4,) xyzw, world-from-camera (OpenCV axes)
     depth: np.ndarray | None = None  # (H, W) float32 metres, 0 = no reading (millimetre steps when read back)
     segmentation: np.ndarray | None = None  # (H, W) uint8 SEG codes
+    rgb: np.ndarray | None = None  # (H, W, 3) uint8 colour image
     gripper: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (m, 3) hand positions
     gripper_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (m, 4) xyzw
 
@@ -159,7 +161,8 @@ def to_calibration(obs: SimObservation, time_ns: int) -> dict[str, Any]:
 
 
 def to_raw_image(pixels: np.ndarray, encoding: str, time_ns: int) -> dict[str, Any]:
-    height, width = pixels.shape
+    height, width = pixels.shape[:2]
+    channels = pixels.shape[2] if pixels.ndim == 3 else 1
     data = np.ascontiguousarray(pixels).tobytes()
     return {
         "timestamp": stamp(time_ns),
@@ -167,7 +170,7 @@ def to_raw_image(pixels: np.ndarray, encoding: str, time_ns: int) -> dict[str, A
         "width": width,
         "height": height,
         "encoding": encoding,
-        "step": width * pixels.dtype.itemsize,
+        "step": width * channels * pixels.dtype.itemsize,
         "data": base64.b64encode(data).decode("ascii"),
     }
 
@@ -189,9 +192,10 @@ def to_pose(position: np.ndarray, orientation: np.ndarray, time_ns: int) -> dict
 # --- decoding -------------------------------------------------------------------
 
 
-def _image(msg: dict[str, Any], dtype: str) -> np.ndarray:
+def _image(msg: dict[str, Any], dtype: str, channels: int = 1) -> np.ndarray:
     data = np.frombuffer(base64.b64decode(msg["data"]), dtype=dtype)
-    return data.reshape(int(msg["height"]), int(msg["width"]))
+    shape = (int(msg["height"]), int(msg["width"])) + ((channels,) if channels > 1 else ())
+    return data.reshape(shape)
 
 
 def absorb(sim: dict[int, SimObservation], episode: int, topic: str, msg: dict[str, Any]) -> None:
@@ -224,6 +228,8 @@ def absorb(sim: dict[int, SimObservation], episode: int, topic: str, msg: dict[s
         obs.depth = (_image(msg, "<u2").astype(np.float32) / np.float32(1000.0)).astype(np.float32)
     elif topic == keys.TOPIC_CAMERA_SEGMENTATION:
         obs.segmentation = _image(msg, "u1").copy()
+    elif topic == keys.TOPIC_CAMERA_RGB:
+        obs.rgb = _image(msg, "u1", 3).copy()
     elif topic == keys.TOPIC_GRIPPER:
         position, orientation = msg["pose"]["position"], msg["pose"]["orientation"]
         row = np.array([[position[a] for a in "xyz"]], dtype=np.float64)

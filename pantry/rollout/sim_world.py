@@ -28,6 +28,7 @@ import numpy as np
 
 from pantry import keys
 from pantry.config import RolloutConfig
+from pantry.errors import PantryError
 from pantry.expert.intermediate import qualifying, staging_grid, table_grid
 from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.arm import Arm, judge
@@ -94,6 +95,9 @@ class SimWorld:
         self.cameras = [Camera(cfg.sim.camera)]
         if cfg.sim.camera.second_view:
             self.cameras.append(Camera(cfg.sim.camera, mirrored=True))
+        if cfg.perception == "camera":
+            for k, camera in enumerate(self.cameras):
+                _check_view(camera, cfg, "sim.camera" if k == 0 else "sim.camera's second view")
         self.background = set()
         self.rng = np.random.default_rng(0)
         self.belief = np.zeros((0, 3))  # (n, 3) the last measurement of each object; NaN: never seen
@@ -193,7 +197,7 @@ class SimWorld:
             camera, frame = self.cameras[0], self.frames[0]
             obs.K, obs.width, obs.height = camera.K, camera.width, camera.height
             obs.camera_position, obs.camera_orientation = camera.eye.copy(), quaternion(camera.rotation)
-            obs.depth = frame.depth
+            obs.depth, obs.rgb = frame.depth, frame.rgb
             arm = {self.arm.panda.body} if self.arm else set()
             obs.segmentation = segmentation_codes(
                 frame.segmentation, self.sim.object_of, set(self.sim.table_ids), arm
@@ -270,6 +274,23 @@ class SimWorld:
                 if len(out) == PARK_TRIES:
                     return out
         return out
+
+
+VIEW_GRID = 21  # points per side of the table top sampled to check that a camera sees it
+
+
+def _check_view(camera: Camera, cfg: RolloutConfig, name: str) -> None:
+    """A one-line error for a camera that sees none of the table top (work area and strip)."""
+    w = cfg.world
+    xs = np.linspace(0.0, w.width, VIEW_GRID)
+    ys = np.linspace(0.0, w.depth + w.staging_depth, VIEW_GRID)
+    grid = np.array([[x, y, 0.0] for x in xs for y in ys])
+    if not camera.sees(grid).any():
+        raise PantryError(
+            f"{name} sees no part of the table (eye {camera.eye.round(3).tolist()}, target "
+            f"{camera.target.round(3).tolist()}, fov_y {cfg.sim.camera.fov_y} deg, near {cfg.sim.camera.near} m, "
+            f"far {cfg.sim.camera.far} m): perception would find nothing; point it at the table"
+        )
 
 
 FAILURES = keys.SIM_FAILURES

@@ -1,7 +1,7 @@
 """A pinhole camera over the table: depth and segmentation rendered on the CPU.
 
     camera = Camera(cfg.sim.camera)
-    frame = camera.render(sim.client, rng)     # Frame: depth (H, W) metres, segmentation (H, W) body ids
+    frame = camera.render(sim.client, rng)     # Frame: depth (H, W) metres, segmentation (H, W) body ids, rgb
 
 Conventions. Pixel (u, v) is column u, row v of the continuous image plane whose
 principal point is (W / 2, H / 2). ER_TINY_RENDERER samples each pixel at a corner,
@@ -32,6 +32,7 @@ class Frame:
     depth: np.ndarray  # (H, W) float32 metres along the optical axis; 0 = no reading
     segmentation: np.ndarray  # (H, W) int32 body ids, NO_BODY for nothing
     render_time: float  # seconds in the renderer
+    rgb: np.ndarray | None = None  # (H, W, 3) uint8, the colour image (no noise: noise is depth's)
 
 
 class Camera:
@@ -66,7 +67,7 @@ class Camera:
         import time
 
         clock = time.perf_counter()
-        _, _, _, buffer, seg = p.getCameraImage(
+        _, _, colour, buffer, seg = p.getCameraImage(
             self.width,
             self.height,
             self._view,
@@ -85,7 +86,8 @@ class Camera:
             depth = depth + rng.normal(0.0, 1.0, depth.shape) * self.cfg.depth_noise * depth
         if rng is not None and self.cfg.dropout > 0:
             depth[rng.random(depth.shape) < self.cfg.dropout] = 0.0
-        return Frame(depth.astype(np.float32), seg, elapsed)
+        rgb = np.asarray(colour, dtype=np.uint8).reshape(self.height, self.width, 4)[:, :, :3].copy()
+        return Frame(depth.astype(np.float32), seg, elapsed, rgb)
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """(m, 2) continuous pixel coordinates (u, v) of world points (m, 3); and depths via back_project's inverse."""
@@ -93,6 +95,14 @@ class Camera:
         return np.stack(
             [self.fx * cam[:, 0] / cam[:, 2] + self.cx, self.fy * cam[:, 1] / cam[:, 2] + self.cy], axis=1
         )
+
+    def sees(self, points: np.ndarray) -> np.ndarray:
+        """(m,) whether each world point lies inside the image, between the near and far planes."""
+        cam = (np.asarray(points, float) - self.eye) @ self.rotation
+        ahead = (cam[:, 2] > self.cfg.near) & (cam[:, 2] < self.cfg.far)
+        uv = self.project(points)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] <= self.width) & (uv[:, 1] >= 0) & (uv[:, 1] <= self.height)
+        return ahead & inside
 
     def back_project(self, depth: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """(m, 3) world points of the pixels in `mask` (default: all with a reading)."""

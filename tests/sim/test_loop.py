@@ -136,3 +136,31 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
         assert np.array_equal(world.belief[0], world.sim.poses()[0])  # perception=truth measures exactly
     finally:
         world.close()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        # looking up and away: the table lies behind the camera
+        (["sim.camera.target=[0.4,-2.0,3.0]"], "sim.camera sees no part of the table"),
+        # pointed at the table, but it lies beyond the far plane
+        (["sim.camera.far=0.5"], "sim.camera sees no part of the table"),
+        (["sim.settle_steps=0"], "sim.settle_steps must be >= 1"),
+    ],
+)
+def test_an_impossible_sim_config_gets_one_line_and_a_nonzero_exit(args, message, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    command = [str(Path(sys.executable).parent / "pantry"), "rollout", "perception=camera", "executor=arm"]
+    result = subprocess.run(
+        [*command, "n_objects=3", "episodes=1", *args, f"out={tmp_path}/o"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pantry rollout: error: ") and message in lines[0]
+    assert not (tmp_path / "o").exists()

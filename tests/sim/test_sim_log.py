@@ -99,6 +99,30 @@ def test_segmentation_and_perception_agree_with_the_truth(arm_log):
         np.testing.assert_allclose(obs.truth, episode.steps[obs.step].poses, atol=0.012)  # belief ~ truth
 
 
+def test_logged_colour_images_show_each_object_in_its_own_colour(arm_log):
+    # The rgb8 image beside depth: where the segmentation shows object i, the colour is object i's
+    # (pantry.sim.scene.object_colour, lit: the same hue, scaled), and the table is the table's.
+    from pantry.sim.scene import WORK_COLOUR, object_colour
+
+    cfg, path = arm_log
+    obs = read_rollout_log(path).episodes[0].sim[0]
+    assert obs.rgb.shape == (cfg.sim.camera.height, cfg.sim.camera.width, 3) and obs.rgb.dtype == np.uint8
+
+    def hue(rgb) -> np.ndarray:
+        rgb = np.asarray(rgb, float)[:3]
+        return rgb / np.linalg.norm(rgb)
+
+    checked = 0
+    for i in range(3):
+        pixels = obs.rgb[obs.segmentation == i + 1]
+        if len(pixels) >= 20:
+            assert hue(np.median(pixels, axis=0)) @ hue(object_colour(i)) > 0.97
+            checked += 1
+    assert checked >= 2
+    table = obs.rgb[obs.segmentation == keys.SEG_TABLE]
+    assert hue(np.median(table, axis=0)) @ hue(WORK_COLOUR) > 0.97
+
+
 def test_the_gripper_path_runs_from_home_and_back_in_log_time(arm_log):
     _, path = arm_log
     episode = read_rollout_log(path).episodes[0]
@@ -143,6 +167,7 @@ def test_replay_shows_camera_depth_segmentation_gripper_and_both_boxes(arm_log, 
 
     assert has(keys.ENTITY_CAMERA, "Pinhole") and has(keys.ENTITY_CAMERA, "Transform3D")
     assert has(keys.ENTITY_CAMERA_DEPTH, "DepthImage")
+    assert has(keys.ENTITY_CAMERA_RGB, "Image")
     assert has(keys.ENTITY_CAMERA_SEGMENTATION, "SegmentationImage")
     assert has(keys.ENTITY_GRIPPER_PATH, "LineStrips3D")
     n = episodes[0].header.n_objects
