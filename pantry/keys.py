@@ -185,6 +185,7 @@ SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED, OUTCOME_OFF_GOAL, OUTCOME_NOT_FOUND)
 # episodes.parquet columns and metrics.json keys of a simulated rollout
 SIM_FAILURE = "failure"
 SIM_POSE_ERROR_MEDIAN = "pose_error_median"
+SIM_YAW_ERROR_MEDIAN = "yaw_error_median"  # radians, perception's yaw against the simulator's
 SIM_MISSED = "missed_detections"
 SIM_DRIFT = "drift"
 SIM_PATH_LENGTH = "path_length"

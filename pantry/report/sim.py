@@ -11,6 +11,7 @@ render, perception, planning and arm. No OUT/sim: no section.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -29,6 +30,10 @@ GOAL_KEYS = ("goal_tol", "goal_tilt_tol", "goal_yaw_tol")  # the simulator's ver
 
 def _millimetres(value: float | None) -> str:
     return "–" if value is None else f"{1000 * value:.1f}"
+
+
+def _degrees(value: float | None) -> str:
+    return "–" if value is None else f"{math.degrees(value):.2f}"
 
 
 def _rows(root: Path) -> list[dict]:
@@ -147,6 +152,7 @@ def sim_section(root: Path) -> list[str]:
                     *head,
                     r["noise"],
                     *(_millimetres(pose.get(q)) for q in ("p50", "p90", "p99", "max")),
+                    _degrees((sim.get("yaw_error") or {}).get("p50")),
                     sim.get("missed_detections"),
                 ]
             )
@@ -196,7 +202,18 @@ def sim_section(root: Path) -> list[str]:
             "### Pose error of perception (mm, every seen object at every step)",
             "",
             *table(
-                ["objects", "policy", "perception", "noise / dropout", "p50", "p90", "p99", "max", "missed"],
+                [
+                    "objects",
+                    "policy",
+                    "perception",
+                    "noise / dropout",
+                    "p50",
+                    "p90",
+                    "p99",
+                    "max",
+                    "yaw p50 (deg)",
+                    "missed",
+                ],
                 errors,
             ),
         ]

@@ -31,6 +31,7 @@ def episode_columns(results: list[EpisodeResult]) -> list[tuple[str, pa.DataType
     return [
         (keys.SIM_FAILURE, pa.string(), [s.failure for s in stats]),
         (keys.SIM_POSE_ERROR_MEDIAN, pa.float64(), [_median(s.pose_errors) for s in stats]),
+        (keys.SIM_YAW_ERROR_MEDIAN, pa.float64(), [_median(s.yaw_errors) for s in stats]),
         (keys.SIM_MISSED, pa.int32(), [s.missed for s in stats]),
         (keys.SIM_DRIFT, pa.float64(), [s.drift for s in stats]),
         (keys.SIM_PATH_LENGTH, pa.float64(), [s.path_length for s in stats]),
@@ -40,6 +41,14 @@ def episode_columns(results: list[EpisodeResult]) -> list[tuple[str, pa.DataType
         (keys.SIM_GOAL_ERROR_MAX, pa.float64(), [float(s.verdict.error.max()) for s in stats]),
         (keys.SIM_TILT_MAX, pa.float64(), [float(s.verdict.tilt.max()) for s in stats]),
     ]
+
+
+def _quantiles(values: np.ndarray) -> dict:
+    """p50, p90, p99 and max of `values` (empty: none)."""
+    if not len(values):
+        return {}
+    out = {f"p{int(q * 100)}": float(np.quantile(values, q)) for q in (0.5, 0.9, 0.99)}
+    return out | {"max": float(values.max())}
 
 
 def failure_kind(reason: str) -> str:
@@ -55,11 +64,8 @@ def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
     for s in stats:
         if s.failure:
             failures[failure_kind(s.failure)] += 1
-    quantiles = {}
-    if len(errors):
-        for q in (0.5, 0.9, 0.99):
-            quantiles[f"p{int(q * 100)}"] = float(np.quantile(errors, q))
-        quantiles["max"] = float(errors.max())
+    quantiles = _quantiles(errors)
+    yaw = _quantiles(np.array([e for s in stats for e in s.yaw_errors]))
     solved = [r.success for r in results]  # the simulator's verdict
     believed = [s.belief_solved for s in stats]
     goal_errors = np.concatenate([s.verdict.error for s in stats])
@@ -74,6 +80,7 @@ def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
         "outcomes": {reason: sum(r.reason == reason for r in results) for reason in keys.SIM_OUTCOME_REASONS},
         "failures": failures,
         "pose_error": quantiles or None,  # metres over every seen object of every step
+        "yaw_error": yaw or None,  # radians over every seen object of every step
         "missed_detections": int(sum(s.missed for s in stats)),
         "max_drift": float(max(s.drift for s in stats)),
         "mean_path_length": float(np.mean([s.path_length for s in stats])),

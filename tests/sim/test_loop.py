@@ -67,6 +67,8 @@ def test_the_expert_with_noise_free_perception_and_the_arm_solves_every_episode(
     assert all(row[keys.SIM_AT_GOAL] == 4 and row[keys.SIM_BELIEF_SOLVED] for row in rows)
     assert sim["false_successes"] == sim["false_failures"] == 0
     assert sim["goal_error"]["max"] <= 0.01
+    assert sim["yaw_error"]["p50"] <= np.radians(2.0)  # read from each top face's outline
+    assert all(row[keys.SIM_YAW_ERROR_MEDIAN] is not None for row in rows)
 
 
 def test_simulated_rollouts_sample_stacks_inside_their_carrier():
