@@ -22,11 +22,15 @@ setup: $(VENV)/.installed
 demo: setup
 	$(PANTRY) reproduce profile=paper
 
+# On every core (pytest-xdist): each test file runs whole on one worker (--dist loadfile), so
+# a module's shared fixture (a dataset, a reproduced profile) is built once, not once per worker.
+XDIST := -n auto --dist loadfile
+
 test: setup
-	$(PY) -m pytest
+	$(PY) -m pytest $(XDIST)
 
 test-all: setup
-	$(PY) -m pytest --runslow
+	$(PY) -m pytest $(XDIST) --runslow
 
 lint: setup
 	$(VENV)/bin/ruff check pantry tests benchmarks examples

@@ -35,6 +35,7 @@ BENCHMARKS = {  # name -> arguments at make-bench size
     "graph_conv": ["graph_conv.py", "--objects", "5", "15", "50", "--repeats", "5"],
     "rollout": ["rollout.py", "--episodes", "20", "--repeats", "3"],  # fewer: writer start-up dominates
     "sim_step": ["sim_step.py", "5", "2"],
+    "cli_start": ["cli_start.py", "--calls", "3"],
 }
 HEADLINE = re.compile(r"goal|/ floor|seeds /|/ pantry|/ python|overhead")
 

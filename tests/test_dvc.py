@@ -23,6 +23,7 @@ import yaml
 
 from pantry import keys
 from pantry.cli.app import compose_config, to_schema
+from tests.warm import WARM
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -46,7 +47,7 @@ TINY_STAGES = {"generate", "generate_eval@3", "train@gnn-0", "evaluate@gnn-0", "
 
 
 def run(args: list[str], cwd: Path, env: dict, check: bool = True) -> subprocess.CompletedProcess:
-    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
+    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True)
     if check:
         assert result.returncode == 0, f"{args}: {result.stdout[-3000:]}\n{result.stderr[-3000:]}"
     return result
@@ -79,7 +80,8 @@ def scratch_repo(path: Path, profile: dict | None = None) -> dict:
         "DVC_NO_ANALYTICS": "1",
         # the scratch repo's conf/, not the checkout's that the installed `pantry` would find first
         "PANTRY_CONFIG_DIR": str(path / "conf"),
-        "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}",
+        # dvc runs `pantry` from PATH: the warm one (tests/warm.py), then the venv's tools
+        "PATH": f"{WARM.shim()}{os.pathsep}{BIN}{os.pathsep}{os.environ['PATH']}",
         "GIT_AUTHOR_NAME": "t",
         "GIT_AUTHOR_EMAIL": "t@t",
         "GIT_COMMITTER_NAME": "t",

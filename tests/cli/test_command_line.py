@@ -11,18 +11,18 @@ from pathlib import Path
 
 import pytest
 
+from tests.warm import WARM, pantry
+
 PANTRY = str(Path(sys.executable).parent / "pantry")
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def pantry(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([PANTRY, *args], cwd=ROOT, capture_output=True, text=True, timeout=180, env=env)
-
-
 def test_version_is_the_installed_distributions() -> None:
-    result = pantry("--version")
+    # the one cold start of the installed script itself (every other test runs it warm)
+    result = subprocess.run([PANTRY, "--version"], cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split()[:2] == ["pantry", importlib.metadata.version("pantry")]
+    assert pantry("--version").stdout == result.stdout  # the warm entry point is the same one
 
 
 @pytest.mark.parametrize(
@@ -66,8 +66,9 @@ def test_bash_completion_through_the_installed_script(line, expected) -> None:
         f"COMP_LINE={line!r}; COMP_WORDS=({line}); COMP_CWORD={len(words) - 1}; "
         f"COMP_POINT={len(line)}; hydra_bash_completion; printf '%s\\n' \"${{COMPREPLY[@]}}\"\n"
     )
-    env = {**os.environ, "PATH": f"{Path(PANTRY).parent}{os.pathsep}{os.environ['PATH']}"}
-    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, env=env, timeout=180)
+    # the script calls `pantry -sc query=bash` itself: a `pantry` on PATH that runs warm
+    env = {**os.environ, "PATH": f"{WARM.shim()}{os.pathsep}{os.environ['PATH']}"}
+    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, env=env)
     assert result.returncode == 0, result.stderr
     assert set(result.stdout.split()) == expected
 

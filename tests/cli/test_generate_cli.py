@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -14,13 +12,9 @@ import pytest
 from pantry import keys
 from pantry.dataset import read_info, read_tables
 from pantry.errors import PantryError
+from tests.warm import WARM, pantry
 
-PANTRY = str(Path(sys.executable).parent / "pantry")
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def pantry(*args: str, cwd: Path | str = ROOT, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([PANTRY, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
 def test_help_lists_every_stage() -> None:
@@ -105,18 +99,13 @@ def test_existing_dataset_is_kept_unless_overwrite(tmp_path) -> None:
 
 def test_killed_run_leaves_nothing_that_reads_as_a_dataset(tmp_path) -> None:
     out = tmp_path / "ds"
-    proc = subprocess.Popen(
-        [PANTRY, "generate", "n_objects=15", "n_graphs=20000", "progress=false", f"out={out}"],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.time() + 60
-    while not list(tmp_path.glob(".ds.pantry-staging")) and time.time() < deadline:
+    proc = WARM.start("generate", "n_objects=15", "n_graphs=20000", "progress=false", f"out={out}")
+    # no deadline: the staging folder appears, or the run ended without one (the assert below)
+    while not list(tmp_path.glob(".ds.pantry-staging")) and not _ended(proc.pid):
         time.sleep(0.05)
     time.sleep(0.5)  # well into generation
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    assert proc.wait() == -signal.SIGKILL, "the run ended before it was killed"
     assert list(tmp_path.glob(".ds.pantry-staging")), "the run should have been writing"
     with pytest.raises(PantryError):
         read_tables(out)
@@ -124,6 +113,15 @@ def test_killed_run_leaves_nothing_that_reads_as_a_dataset(tmp_path) -> None:
     assert result.returncode == 0, result.stderr
     assert read_tables(out)[1].num_rows == 20
     assert not list(tmp_path.glob(".ds.pantry-staging"))  # the next run cleared the leftovers
+
+
+def _ended(pid: int) -> bool:
+    """Whether process `pid` has exited (a zombie counts: it runs no more)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
 
 
 @pytest.mark.parametrize(

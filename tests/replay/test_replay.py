@@ -175,7 +175,6 @@ def verify(rrd: Path) -> None:
         [str(RERUN), "rrd", "verify", str(rrd)],
         capture_output=True,
         text=True,
-        timeout=60,
         env={**os.environ, "CI": "1"},
     )
     assert result.returncode == 0, result.stderr

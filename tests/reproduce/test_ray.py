@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from pantry import keys
+from tests import warm
 
 if os.environ.get("CI"):
     # `make setup` installs the ray extra: on CI a missing Ray is a broken set-up, not a skip
@@ -22,7 +22,6 @@ else:  # a venv made by hand with `pip install -e '.[dev]'` only
     pytest.importorskip("hydra_plugins.hydra_ray_launcher")
 
 ROOT = Path(__file__).resolve().parents[2]
-PANTRY = str(Path(sys.executable).parent / "pantry")
 # A small local cluster: two workers, no dashboard (it only costs start-up time here).
 RAY = [
     "hydra/launcher=ray",
@@ -32,7 +31,7 @@ RAY = [
 
 
 def pantry(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    result = subprocess.run([PANTRY, *args], cwd=cwd, capture_output=True, text=True, timeout=600)
+    result = warm.pantry(*args, cwd=cwd)
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-3000:]
     return result
 

@@ -16,9 +16,9 @@ from pantry.cli.app import compose_config, to_schema
 from pantry.reproduce import protocol
 from pantry.reproduce.protocol import reproduce
 from pantry.train.state import finished
+from tests.warm import pantry
 
 ROOT = Path(__file__).resolve().parents[2]
-PANTRY = str(Path(sys.executable).parent / "pantry")
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
@@ -93,9 +93,7 @@ def test_up_to_date_protocol_never_imports_torch(smoke) -> None:
         "result = reproduce(cfg, lambda _: None)\n"
         "print(len(result['finals']), 'torch' in sys.modules)\n"
     )
-    done = subprocess.run(
-        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=300
-    )
+    done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["6", "False"]
 
@@ -116,22 +114,15 @@ def test_a_run_is_plainly_finished_only_with_its_own_config_and_data(smoke) -> N
 def test_two_job_sweep_through_a_launcher(launcher: str, smoke, tmp_path) -> None:
     out, _ = smoke
     data = out / "datasets" / "n5_s0"
-    result = subprocess.run(
-        [
-            PANTRY,
-            "train",
-            "-m",
-            "seed=0,1",
-            f"data={data}",
-            "epochs=1",
-            "progress=false",
-            f"hydra/launcher={launcher}",
-            f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    result = pantry(
+        "train",
+        "-m",
+        "seed=0,1",
+        f"data={data}",
+        "epochs=1",
+        "progress=false",
+        f"hydra/launcher={launcher}",
+        f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}",
     )
     assert result.returncode == 0, result.stderr[-2000:]
     for seed in (0, 1):
@@ -149,9 +140,9 @@ def test_two_job_sweep_through_a_launcher(launcher: str, smoke, tmp_path) -> Non
 def test_basic_launcher_sweep_trains_the_seeds_in_one_stack(smoke, tmp_path) -> None:
     out, _ = smoke
     data = out / "datasets" / "n5_s0"
-    args = [PANTRY, "train", "-m", "seed=0,1", f"data={data}", "epochs=1", "progress=false"]
+    args = ["train", "-m", "seed=0,1", f"data={data}", "epochs=1", "progress=false"]
     args.append(f"out={tmp_path}/sweep/${{model.name}}_s${{seed}}")
-    result = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    result = pantry(*args)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.count("wrote ") == 2
     for seed in (0, 1):

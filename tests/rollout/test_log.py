@@ -305,7 +305,7 @@ os._exit(9)  # killed: no close, no rename
 def test_a_killed_writer_leaves_a_partial_file_that_reads_back(tmp_path: Path) -> None:
     path = tmp_path / "rollouts.mcap"
     script = KILLED_WRITER.format(tests=str(Path(__file__).parent), path=str(path))
-    subprocess.run([sys.executable, "-c", script], check=False, timeout=60)
+    subprocess.run([sys.executable, "-c", script], check=False)
     assert not path.exists()
     (partial,) = tmp_path.glob(".rollouts.mcap.partial-*")
     log = read_rollout_log(partial)
@@ -386,12 +386,12 @@ def test_rerun_reads_the_log_with_its_own_mcap_importer(log_path: Path, episodes
 def test_rerun_cli_converts_whole_and_cut_logs(tmp_path: Path, log_path: Path) -> None:
     out = tmp_path / "converted.rrd"
     run = [str(RERUN), "mcap", "convert", str(log_path), "-o", str(out)]
-    subprocess.run(run, check=True, capture_output=True, env=NO_ANALYTICS, timeout=60)
+    subprocess.run(run, check=True, capture_output=True, env=NO_ANALYTICS)
     verify = [str(RERUN), "rrd", "verify", str(out)]
-    subprocess.run(verify, check=True, capture_output=True, env=NO_ANALYTICS, timeout=60)
+    subprocess.run(verify, check=True, capture_output=True, env=NO_ANALYTICS)
     data = log_path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
     run = [str(RERUN), "mcap", "convert", "--recover", str(cut), "-o", str(out)]
-    subprocess.run(run, check=True, capture_output=True, env=NO_ANALYTICS, timeout=60)
-    subprocess.run(verify, check=True, capture_output=True, env=NO_ANALYTICS, timeout=60)
+    subprocess.run(run, check=True, capture_output=True, env=NO_ANALYTICS)
+    subprocess.run(verify, check=True, capture_output=True, env=NO_ANALYTICS)

@@ -4,20 +4,19 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 import pantry
 from pantry import keys
+from tests import warm
 
 ROOT = Path(__file__).resolve().parents[2]
-COMMAND = [str(Path(sys.executable).parent / "pantry"), "rollout"]
 
 
 def pantry_rollout(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([*COMMAND, *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    return warm.pantry("rollout", *args)
 
 
 def test_a_rollout_prints_where_it_wrote_and_its_numbers(tmp_path: Path) -> None:

@@ -105,8 +105,6 @@ def test_foreign_files_are_one_line_errors(tmp_path: Path) -> None:
 
 def test_the_report_imports_no_torch() -> None:
     script = "import sys, pantry.report.write; print('torch' in sys.modules)"
-    done = subprocess.run(
-        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120
-    )
+    done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["False"]
