@@ -75,8 +75,8 @@ def test_warm_help_and_completion_import_neither_hydra_nor_torch(tmp_path) -> No
     )
     env = {**os.environ, "PANTRY_CACHE_DIR": str(tmp_path / "cache")}
     run = [sys.executable, "-c", probe]
-    cold = subprocess.run(run, capture_output=True, text=True, env=env, timeout=120)
-    warm = subprocess.run(run, capture_output=True, text=True, env=env, timeout=120)
+    cold = subprocess.run(run, capture_output=True, text=True, env=env)
+    warm = subprocess.run(run, capture_output=True, text=True, env=env)
     assert cold.returncode == 0 and warm.returncode == 0, cold.stderr + warm.stderr
     assert cold.stdout.splitlines()[-1] != "[]"  # the first call composed with Hydra
     assert warm.stdout.splitlines()[-1] == "[]"

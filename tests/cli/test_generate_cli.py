@@ -63,7 +63,7 @@ def test_multirun_sweep_writes_one_dataset_per_job(tmp_path) -> None:
             "too small for 40 objects",
         ),
         (["no_such_key=1"], "no_such_key"),
-        (["world/objects=nope"], "world/objects/nope"),
+        (["world/objects=nope"], "world/objects=nope: no such option"),
     ],
 )
 def test_bad_input_gets_one_line_and_nonzero_exit(tmp_path, args, message) -> None:
@@ -128,7 +128,7 @@ def _ended(pid: int) -> bool:
     ("args", "message"),
     [
         (["-m", "n_objects=1,0"], "n_objects must be >= 1, got 0"),
-        (["-m", "world/objects=ycb,nope"], "world/objects/nope"),
+        (["-m", "world/objects=ycb,nope"], "world/objects=nope: no such option"),
         (["--cfg", "job", "n_objects=x"], "could not be converted to Integer"),
     ],
 )

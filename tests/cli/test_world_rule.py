@@ -5,7 +5,6 @@ line; a model with none built in (gnn) is scored on any world."""
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,14 +16,14 @@ from pantry.errors import PantryError
 from pantry.evaluate.zero_shot import evaluate_run
 from pantry.rollout.runner import resolve_config
 from pantry.train.loop import train
+from tests import warm
 from tests.conftest import generate_config
 
-PANTRY = str(Path(sys.executable).parent / "pantry")
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def pantry(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([PANTRY, *args], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    return warm.pantry(*args, cwd=ROOT)
 
 
 @pytest.fixture(scope="module")
