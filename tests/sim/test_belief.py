@@ -146,3 +146,29 @@ def test_no_detection_is_ever_given_to_two_objects(kinds, seen):
         objects = [i for i, kind in enumerate(kinds) if kind == k]
         got = sum(assigned[i] is not None for i in objects)
         assert got == min(len(objects), per_kind[k])
+
+
+@pytest.mark.parametrize("second_view", [True, False])
+def test_an_object_the_first_view_misses_is_looked_for_from_the_second(second_view):
+    # A 25 cm wall in front of a tuna can: the camera in front cannot see it. With the second view
+    # the robot looks again from behind the table and finds it; without, the can stays unknown, and
+    # there is nothing to plan on (the runner ends the episode not_found).
+    sizes = np.array([[0.3, 0.05, 0.25], [0.085, 0.085, 0.033], PUDDING])
+    pos = np.array([[0.4, 0.4, 0.0], [0.4, 0.48, 0.0], [0.15, 0.7, 0.0]])
+    goal = pos.copy()
+    goal[2, :2] = [0.6, 0.7]
+    scene = Scene(["wall", "tuna", "pudding"], sizes, pos, goal, Table())
+    overrides = ["perception=camera", "executor=teleport", f"sim.camera.second_view={second_view}"]
+    world = SimWorld(to_schema(compose_config("rollout", overrides)))
+    try:
+        world.reset(scene, [0, 0, 0])
+        belief = world.observe(scene)
+        assert len(world.frames) == (2 if second_view else 1)
+        if second_view:
+            assert len(world.lost) == 0
+            np.testing.assert_allclose(belief.pos, scene.pos, atol=4e-3)
+        else:
+            assert world.lost.tolist() == [1] and np.isnan(world.belief[1]).all()
+            assert world.stats.failure == keys.SIM_NOT_FOUND
+    finally:
+        world.close()
