@@ -203,3 +203,4 @@ def test_a_box_knocked_during_the_episode_in_view_is_seen_and_put_back(tmp_path,
     metrics, rows, final = _rollout(tmp_path, monkeypatch, *overrides)
     _consistent(rows, final)
     assert metrics[keys.METRICS_SIM]["false_successes"] == 0
+    assert all(row["success"] for row in rows)  # seen, replanned from what it saw, put back
