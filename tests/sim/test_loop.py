@@ -151,17 +151,10 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
     ],
 )
 def test_an_impossible_sim_config_gets_one_line_and_a_nonzero_exit(args, message, tmp_path):
-    import subprocess
-    import sys
-    from pathlib import Path
+    from tests import warm
 
-    command = [str(Path(sys.executable).parent / "pantry"), "rollout", "perception=camera", "executor=arm"]
-    result = subprocess.run(
-        [*command, "n_objects=3", "episodes=1", *args, f"out={tmp_path}/o"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    overrides = ["perception=camera", "executor=arm", "n_objects=3", "episodes=1", *args, f"out={tmp_path}/o"]
+    result = warm.pantry("rollout", *overrides)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("pantry rollout: error: ") and message in lines[0]
