@@ -14,10 +14,11 @@ from pantry import keys
 from pantry.cli.app import to_schema
 from pantry.config import EvaluateConfig, TrainConfig
 from pantry.evaluate.zero_shot import evaluate_run
+from pantry.progress import prefix_lines
 from pantry.train.loop import train_many
 
 BASIC_LAUNCHER = "hydra._internal.core_plugins.basic_launcher.BasicLauncher"
-_PENDING: list[TrainConfig] = []  # a sweep's jobs, trained together when the sweep has listed them
+_PENDING: list[tuple[int, TrainConfig]] = []  # a sweep's (job number, config), trained together at its end
 
 
 def run(cfg: DictConfig) -> None:
@@ -25,18 +26,39 @@ def run(cfg: DictConfig) -> None:
     if _in_process_sweep():
         # Hydra's basic launcher calls us once per job, one after another; collecting the
         # jobs and training them at the end lets the seeds of one config share one stack.
-        _PENDING.append(config)
+        from hydra.core.hydra_config import HydraConfig
+
+        _PENDING.append((HydraConfig.get().job.num, config))
         return
     timing: dict[str, float] = {}
     _report(config, train_many([config], timing)[0], timing.get(config.out))
 
 
+def job_span(numbers: list[int]) -> str:
+    """`[jobs 0-9] ` for a run of job numbers, `[jobs 0,2,5] ` otherwise, `[job 3] ` for one."""
+    if len(numbers) == 1:
+        return f"[job {numbers[0]}] "
+    ordered = sorted(numbers)
+    if ordered == list(range(ordered[0], ordered[-1] + 1)):
+        return f"[jobs {ordered[0]}-{ordered[-1]}] "
+    return f"[jobs {','.join(map(str, ordered))}] "
+
+
 def finish() -> None:
-    """Train the jobs a sweep collected (called once Hydra's launcher has returned)."""
-    configs = list(_PENDING)
+    """Train the jobs a sweep collected (called once Hydra's launcher has returned).
+
+    The stacked training's lines belong to every job it trains (`[jobs 0-9]`); each
+    job's result line carries its own number, not the last job's."""
+    pending = list(_PENDING)
     _PENDING.clear()
+    if not pending:
+        return
+    numbers, configs = [n for n, _ in pending], [c for _, c in pending]
+    prefix_lines(job_span(numbers))
     timing: dict[str, float] = {}
-    for config, final in zip(configs, train_many(configs, timing), strict=True):
+    finals = train_many(configs, timing)
+    for number, config, final in zip(numbers, configs, finals, strict=True):
+        prefix_lines(job_span([number]))
         _report(config, final, timing.get(config.out))
 
 

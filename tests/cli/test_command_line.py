@@ -87,3 +87,27 @@ def test_sweep_declared_by_an_experiment_is_checked_too(tmp_path) -> None:
     assert result.returncode == 2
     assert "model=gnn seed=0" in result.stderr and "model=gnn seed=1" in result.stderr
     assert not (tmp_path / "one").exists()
+
+
+def test_a_stacked_sweep_tags_each_result_with_its_own_job(tmp_path) -> None:
+    data = tmp_path / "ds"
+    assert pantry("generate", "n_objects=3", "n_graphs=30", f"out={data}", "progress=false").returncode == 0
+    # split=graph: the seeds' splits have one size, so they train as one stack after the sweep
+    result = pantry(
+        "train", "-m", f"data={data}", "epochs=1", "seed=0,1", "split=graph", f"out={tmp_path}/g_s${{seed}}",
+        "progress=false",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    wrote = [line for line in result.stdout.splitlines() if "wrote" in line]
+    assert [line.split("]")[0] + "]" for line in wrote] == ["[job 0]", "[job 1]"]
+    assert f"{tmp_path}/g_s0" in wrote[0] and f"{tmp_path}/g_s1" in wrote[1]
+
+
+def test_job_spans() -> None:
+    from pantry.cli.train import job_span
+
+    assert [job_span([3]), job_span([2, 0, 1]), job_span([0, 2, 5])] == [
+        "[job 3] ",
+        "[jobs 0-2] ",
+        "[jobs 0,2,5] ",
+    ]
