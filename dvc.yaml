@@ -1,13 +1,13 @@
 # The paper's protocol as a DVC pipeline: generate -> train -> evaluate -> rollout -> report.
 #
-# One protocol: the sizes come from the same profile file that `pantry reproduce
-# profile=paper` reads (conf/profile/paper.yaml); `vars` loads it and `params` makes each
-# stage depend on exactly the keys it uses, so `dvc exp run -S conf/profile/paper.yaml:epochs=50`
-# and `pantry reproduce epochs=50` run the same thing. The table, catalog and expert come
-# from conf/world and conf/expert, as for every `pantry` stage. To run another profile,
-# point `vars` and the `params` file names at it (docs/versioning.md).
-vars:
-  - conf/profile/paper.yaml
+# One protocol: the sizes come from params.yaml, which DVC composes with Hydra from
+# conf/dvc_params.yaml before every `dvc exp run` (.dvc/config's [hydra] section): by default
+# conf/profile/paper.yaml, the very file `pantry reproduce profile=paper` reads, and
+# `dvc exp run -S profile=smoke` (any conf/profile option) runs another profile's stages;
+# `dvc exp run -S epochs=50` changes one value. `dvc repro` runs params.yaml as it is
+# (committed: the paper profile). Each stage lists the params it uses, and depends on the
+# pantry package as one folder. The table, catalog and expert come from conf/world and
+# conf/expert, as for every `pantry` stage.
 
 stages:
   generate:
@@ -15,23 +15,12 @@ stages:
       pantry generate n_objects=${train_objects} n_graphs=${train_graphs} seed=${train_seed}
       out=datasets/dvc/train progress=false
     deps: &generate_code
-      - pantry/world
-      - pantry/expert
-      - pantry/dataset
-      - pantry/cli
-      - pantry/config.py
-      - pantry/keys.py
-      - pantry/atomic.py
-      - pantry/errors.py
-      - pantry/provenance.py
-      - pantry/progress.py
-      - pantry/parquet.py
-      - pantry/outputs.py
+      - pantry
       - conf/generate.yaml
       - conf/world
       - conf/expert
     params:
-      - conf/profile/paper.yaml:
+      - params.yaml:
           - train_objects
           - train_graphs
           - train_seed
@@ -47,7 +36,7 @@ stages:
       out=datasets/dvc/eval/n${item.n} progress=false
     deps: *generate_code
     params:
-      - conf/profile/paper.yaml:
+      - params.yaml:
           - eval_graphs
           - eval_seed
     outs:
@@ -63,25 +52,11 @@ stages:
       progress=false
     deps:
       - datasets/dvc/train
-      - pantry/world
-      - pantry/expert
-      - pantry/dataset
-      - pantry/model
-      - pantry/train
-      - pantry/evaluate
-      - pantry/cli
-      - pantry/config.py
-      - pantry/keys.py
-      - pantry/atomic.py
-      - pantry/errors.py
-      - pantry/provenance.py
-      - pantry/progress.py
-      - pantry/parquet.py
-      - pantry/outputs.py
+      - pantry
       - conf/train.yaml
       - conf/model
     params:
-      - conf/profile/paper.yaml:
+      - params.yaml:
           - epochs
           - batch_size
           - lr
@@ -113,21 +88,7 @@ stages:
     deps:
       - runs/dvc/train/${item.model}_s${item.seed}/checkpoint.pt
       - datasets/dvc/eval
-      - pantry/world
-      - pantry/expert
-      - pantry/dataset
-      - pantry/model
-      - pantry/train
-      - pantry/evaluate
-      - pantry/cli
-      - pantry/config.py
-      - pantry/keys.py
-      - pantry/atomic.py
-      - pantry/errors.py
-      - pantry/provenance.py
-      - pantry/progress.py
-      - pantry/parquet.py
-      - pantry/outputs.py
+      - pantry
       - conf/evaluate.yaml
     outs:
       - runs/dvc/eval/${item.model}_s${item.seed}/evaluation.parquet
@@ -157,28 +118,12 @@ stages:
     deps:
       - runs/dvc/train/${rollout_model}_s${seeds[0]}/checkpoint.pt
       - datasets/dvc/train
-      - pantry/world
-      - pantry/expert
-      - pantry/dataset
-      - pantry/model
-      - pantry/train
-      - pantry/rollout
-      - pantry/sim
-      - pantry/cli
-      - pantry/config.py
-      - pantry/keys.py
-      - pantry/atomic.py
-      - pantry/errors.py
-      - pantry/provenance.py
-      - pantry/progress.py
-      - pantry/paths.py
-      - pantry/parquet.py
-      - pantry/outputs.py
+      - pantry
       - conf/rollout.yaml
       - conf/policy
       - conf/sim
     params:
-      - conf/profile/paper.yaml:
+      - params.yaml:
           - rollout_model
           - rollout_episodes
           - rollout_seed
@@ -194,21 +139,7 @@ stages:
     cmd: pantry report sweep=runs/dvc out=reports/dvc
     deps:
       - runs/dvc
-      - pantry/world
-      - pantry/expert
-      - pantry/dataset
-      - pantry/model
-      - pantry/train
-      - pantry/rollout
-      - pantry/report
-      - pantry/cli
-      - pantry/config.py
-      - pantry/keys.py
-      - pantry/atomic.py
-      - pantry/errors.py
-      - pantry/provenance.py
-      - pantry/progress.py
-      - pantry/outputs.py
+      - pantry
       - conf/report.yaml
     outs:
       - reports/dvc/REPORT.md

@@ -20,8 +20,9 @@ mkdir -p "$REPO"
 rm -rf "$REPO/.dvc"
 cd "$REPO"
 export PANTRY_CONFIG_DIR="$REPO/conf"  # the stages read this repository's conf/
-sed -i "s#conf/profile/paper.yaml#conf/profile/$PROFILE.yaml#g" dvc.yaml
 git init -q -b main && dvc init -q
+# params.yaml as `dvc exp run -S profile=$PROFILE` composes it (then plain `dvc repro` runs it)
+python -c "import os, sys; from dvc.utils.hydra import compose_and_dump; compose_and_dump('params.yaml', os.path.abspath('conf'), None, 'dvc_params', '', ['profile=' + sys.argv[1]])" "$PROFILE"
 dvc config core.site_cache_dir "$WORK/dvc-site" && dvc config core.analytics false
 git add -A && git commit -qm pantry
 

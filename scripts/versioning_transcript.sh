@@ -49,8 +49,8 @@ dvc config core.analytics false
 git add -A && git commit -qm "pantry"
 
 section "Set up: the smoke profile, a local directory remote" \
-    "dvc.yaml is pointed at the smoke profile the documented way (one replace of the profile's path)."
-step "sed -i 's#conf/profile/paper.yaml#conf/profile/smoke.yaml#g' dvc.yaml"
+    "params.yaml is the smoke profile as \`dvc exp run -S profile=smoke\` composes it (DVC's Hydra composition)."
+step "python -c \"import os; from dvc.utils.hydra import compose_and_dump; compose_and_dump('params.yaml', os.path.abspath('conf'), None, 'dvc_params', '', ['profile=smoke'])\""
 step "dvc stage list | wc -l"
 step "dvc remote add -d shared $WORK/remote"
 step "git commit -qam 'dvc: smoke profile, shared remote' && git log --oneline | head -1"

@@ -33,7 +33,7 @@ def test_config_composes_and_instantiates(stage: str, overrides: list[str]) -> N
 
 
 def test_every_root_config_has_a_schema() -> None:
-    roots = {p.stem for p in CONF.glob("*.yaml")}
+    roots = {p.stem for p in CONF.glob("*.yaml")} - {"dvc_params"}  # DVC's root (dvc.yaml), not a stage
     assert roots == set(STAGE_SCHEMAS), "each conf/<stage>.yaml needs its dataclass in STAGE_SCHEMAS"
 
 

@@ -28,7 +28,7 @@ from tests.warm import WARM
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 DVC = str(BIN / "dvc")
-PROFILE = "conf/profile/paper.yaml"
+PROFILE = "params.yaml"  # composed from conf/dvc_params.yaml (the paper profile) by DVC
 WORLD = "conf/world/table.yaml"
 # Small enough for CI, and every stage kind still runs: generate, generate_eval, train, evaluate,
 # rollout, report.
@@ -117,8 +117,10 @@ def numbers_only(value: object) -> bool:
 def test_one_protocol_dvc_and_reproduce_read_the_same_profile() -> None:
     """Every value dvc.yaml interpolates comes from the profile that `pantry reproduce` composes."""
     pipeline = yaml.safe_load((ROOT / "dvc.yaml").read_text())
-    assert pipeline["vars"] == [PROFILE]
+    assert "vars" not in pipeline  # params.yaml, DVC's default, is the one source
     profile = yaml.safe_load((ROOT / PROFILE).read_text())
+    # the committed file is what `dvc exp run` composes (the paper profile by default)
+    assert profile == composed_params([]) == composed_params(["profile=paper"]), "params.yaml is stale"
     used = set(re.findall(r"\$\{(\w+)", (ROOT / "dvc.yaml").read_text())) - {"item"}
     assert used <= set(profile), f"dvc.yaml uses keys the profile lacks: {used - set(profile)}"
     composed = to_schema(compose_config("reproduce", ["profile=paper"]))
@@ -132,6 +134,40 @@ def test_one_protocol_dvc_and_reproduce_read_the_same_profile() -> None:
         for entry in stage.get("params", []):
             ((file, names),) = entry.items()
             assert file == PROFILE and set(names) <= set(profile)
+
+
+def composed_params(overrides: list[str]) -> dict:
+    """What DVC writes to params.yaml before `dvc exp run -S <overrides>`: its own Hydra
+    composition of .dvc/config's [hydra] config."""
+    import tempfile
+
+    from dvc.utils.hydra import compose_and_dump
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "params.yaml"
+        compose_and_dump(out, str(ROOT / "conf"), None, "dvc_params", "", overrides)
+        return yaml.safe_load(out.read_text())
+
+
+def test_dvc_exp_run_picks_a_profile_by_name(tmp_path) -> None:
+    """`dvc exp run -S profile=smoke` composes params.yaml from conf/profile/smoke.yaml, and the
+    pipeline's stages become the smoke profile's (no edit of dvc.yaml)."""
+    path = tmp_path / "repo"
+    env = scratch_repo(path)
+    for line in ("hydra.enabled true", "hydra.config_dir conf", "hydra.config_name dvc_params"):
+        run([DVC, "config", *line.split()], path, env)  # scratch_repo's `dvc init` starts a fresh config
+    git(path, env, "commit", "-qam", "hydra")
+    # --dry prints each stage's command as it goes (it stops at the first whose inputs are absent)
+    result = run([DVC, "exp", "run", "--dry", "-S", "profile=smoke"], path, env, check=False)
+    smoke = yaml.safe_load((ROOT / "conf/profile/smoke.yaml").read_text())
+    commands = re.findall(r"> (pantry .*)", result.stdout)
+    assert commands[0] == (
+        f"pantry generate n_objects={smoke['train_objects']} n_graphs={smoke['train_graphs']} "
+        f"seed={smoke['train_seed']} out=datasets/dvc/train progress=false"
+    )
+    evaluated = {stage for stage in ran(result.stdout) if stage.startswith("generate_eval@")}
+    assert evaluated == {f"generate_eval@{n}" for n in smoke["eval_objects"]}  # not the paper's 1..15
+    assert yaml.safe_load((ROOT / PROFILE).read_text())["train_graphs"] != smoke["train_graphs"]
 
 
 def imported_files(start: list[Path]) -> set[str]:
