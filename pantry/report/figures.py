@@ -108,12 +108,20 @@ def _runs(x: np.ndarray, joined: bool) -> list[slice]:
 
 
 def _band(
-    ax, groups: dict[int, list[float]], label: str, style: tuple[str, str], markers: bool, joined: bool
+    ax,
+    groups: dict[int, list[float]],
+    label: str,
+    style: tuple[str, str],
+    markers: bool,
+    joined: bool,
+    hollow: bool = False,
 ) -> None:
     """Mean line over min..max shading (the paper's presentation of its seeds), x ascending.
 
     `markers`: mark each measured x. `joined`: connect every point (a dense axis such
     as epochs); otherwise only points one apart, and an isolated point gets a bar.
+    `hollow`: larger open markers behind the others (a reference series that would
+    otherwise cover the points it shares with them).
     """
     colour, marker = style
     xs = sorted(groups)
@@ -132,7 +140,8 @@ def _band(
             err = np.array([mean[piece] - lo[piece], hi[piece] - mean[piece]])
             ax.errorbar(x[piece], mean[piece], yerr=err, fmt="none", ecolor=colour, elinewidth=1.5, capsize=3)
     if markers:  # the markers, and the legend entry that shows colour and marker together
-        ax.plot(x, mean, color=colour, marker=marker, linestyle="none", markersize=5, label=label)
+        face = {"markerfacecolor": "none", "markersize": 9, "zorder": 1} if hollow else {"markersize": 5}
+        ax.plot(x, mean, color=colour, marker=marker, linestyle="none", label=label, **face)
 
 
 def _percent_axis(ax, label: str) -> None:
@@ -202,7 +211,10 @@ def fig5_zero_shot(results: list[dict]) -> Figure | None:
     )
     _percent_axis(ax, "accuracy (%)")
     ax.set_xticks(sorted({r["n_objects"] for r in rows} | set(span)))
-    ax.set_title("Zero-shot accuracy per object count (paper fig. 5)", fontsize="medium")
+    ax.set_title(
+        "Zero-shot accuracy per object count (paper fig. 5)\nline: mean over seeds; band: min to max",
+        fontsize="medium",
+    )
     _legend_outside(fig, ax)
     return fig
 
@@ -258,25 +270,38 @@ def confusion_figure(results: list[dict]) -> Figure | None:
     return fig
 
 
+MODEL_FREE = ("expert", "random")  # policies that use no model
+
+
 def rollout_success(rollouts: list[dict]) -> Figure | None:
     """Closed-loop success rate per object count, min/mean/max over runs, per model and policy."""
     if not rollouts:
         return None
     fig = _new_figure()
     ax = fig.add_subplot()
-    series = sorted({(r["model"] or "", r["policy"]) for r in rollouts})
-    labels = {key: (f"{model_label(key[0])} / {key[1]}" if key[0] else key[1]) for key in series}
+
+    # The expert and the random policy use no model: their series is the policy alone, not
+    # "GNN / expert" (a rollout records the run it was started from, whatever the policy).
+    def key(r: dict) -> tuple[str, str]:
+        return ("" if r["policy"] in MODEL_FREE else r["model"] or ""), r["policy"]
+
+    series = sorted({key(r) for r in rollouts}, key=lambda k: (k[1] not in MODEL_FREE, k))
+    labels = {k: (f"{model_label(k[0])} / {k[1]}" if k[0] else k[1]) for k in series}
     styles = series_styles([f"{m} / {p}" if m else p for m, p in series])
     for (model, policy), style in zip(series, styles.values()):
-        mine = [r for r in rollouts if (r["model"] or "", r["policy"]) == (model, policy)]
         groups: dict[int, list[float]] = {}
-        for r in mine:
-            groups.setdefault(r["n_objects"], []).append(r["success_rate"])
-        _band(ax, groups, labels[(model, policy)], style, True, False)
+        for r in rollouts:
+            if key(r) == (model, policy):
+                groups.setdefault(r["n_objects"], []).append(r["success_rate"])
+        # the expert solves every scene: open markers at the back, so that they hide no
+        # policy's that reach 100 % too
+        _band(ax, groups, labels[(model, policy)], style, True, False, hollow=policy == "expert")
     ax.set_xlabel("objects per scene")
     ax.set_xticks(sorted({r["n_objects"] for r in rollouts}))
     _percent_axis(ax, "episodes solved (%)")
-    ax.set_title("Closed-loop rollouts: episodes solved", fontsize="medium")
+    ax.set_title(
+        "Closed-loop rollouts: episodes solved\nline: mean over runs; band: min to max", fontsize="medium"
+    )
     _legend_outside(fig, ax)
     return fig
 

@@ -153,3 +153,27 @@ def test_figures_rendered_beside_a_forked_child_are_the_bytes_rendered_alone(mon
         fig = make()  # drawn anew and rendered in this process alone: PNG, then SVG
         assert pngs[name] == draw.png_bytes(fig), name
         assert svgs[name] == draw.svg_bytes(fig), name
+
+
+def test_the_rollout_legend_names_model_free_policies_alone_and_says_what_the_band_is() -> None:
+    rollouts = [
+        {"model": "gnn", "policy": p, "n_objects": n, "success_rate": s, "run": "gnn_s0"}
+        for p, n, s in [("expert", 5, 1.0), ("masked", 5, 1.0), ("expert", 15, 1.0), ("masked", 15, 0.4)]
+    ]
+    fig = draw.rollout_success(rollouts)
+    (legend,) = fig.legends
+    assert sorted(t.get_text() for t in legend.get_texts()) == ["GNN / masked", "expert"]
+    (ax,) = fig.axes
+    assert "band: min to max" in ax.get_title()
+    expert = [line for line in ax.lines if line.get_label() == "expert"][0]
+    assert expert.get_markerfacecolor() == "none"  # open: the masked policy's 100 % shows inside it
+
+
+def test_fig5_says_what_its_band_is() -> None:
+    results = [
+        {"model": "gnn", "source": "eval", "applicable": True, "accuracy": a, "n_objects": n, "run": r,
+         "train_n_objects": 5}
+        for r, a in (("gnn_s0", 0.8), ("gnn_s1", 0.7)) for n in (5, 6)
+    ]  # fmt: skip
+    (ax,) = draw.fig5_zero_shot(results).axes
+    assert "line: mean over seeds; band: min to max" in ax.get_title()
