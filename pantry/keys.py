@@ -151,6 +151,9 @@ ENTITY_TRAINING = "training"  # `pantry replay SWEEP`: training/<run>/<split>/<m
 # so a plain log keeps its bytes); Foxglove's own schemas where one fits.
 TOPIC_SIM_PERCEPTION = "/pantry/sim/perception"  # per step: true and perceived poses, camera pose
 TOPIC_CAMERA_CALIBRATION = "/pantry/sim/camera/calibration"  # foxglove.CameraCalibration, per step
+TOPIC_CAMERA_TF = (
+    "/pantry/sim/camera/tf"  # foxglove.FrameTransform world -> camera (protobuf, the SDK's), per step
+)
 TOPIC_CAMERA_DEPTH = "/pantry/sim/camera/depth"  # foxglove.RawImage 16UC1, millimetres; 0 = no reading
 TOPIC_CAMERA_SEGMENTATION = "/pantry/sim/camera/segmentation"  # foxglove.RawImage mono8, SEG_* codes
 TOPIC_CAMERA_RGB = "/pantry/sim/camera/rgb"  # foxglove.RawImage rgb8, the rendered colour image

@@ -113,6 +113,16 @@ class _PythonMcap:
 
         return log
 
+    def protobuf_channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[bytes, int], None]:
+        writer = self._writer
+        schema_id = writer.register_schema(name=schema_name, encoding="protobuf", data=schema)
+        channel_id = writer.register_channel(topic=topic, message_encoding="protobuf", schema_id=schema_id)
+
+        def log(data: bytes, time_ns: int) -> None:
+            writer.add_message(channel_id, log_time=time_ns, data=data, publish_time=time_ns)
+
+        return log
+
     def flush(self) -> None:
         self._writer.flush()
 
@@ -159,6 +169,12 @@ class _RustMcap:
             topic, message_encoding=MessageEncoding.JSON, schema=described, context=self._context
         )
         return channel.base.log  # the native call (data, log time); Channel.log only adds type checks
+
+    def protobuf_channel(self, topic: str, schema_name: str, schema: bytes) -> Callable[[bytes, int], None]:
+        fox = self._foxglove
+        described = fox.Schema(name=schema_name, encoding="protobuf", data=schema)
+        channel = fox.Channel(topic, message_encoding="protobuf", schema=described, context=self._context)
+        return channel.base.log
 
     def flush(self) -> None:
         self._writer.flush()
@@ -238,6 +254,11 @@ class RolloutLogWriter:
         topics = SCHEMAS | (sim_log.SIM_SCHEMAS if self._sim else {})
         for topic, (name, _) in topics.items():
             self._channels[topic] = writer.channel(topic, name, _schema_bytes(topic))
+        if self._sim:  # foxglove.FrameTransform world -> camera: the image sits in the 3-D panel
+            schema = sim_log.frame_transform_schema()
+            self._channels[keys.TOPIC_CAMERA_TF] = writer.protobuf_channel(
+                keys.TOPIC_CAMERA_TF, schema.name, schema.data
+            )
         self._writer = writer
         return self
 
@@ -362,6 +383,8 @@ class RolloutLogWriter:
         tick = self._start_tick + obs.step
         time_ns = self._time_ns(tick)
         self._add(keys.TOPIC_SIM_PERCEPTION, tick, sim_log.to_perception(obs))
+        if obs.camera_position is not None:
+            self._add_bytes(keys.TOPIC_CAMERA_TF, tick, sim_log.camera_transform(obs, time_ns))
         if obs.K is not None:
             self._add(keys.TOPIC_CAMERA_CALIBRATION, tick, sim_log.to_calibration(obs, time_ns))
         if obs.depth is not None:

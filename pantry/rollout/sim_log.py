@@ -175,6 +175,30 @@ def to_raw_image(pixels: np.ndarray, encoding: str, time_ns: int) -> dict[str, A
     }
 
 
+def frame_transform_schema():
+    """foxglove-sdk's own schema of foxglove.FrameTransform (protobuf descriptors)."""
+    from foxglove.messages import FrameTransform
+
+    return FrameTransform.get_schema()
+
+
+def camera_transform(obs: SimObservation, time_ns: int) -> bytes:
+    """The camera's pose in the world as a foxglove.FrameTransform from `world` to `camera`,
+    encoded by foxglove-sdk: Foxglove places the camera's images (frame `camera`) in the 3-D
+    scene (frame `world`) with it."""
+    from foxglove.messages import FrameTransform, Quaternion, Timestamp, Vector3
+
+    x, y, z = (float(v) for v in obs.camera_position)
+    qx, qy, qz, qw = (float(v) for v in obs.camera_orientation)
+    return FrameTransform(
+        timestamp=Timestamp(sec=time_ns // 1_000_000_000, nsec=time_ns % 1_000_000_000),
+        parent_frame_id=keys.SCENE_FRAME_ID,
+        child_frame_id=keys.CAMERA_FRAME_ID,
+        translation=Vector3(x=x, y=y, z=z),
+        rotation=Quaternion(x=qx, y=qy, z=qz, w=qw),
+    ).encode()
+
+
 def depth_millimetres(depth: np.ndarray) -> np.ndarray:
     return np.clip(np.round(np.asarray(depth, np.float64) * 1000.0), 0, 65535).astype("<u2")
 

@@ -63,3 +63,28 @@ def test_the_saved_layout_shows_pantrys_topics() -> None:
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)  # every configured panel is placed
+
+
+def test_rerun_mcap_info_summarises_a_log_with_nothing_to_download(tmp_path: Path) -> None:
+    """`rerun mcap info LOG` (the rerun-sdk pantry installs) lists the topics and counts."""
+    import os
+    import subprocess
+    import sys
+
+    from pantry.rollout.log import RolloutLogWriter
+    from pantry.rollout.records import Outcome
+
+    header, step = _step()
+    path = tmp_path / "rollouts.mcap"
+    with RolloutLogWriter(path, config_yaml="a: 1\n", provenance={}) as log:
+        log.write_header(header)
+        log.write_step(step)
+        log.write_outcome(Outcome(0, False, 1, 2, 0, "step_budget"))
+    rerun = Path(sys.executable).with_name("rerun")
+    result = subprocess.run(
+        [str(rerun), "mcap", "info", str(path)], capture_output=True, text=True, env={**os.environ, "CI": "1"}
+    )
+    assert result.returncode == 0, result.stderr
+    for topic in (keys.TOPIC_EPISODE, keys.TOPIC_SCENE, keys.TOPIC_OUTCOME):
+        assert topic in result.stdout
+    assert "Channels" in result.stdout and "zstd" in result.stdout

@@ -174,3 +174,32 @@ def test_replay_shows_camera_depth_segmentation_gripper_and_both_boxes(arm_log, 
     for i in range(n):
         assert has(f"{keys.ENTITY_TRUE}/{i}", "Boxes3D")
     assert any(has(f"{keys.ENTITY_PERCEIVED}/{i}", "Boxes3D") for i in range(n))
+
+
+def test_the_camera_frame_hangs_off_the_world_by_a_foxglove_frame_transform(arm_log):
+    """Decoded with protobuf from the schema the file itself carries (what Foxglove does): one
+    world -> camera transform per observed step, at the camera's pose in the configured scene."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    cfg, path = arm_log
+    with open(path, "rb") as f:
+        found = list(make_reader(f).iter_messages(topics=[keys.TOPIC_CAMERA_TF]))
+    assert found
+    schema, channel, _ = found[0]
+    assert (schema.name, schema.encoding, channel.message_encoding) == (
+        "foxglove.FrameTransform",
+        "protobuf",
+        "protobuf",
+    )
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.FrameTransform"))
+    episode = read_rollout_log(path).episodes[0]  # the reader skips the protobuf topic
+    assert len(found) == len(episode.sim)
+    msg = cls.FromString(found[0][2].data)
+    assert (msg.parent_frame_id, msg.child_frame_id) == (keys.SCENE_FRAME_ID, keys.CAMERA_FRAME_ID)
+    np.testing.assert_allclose([msg.translation.x, msg.translation.y, msg.translation.z], cfg.sim.camera.eye)
+    q = [msg.rotation.x, msg.rotation.y, msg.rotation.z, msg.rotation.w]
+    np.testing.assert_allclose(q, episode.sim[0].camera_orientation)
+    assert msg.timestamp.seconds * 10**9 + msg.timestamp.nanos == found[0][2].log_time
