@@ -59,14 +59,24 @@ def world_configs(world: str | WorldConfig, objects: str, expert: str | ExpertCo
     """(WorldConfig, ExpertConfig) of the named conf/ options, as `pantry rollout world=... ` builds them."""
     if isinstance(world, WorldConfig) and isinstance(expert, ExpertConfig):
         return world, expert
-    from pantry.cli.app import compose_config, to_schema
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    from pantry.config import find_config_dir, register_configs
 
     overrides = [f"world/objects={objects}"]
     if isinstance(world, str):
         overrides.append(f"world={world}")
     if isinstance(expert, str):
         overrides.append(f"expert={expert}")
-    cfg = to_schema(compose_config("generate", overrides))
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:  # the generate stage's config: the world and expert groups as the command line has them
+        with initialize_config_dir(str(find_config_dir()), version_base="1.3"):
+            cfg = OmegaConf.to_object(compose("generate", overrides=overrides))
+    finally:
+        GlobalHydra.instance().clear()
     return (
         world if isinstance(world, WorldConfig) else cfg.world,
         expert if isinstance(expert, ExpertConfig) else cfg.expert,
