@@ -38,6 +38,10 @@ MAX_GRID_CELLS = 4_000_000  # intermediate-pose scan per move: the table at grid
 MAX_HIDDEN = 8192  # a hidden x hidden float32 layer is 256 MiB
 MAX_LAYERS = 64
 MAX_EPOCHS = 1_000_000
+MAX_LR = 10.0  # Adam steps of more than this move every weight past any useful value: a typo
+# torch starts `threads` OS threads per pool; a machine refuses a few thousand (a segfault in
+# torch), and more threads than cores never helps these small graphs.
+MAX_THREADS = 256
 MAX_SEEDS = 1000
 
 
@@ -443,11 +447,19 @@ class TrainConfig:
             self.data = [self.data]
         self.data = [str(d) for d in self.data]
         _require(len(self.data) > 0 and all(self.data), f"data must name dataset folders, got {self.data!r}")
+        same = [
+            d for i, d in enumerate(self.data) if os.path.normpath(d) in map(os.path.normpath, self.data[:i])
+        ]
+        _require(
+            not same,
+            f"data names {(same or [''])[0]!r} twice: its states would be trained on twice and could "
+            "land on both sides of the split",
+        )
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
         _require(1 <= self.epochs <= MAX_EPOCHS, f"epochs must be in 1..{MAX_EPOCHS}, got {self.epochs!r}")
         _require(bool(self.out), "out must name a folder, got an empty path")
         _require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
-        _require(self.lr > 0, f"lr must be > 0, got {self.lr!r}")
+        _require(0 < self.lr <= MAX_LR, f"lr must be in (0, {MAX_LR:g}], got {self.lr!r}")
         _require(
             self.split in ("graph", "episode"), f"split must be 'graph' or 'episode', got {self.split!r}"
         )
@@ -459,7 +471,9 @@ class TrainConfig:
         )
         modes = ("off", "save", "spawn", "connect")
         _require(self.rerun in modes, f"rerun must be one of {modes}, got {self.rerun!r}")
-        _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        _require(
+            1 <= self.threads <= MAX_THREADS, f"threads must be in 1..{MAX_THREADS}, got {self.threads!r}"
+        )
         schedules = ("constant", "cosine", "onecycle")
         _require(
             self.lr_schedule in schedules, f"lr_schedule must be one of {schedules}, got {self.lr_schedule!r}"
@@ -500,7 +514,9 @@ class EvaluateConfig:
             _node_rows(self.n_graphs, n, "n_graphs")
         _require(self.n_graphs >= 1, f"n_graphs must be >= 1, got {self.n_graphs!r}")
         _require(self.seed >= 0, f"seed must be >= 0, got {self.seed!r}")
-        _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        _require(
+            1 <= self.threads <= MAX_THREADS, f"threads must be in 1..{MAX_THREADS}, got {self.threads!r}"
+        )
         splits = ("", "train", "test", "val")
         _require(self.split in splits, f"split must be one of {splits}, got {self.split!r}")
 
@@ -725,7 +741,9 @@ class RolloutConfig:
             f"step_budget_factor must be >= 1 (moves per object), got {self.step_budget_factor!r}",
         )
         _require(bool(self.out), "out must name a folder, got an empty string")
-        _require(self.threads >= 1, f"threads must be >= 1, got {self.threads!r}")
+        _require(
+            1 <= self.threads <= MAX_THREADS, f"threads must be in 1..{MAX_THREADS}, got {self.threads!r}"
+        )
         _require(
             0 <= self.max_skip_fraction < 1,
             f"max_skip_fraction must be in [0, 1), got {self.max_skip_fraction!r}",
@@ -928,7 +946,7 @@ class ReproduceConfig:
         for name in ("train_seed", "eval_seed", "rollout_seed"):
             _require(getattr(self, name) >= 0, f"{name} must be >= 0, got {getattr(self, name)!r}")
         _require(self.batch_size >= 1, f"batch_size must be >= 1, got {self.batch_size!r}")
-        _require(self.lr > 0, f"lr must be > 0, got {self.lr!r}")
+        _require(0 < self.lr <= MAX_LR, f"lr must be in (0, {MAX_LR:g}], got {self.lr!r}")
         _require(
             self.split in ("graph", "episode"), f"split must be 'graph' or 'episode', got {self.split!r}"
         )

@@ -577,7 +577,13 @@ def commit_output(
 
 
 _DISK_ERRNOS = {errno.EFBIG, errno.ENOSPC, errno.EDQUOT}
-_DISK_WORDS = ("File too large", "No space left on device", "Disk quota exceeded")
+# the same, as other writers word it (the MCAP writer reports its first failed write so)
+_DISK_WORDS = (
+    "File too large",
+    "No space left on device",
+    "Disk quota exceeded",
+    "after a write method failed",
+)
 
 
 def disk_error(err: BaseException | None) -> str | None:
@@ -590,7 +596,7 @@ def disk_error(err: BaseException | None) -> str | None:
         text = str(err)
         for words in _DISK_WORDS:
             if words in text:
-                return words
+                return "a write failed" if words == _DISK_WORDS[-1] else words
         err, seen = err.__cause__ or err.__context__, seen + 1
     return None
 

@@ -47,3 +47,21 @@ def resolve_recorded(path: str | Path, near: Path) -> Path:
         if (base / given).exists():
             return base / given
     return given
+
+
+def run_datasets(run: Path, recorded: list[str], entries: list[dict] | None) -> list[str]:
+    """A run's training datasets, found from wherever a later stage runs.
+
+    Each as the run's config names it when that exists from here; else the absolute
+    path the run recorded when it trained (its manifest's `data` entries, `resolved`);
+    else below the run folder's ancestors (`resolve_recorded`).
+    """
+    absolute = {e.get("path"): e.get("resolved") for e in entries or [] if isinstance(e, dict)}
+    found = []
+    for path in recorded:
+        given = Path(path)
+        if not given.exists() and absolute.get(path) and Path(absolute[path]).exists():
+            found.append(str(absolute[path]))
+        else:
+            found.append(str(resolve_recorded(path, run)))
+    return found

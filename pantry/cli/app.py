@@ -10,6 +10,7 @@ Hydra flags go through `hydra.main` unchanged.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections.abc import Callable
 
@@ -64,6 +65,7 @@ def compose_config(stage: str, overrides: list[str], resolve: bool = True) -> Di
 
     Resolved unless `resolve=False` (the help shows interpolations as written).
     """
+    check_overrides(overrides)
     register_configs()
     GlobalHydra.instance().clear()
     try:
@@ -129,9 +131,47 @@ def to_schema(cfg: DictConfig):
     """The typed dataclass for `cfg`, running every `__post_init__` check."""
     try:
         name_custom_model(cfg)  # a sweep's job arrives straight from Hydra
-        return OmegaConf.to_object(cfg)
+        typed = OmegaConf.to_object(cfg)
     except (OmegaConfBaseException, ValueError) as err:
         raise PantryError(_one_line(err)) from None
+    unknown = unknown_keys(cfg, typed)
+    if unknown:
+        raise PantryError(
+            f"unknown key {unknown[0]!r}: this stage has no such setting (a typo, or a key of "
+            "another stage?); `pantry <stage> --help` lists them"
+        )
+    return typed
+
+
+def unknown_keys(cfg: DictConfig, typed: object, prefix: str = "") -> list[str]:
+    """Keys of `cfg` that no field of the dataclass `typed` takes (`+foo=1` adds one that
+    `OmegaConf.to_object` would silently drop); free-form dict fields take any key."""
+    if not dataclasses.is_dataclass(typed):
+        return []
+    fields = {f.name for f in dataclasses.fields(typed)}
+    found = []
+    for key in cfg:
+        if key == "hydra":
+            continue
+        if key not in fields:
+            found.append(f"{prefix}{key}")
+            continue
+        value = cfg._get_node(key)
+        if isinstance(value, DictConfig) and dataclasses.is_dataclass(getattr(typed, str(key))):
+            found += unknown_keys(value, getattr(typed, str(key)), f"{prefix}{key}.")
+    return found
+
+
+def check_overrides(overrides: list[str]) -> None:
+    """Refuse overrides that Hydra accepts and then ignores: `key={}` merges an empty dict
+    into the existing one and changes nothing (world.objects={} keeps the catalog)."""
+    for override in overrides:
+        key, sep, value = override.partition("=")
+        if sep and value.strip() in ("{}", "{ }") and not key.startswith("~"):
+            raise PantryError(
+                f"{key.lstrip('+')}={value.strip()} changes nothing (Hydra merges an empty mapping "
+                "into the one there): give the entries, or pick another option of the group"
+            )
 
 
 def plain_overrides(argv: list[str]) -> list[str]:

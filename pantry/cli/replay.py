@@ -104,10 +104,17 @@ def main(argv: list[str]) -> int:
             rec.spawn(default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes)))
             where = "a new Rerun viewer"
         else:
-            rec.connect_grpc(
-                args.connect, default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes))
-            )
             where = args.connect
+            try:
+                rec.connect_grpc(
+                    args.connect, default_blueprint=replay_blueprint(sim=any(e.sim for e in episodes))
+                )
+            except Exception as err:  # Rerun raises its own types for a URL it cannot parse
+                first_line = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise PantryError(
+                    f"--connect {args.connect!r}: {first_line} (a viewer's URL looks like "
+                    "rerun+http://127.0.0.1:9876/proxy)"
+                ) from None
         log_episodes(rec, episodes)
         try:
             # Bounded: with no viewer listening an unbounded flush waits forever.

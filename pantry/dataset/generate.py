@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import multiprocessing
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from pantry.errors import PantryError
 from pantry.expert.batch import solve_batch
 from pantry.outputs import check_out, commit_output, strict_json
 from pantry.parquet import parquet_bytes
+from pantry.processes import worker_context
 from pantry.progress import Progress
 from pantry.provenance import provenance_json
 from pantry.world.sampling import draws_per_scene, sample_scenes, table_from_config
@@ -209,8 +209,7 @@ def generate_blocks(
                 done.append(generate_block(cfg, b))
                 bar.update()
             return done
-        methods = multiprocessing.get_all_start_methods()
-        context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+        context = worker_context(["pantry.dataset.generate"])  # never a fork: pantry.processes
         with context.Pool(min(workers, len(blocks))) as pool:
             done = []
             for block in pool.imap(functools.partial(generate_block, cfg), blocks):

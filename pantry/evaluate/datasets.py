@@ -22,6 +22,7 @@ from pantry.config import EvaluateConfig, GenerateConfig
 from pantry.dataset import dataset_is_current, ensure_dataset, fingerprint, is_dataset, read_info
 from pantry.errors import PantryError
 from pantry.outputs import locate, read_output
+from pantry.paths import run_datasets
 from pantry.provenance import read_provenance
 from pantry.train.state import checkpoint_sha256
 
@@ -127,7 +128,8 @@ def previous_evaluation(cfg: EvaluateConfig) -> list[dict] | None:
     try:
         # the run's manifest holds its config as the checkpoint does: no torch.load needed
         run, manifest = read_output(cfg.run, "train", what="run")
-        paths = evaluation_datasets(cfg, manifest.config["data"], generate=False)
+        training = run_datasets(run, manifest.config["data"], manifest.extra.get("data"))
+        paths = evaluation_datasets(cfg, training, generate=False)
         if None in paths:
             return None
         return _previous(Path(cfg.out), checkpoint_sha256(run), [fingerprint(p) for p in paths])

@@ -23,8 +23,9 @@ from pantry.evaluate.datasets import (  # noqa: F401 (re-exported: callers impor
     generator_config,
     previous_evaluation,
 )
-from pantry.outputs import check_out, commit_output, locate, read_output, strict_json
+from pantry.outputs import check_out, commit_output, locate, read_manifest, read_output, strict_json
 from pantry.parquet import parquet_bytes
+from pantry.paths import run_datasets
 from pantry.provenance import provenance_json
 from pantry.train.checkpoint import checkpoint_sha256, load_checkpoint, model_from_checkpoint
 from pantry.train.metrics import confusion, predict, summarise
@@ -117,17 +118,33 @@ def evaluate_run(cfg: EvaluateConfig) -> list[dict]:
     model_cfg = ModelConfig(**payload["config"]["model"])
     if cfg.split:  # the states one run put in that split, whichever model scores them
         split_run = locate(cfg.split_run)
-        chosen = {d: ids for d, ids in read_split(split_run, cfg.split).items() if len(ids)}
+        split_manifest = read_manifest(split_run)
+        split_entries = split_manifest.extra.get("data") if split_manifest is not None else None
+        split = read_split(split_run, cfg.split)
+        found = run_datasets(split_run, list(split), split_entries)
+        chosen = {where: ids for where, ids in zip(found, split.values()) if len(ids)}
         paths = list(chosen)
     else:
         chosen = {}
-        paths = evaluation_datasets(cfg, payload["config"]["data"], recorded=manifest.extra.get("data"))
+        entries = manifest.extra.get("data")
+        training = run_datasets(run, payload["config"]["data"], entries)
+        recorded = [{**e, "path": p} for e, p in zip(entries, training)] if entries else None
+        paths = evaluation_datasets(cfg, training, recorded=recorded)
     for path in paths:  # the rule of train and rollout: a fixed world constant must match the data's
         model_cfg.check_world(
             recorded_world(path), f"run {cfg.run!r} (model={model_cfg.name})", f"dataset {str(path)!r}"
         )
     checkpoint_sha = checkpoint_sha256(run)
     dataset_shas = [fingerprint(p) for p in paths]
+    if not cfg.split:  # a zero-shot score on states the model trained on would read as generalisation
+        trained = {e.get("fingerprint") for e in manifest.extra.get("data") or [] if isinstance(e, dict)}
+        seen = [p for p, sha in zip(paths, dataset_shas) if sha in trained]
+        if seen:
+            raise PantryError(
+                f"dataset {str(seen[0])!r} is run {cfg.run!r}'s own training data (the same "
+                "fingerprint): its score would count states seen in training; pass split=test to "
+                "score the run's held-out states, or data=[...] of other datasets"
+            )
     if cfg.split:
         split_sha = hashlib.sha256((split_run / keys.SPLIT_FILE).read_bytes()).hexdigest()
         dataset_shas.append(f"{keys.SPLIT_FILE}:{cfg.split}:{split_sha}")

@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 from pantry import keys
 from pantry.dataset import fingerprint, read_info
 from pantry.errors import PantryError
-from pantry.outputs import OLD_TAG, locate, read_manifest
+from pantry.outputs import OLD_TAG, locate, read_manifest, verify_files
 from pantry.paths import resolve_recorded
 from pantry.provenance import read_provenance
 from pantry.train.checkpoint_info import read_checkpoint_info
@@ -211,6 +211,9 @@ def _finished_outputs(root: Path) -> dict[Path, str]:
             continue
         manifest = read_manifest(path.parent)
         if manifest is not None:
+            # every file as pantry wrote it: a flipped, truncated or replaced checkpoint or
+            # rollouts.mcap is refused here, in one line, before anything is read from it
+            verify_files(path.parent, manifest, what=manifest.stage)
             found[path.parent] = manifest.stage
     # A two-rename swap cut between its renames: the whole side stands in for the missing folder.
     for old in root.rglob(f".*{OLD_TAG}"):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import os
 import pickle
 import statistics
-import threading
 from pathlib import Path
 
 from pantry import keys
 from pantry.errors import PantryError
 from pantry.outputs import check_out, commit_output
 from pantry.parquet import parquet_bytes
+from pantry.processes import only_thread
 from pantry.provenance import provenance_json
 from pantry.report import figures as draw
 from pantry.report.beyond import beyond_section, learning_curve_rows
@@ -70,7 +70,7 @@ def _rendered(drawn: dict) -> tuple[dict, dict]:
     """The PNG and the SVG bytes of each figure (None where the figure is None).
 
     Rendering is most of a report's time. Where this process can fork safely (a POSIX
-    system, no other thread), a child renders every other figure while this process
+    system, no other thread, native ones included: pantry.processes), a child renders every other figure while this process
     renders the rest, each figure its PNG and then its SVG as one process alone would
     (the SVG's layout follows the PNG's drawing), so the bytes are the same, on two cores.
     If the child fails, this process renders its figures too.
@@ -78,7 +78,7 @@ def _rendered(drawn: dict) -> tuple[dict, dict]:
     figures = [(k, fig) for k, fig in drawn.items() if fig is not None]
     theirs, ours = figures[1::2], figures[0::2]
     done: dict = {}
-    if hasattr(os, "fork") and threading.active_count() == 1 and theirs:
+    if hasattr(os, "fork") and only_thread() and theirs:  # no Arrow or torch pool to fork
         reader, writer = os.pipe()
         pid = os.fork()
         if pid == 0:  # the child: its figures down the pipe, then out without the parent's cleanup

@@ -12,7 +12,6 @@ import dataclasses
 import hashlib
 import importlib
 import json
-import multiprocessing
 import pickle
 import threading
 import time
@@ -38,6 +37,7 @@ from pantry.dataset import ensure_dataset
 from pantry.errors import PantryError
 from pantry.evaluate.datasets import evaluation_datasets, generator_config, previous_evaluation
 from pantry.outputs import claim_folder
+from pantry.processes import worker_context
 from pantry.provenance import read_provenance
 from pantry.reproduce.reference import fit_and_score, reference_done
 from pantry.train.state import checkpoint_sha256, finished, identity, untouched
@@ -164,11 +164,7 @@ class Workers:
             self._starting = None
         with self._lock:
             if self._pool is None:
-                if "forkserver" in multiprocessing.get_all_start_methods():
-                    context = multiprocessing.get_context("forkserver")
-                    context.set_forkserver_preload(WORKER_PRELOAD)
-                else:
-                    context = multiprocessing.get_context("spawn")
+                context = worker_context(WORKER_PRELOAD)
                 self._pool = futures.ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
             # once this process hands out its first job: not beside its own serial work
             if self.on_start is not None and threading.current_thread() is not starting:

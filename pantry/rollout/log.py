@@ -58,13 +58,16 @@ FORMAT_1_STEP_TOPICS = (keys.TOPIC_PROBS_V1, keys.TOPIC_MOVE_V1)  # read, never 
 SCENE_TOPICS = (keys.TOPIC_SCENE, keys.TOPIC_SCENE_GOALS)  # derived data for Foxglove: never decoded
 
 
+LOG_START_MAX = 2**62  # ns since 1970 (the year 2116): MCAP times are uint64, the steps add to it
+
+
 def resolve_log_start(value: str) -> int:
     """`log_start` as ns since 1970: "now" reads the wall clock, digits are ns, else ISO 8601."""
     text = str(value).strip()
     if text == "now":
         return time.time_ns()
     if text.isdigit():
-        return int(text)
+        return _bounded(int(text), value)
     try:
         moment = datetime.datetime.fromisoformat(text)
     except ValueError:
@@ -73,7 +76,13 @@ def resolve_log_start(value: str) -> int:
         ) from None
     if moment.tzinfo is None:
         moment = moment.replace(tzinfo=datetime.timezone.utc)
-    return round(moment.timestamp() * 1e6) * 1000
+    return _bounded(round(moment.timestamp() * 1e6) * 1000, value)
+
+
+def _bounded(ns: int, value: str) -> int:
+    if not 0 <= ns <= LOG_START_MAX:
+        raise PantryError(f"log_start must lie between 1970 and 2116 (0..{LOG_START_MAX} ns), got {value!r}")
+    return ns
 
 
 _json_bytes = json_bytes

@@ -18,7 +18,7 @@ from pantry.config import ModelConfig
 from pantry.errors import PantryError
 from pantry.model import build_model
 from pantry.model.custom import build_custom
-from pantry.train.checkpoint_info import FORMAT, checked_payload, checkpoint_file, not_a_checkpoint
+from pantry.train.checkpoint_info import FORMAT, checked_payload, not_a_checkpoint, verified_checkpoint_file
 from pantry.train.state import checkpoint_sha256  # noqa: F401 (re-exported)
 
 
@@ -45,8 +45,9 @@ def save_checkpoint(path: str | Path, payload: dict) -> None:
 
 
 def load_checkpoint(path: str | Path) -> dict:
-    """The checkpoint at `path`; PantryError with one line for anything that is not one."""
-    path = checkpoint_file(path)
+    """The checkpoint at `path`; PantryError with one line for anything that is not one,
+    or one that changed since its run was committed (its manifest's sha256)."""
+    path = verified_checkpoint_file(path)
     try:
         with warnings.catch_warnings():  # torch warns about foreign pickles: the error below says it
             warnings.simplefilter("ignore")

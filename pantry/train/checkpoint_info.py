@@ -17,6 +17,7 @@ from pathlib import Path
 
 from pantry import keys
 from pantry.errors import PantryError
+from pantry.outputs import read_manifest, verify_files
 
 FORMAT = "pantry-checkpoint-1"
 
@@ -60,6 +61,20 @@ def checkpoint_file(path: str | Path) -> Path:
     return path
 
 
+def verified_checkpoint_file(path: str | Path) -> Path:
+    """`checkpoint_file(path)`, checked against the sha256 its run's manifest records.
+
+    A flipped byte anywhere, or a checkpoint rewritten by hand (NaN weights, another
+    shape, another model), no longer matches: refused in one line before torch reads it.
+    A checkpoint outside a finished run (a run in progress resuming) has no digest yet.
+    """
+    file = checkpoint_file(path)
+    manifest = read_manifest(file.parent)
+    if manifest is not None and file.name in manifest.files:
+        verify_files(file.parent, manifest, [file.name], what="run")
+    return file
+
+
 def not_a_checkpoint(path: Path, err: Exception) -> PantryError:
     """The one-line error for a file that could not be read as a checkpoint at all."""
     first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
@@ -84,7 +99,7 @@ def read_checkpoint_info(path: str | Path) -> dict:
     """The payload of the checkpoint at `path` (a run folder or the file), tensors as
     `TensorStub`s; PantryError with one line for anything that is not a pantry checkpoint,
     with the checks `pantry.train.checkpoint.load_checkpoint` makes of a payload."""
-    path = checkpoint_file(path)
+    path = verified_checkpoint_file(path)
     try:
         with zipfile.ZipFile(path) as archive:
             names = [n for n in archive.namelist() if n.endswith("/data.pkl") and n.count("/") == 1]

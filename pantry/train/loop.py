@@ -122,8 +122,8 @@ def _check_same_data(cfg: TrainConfig, recorded: object) -> None:
 
 def data_record(cfg: TrainConfig, fingerprints: list[str]) -> list[dict]:
     """What a run records about its training data: path, seed and fingerprint of each dataset."""
-    return [
-        {"path": d, "seed": read_info(d).get("seed"), "fingerprint": f}
+    return [  # resolved: where it was, so that the run's readers find it from any folder
+        {"path": d, "resolved": str(Path(d).resolve()), "seed": read_info(d).get("seed"), "fingerprint": f}
         for d, f in zip(cfg.data, fingerprints)
     ]
 

@@ -13,6 +13,7 @@ import torch
 from pantry import keys
 from pantry.dataset.tensors import GraphDataset
 from pantry.errors import PantryError
+from pantry.outputs import read_manifest, verify_files
 
 SPLITS = keys.SPLIT_NAMES
 
@@ -86,6 +87,9 @@ def read_split(run: str | Path, split: str) -> dict[str, np.ndarray]:
         raise PantryError(f"split must be one of {SPLITS}, got {split!r}")
     if not path.is_file():
         raise PantryError(f"run {str(run)!r} has no {keys.SPLIT_FILE} (trained by an older pantry?)")
+    manifest = read_manifest(path.parent)
+    if manifest is not None:  # as the run wrote it: a changed split would score the wrong states
+        verify_files(path.parent, manifest, [keys.SPLIT_FILE], what="run")
     try:
         table = pq.read_table(path, columns=[keys.SPLIT_DATASET, keys.GRAPH_ID, keys.SPLIT])
     except (pa.ArrowException, OSError) as err:
