@@ -200,12 +200,13 @@ def verify_files(
         if recorded is None:
             continue
         actual = _sha256(folder / name)
+        where = what or f"output {str(folder)!r}"
         if actual is None:
-            raise PantryError(f"{what or 'output'} {str(folder)!r} lacks {name}, which its manifest lists")
+            raise PantryError(f"{where}: {name} is missing, yet its manifest lists it")
         if actual != recorded:
             raise PantryError(
-                f"{str(folder / name)!r} does not match the sha256 in its folder's {keys.MANIFEST_FILE} "
-                "(changed or corrupted since pantry wrote it); rerun the stage that made it"
+                f"{where}: {name} does not match the sha256 its {keys.MANIFEST_FILE} records (changed "
+                "or corrupted since pantry wrote it); rerun the stage that made it"
             )
 
 

@@ -125,7 +125,9 @@ def bad_values(work: Path) -> list[bool]:
     results = []
     for stage, values in BAD_VALUES.items():
         for value in values:
-            results.append(attempt([stage, *value.split(" "), "progress=false"]))
+            # a progress= case is its own last word (a later progress=false would override it)
+            quiet = [] if value.startswith("progress=") else ["progress=false"]
+            results.append(attempt([stage, *value.split(" "), *quiet]))
     return results
 
 

@@ -35,7 +35,7 @@ from pantry.rollout.log import read_rollout_log
         ("reproduce", "train_graphs=1000000000000", "train_graphs: .* more than the limit"),
         ("reproduce", "eval_objects=[1,5000]", "eval_objects must be <= 1000"),
         ("reproduce", "rollout_objects=[0]", "rollout_objects must be in 1..1000"),
-        ("reproduce", "lr=-1", "lr must be > 0"),
+        ("reproduce", "lr=-1", r"lr must be in \(0, 10\]"),
         ("reproduce", "split=banana", "split must be 'graph' or 'episode'"),
         ("reproduce", "seeds=100000", "seeds must list at most 1000"),
         ("reproduce", "out=", "out must name a folder"),

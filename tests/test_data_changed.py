@@ -3,12 +3,13 @@ and malformed checkpoints are one-line errors."""
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import pytest
 import torch
 
-from pantry import keys
+from pantry import keys, outputs
 from pantry.cli.app import compose_config, to_schema
 from pantry.dataset import write_dataset
 from pantry.errors import PantryError
@@ -76,6 +77,14 @@ def test_malformed_checkpoints_are_one_line_errors(tmp_path, spoil, message) -> 
     payload = load_checkpoint(run)
     spoil(payload)
     save_checkpoint(run / keys.CHECKPOINT_FILE, {k: v for k, v in payload.items() if k not in ("format",)})
+    with pytest.raises(PantryError, match="does not match the sha256"):
+        load_checkpoint(run)  # rewritten after the run: its digest says so first
+    # as if the run itself had written it so: the checks behind the digest
+    manifest = outputs.read_manifest(run)
+    manifest.sha256[keys.CHECKPOINT_FILE] = hashlib.sha256(
+        (run / keys.CHECKPOINT_FILE).read_bytes()
+    ).hexdigest()
+    (run / keys.MANIFEST_FILE).write_text(manifest.to_json())
     with pytest.raises(PantryError, match=message) as err:
         model_from_checkpoint(load_checkpoint(run))
     assert "\n" not in str(err.value)

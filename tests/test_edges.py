@@ -135,7 +135,7 @@ def test_the_report_refuses_a_spoiled_rollouts_mcap(sweep, tmp_path, spoil) -> N
             "truncated": data[: len(data) // 2],
         }[spoil]
     )
-    with pytest.raises(PantryError, match="rollouts.mcap' does not match the sha256") as err:
+    with pytest.raises(PantryError, match="rollouts.mcap does not match the sha256") as err:
         write_report(copy, tmp_path / "report")
     assert "\n" not in str(err.value) and not (tmp_path / "report").exists()
 
@@ -152,7 +152,7 @@ def test_a_changed_split_file_is_refused(sweep, tmp_path) -> None:
     shutil.copytree(sweep / "run", run)
     assert len(read_split(run, "test")) == 1
     _flip_share(run / keys.SPLIT_FILE, 0.01)
-    with pytest.raises(PantryError, match="split.parquet' does not match the sha256"):
+    with pytest.raises(PantryError, match="split.parquet does not match the sha256"):
         read_split(run, "test")
 
 

@@ -394,5 +394,7 @@ def test_manifest_digests_name_every_file_and_catch_a_change(base, tmp_path) -> 
         assert manifest.sha256[name] == hashlib.sha256((out / name).read_bytes()).hexdigest()
     outputs.verify_files(out, manifest)
     (out / keys.CARD_FILE).write_text("edited\n")
-    with pytest.raises(PantryError, match="does not match the sha256 in its folder"):
+    with pytest.raises(
+        PantryError, match="README.md does not match the sha256 its .pantry-output.json records"
+    ):
         outputs.verify_files(out, manifest)

@@ -30,6 +30,9 @@ from pantry.rollout.records import Episode
 FLUSH_TIMEOUT_S = 30.0  # ample for a local viewer; a missing one fails in bounded time
 
 
+CONNECT_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")  # what Rerun's gRPC client takes
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pantry replay", description="Stream a rollout log or a dataset folder to Rerun."
@@ -98,6 +101,12 @@ def main(argv: list[str]) -> int:
         print(f"pantry replay: {note}")
     episodes = _select(episodes, args.episode, path)
     steps = sum(len(e.steps) for e in episodes)
+    if args.connect and not args.connect.startswith(CONNECT_SCHEMES):
+        # before any recording exists: one that is dropped unsent warns on its own lines
+        raise PantryError(
+            f"--connect {args.connect!r}: not a viewer URL (one of {', '.join(CONNECT_SCHEMES)}; "
+            "e.g. rerun+http://127.0.0.1:9876/proxy)"
+        )
     if args.spawn or args.connect:
         rec = rr.RecordingStream(keys.RERUN_APP_ID)
         if args.spawn:

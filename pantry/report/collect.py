@@ -213,7 +213,10 @@ def _finished_outputs(root: Path) -> dict[Path, str]:
         if manifest is not None:
             # every file as pantry wrote it: a flipped, truncated or replaced checkpoint or
             # rollouts.mcap is refused here, in one line, before anything is read from it
-            verify_files(path.parent, manifest, what=manifest.stage)
+            kind = "run" if manifest.stage == "train" else manifest.stage
+            verify_files(
+                path.parent, manifest, what=f"corrupt {kind} {path.parent.relative_to(root).as_posix()!r}"
+            )
             found[path.parent] = manifest.stage
     # A two-rename swap cut between its renames: the whole side stands in for the missing folder.
     for old in root.rglob(f".*{OLD_TAG}"):

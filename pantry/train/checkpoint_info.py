@@ -71,7 +71,7 @@ def verified_checkpoint_file(path: str | Path) -> Path:
     file = checkpoint_file(path)
     manifest = read_manifest(file.parent)
     if manifest is not None and file.name in manifest.files:
-        verify_files(file.parent, manifest, [file.name], what="run")
+        verify_files(file.parent, manifest, [file.name], what=f"run {str(file.parent)!r}")
     return file
 
 

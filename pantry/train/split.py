@@ -89,7 +89,7 @@ def read_split(run: str | Path, split: str) -> dict[str, np.ndarray]:
         raise PantryError(f"run {str(run)!r} has no {keys.SPLIT_FILE} (trained by an older pantry?)")
     manifest = read_manifest(path.parent)
     if manifest is not None:  # as the run wrote it: a changed split would score the wrong states
-        verify_files(path.parent, manifest, [keys.SPLIT_FILE], what="run")
+        verify_files(path.parent, manifest, [keys.SPLIT_FILE], what=f"run {str(path.parent)!r}")
     try:
         table = pq.read_table(path, columns=[keys.SPLIT_DATASET, keys.GRAPH_ID, keys.SPLIT])
     except (pa.ArrowException, OSError) as err:

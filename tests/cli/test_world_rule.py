@@ -31,8 +31,10 @@ def worlds(tmp_path_factory) -> dict[str, Path]:
     """Data of the paper's table (clearance 0.03) and of one with a 0.05 m clearance, and a
     geometric and a gnn run trained on the first."""
     root = tmp_path_factory.mktemp("worlds")
-    paths = {"table": root / "table", "wide": root / "wide"}
+    paths = {"table": root / "table", "wide": root / "wide", "fresh": root / "fresh"}
     write_dataset(paths["table"], generate_config("n_objects=3", "n_graphs=30", "seed=0"))
+    # the same world, other states: evaluate refuses a run's own training data
+    write_dataset(paths["fresh"], generate_config("n_objects=3", "n_graphs=30", "seed=9"))
     write_dataset(
         paths["wide"], generate_config("n_objects=3", "n_graphs=30", "seed=5", "world.gripper_clearance=0.05")
     )
@@ -65,7 +67,7 @@ def test_evaluate_refuses_a_fixed_clearance_on_another_world_and_scores_gnn(worl
     assert scored.returncode == 0, scored.stderr
     assert (out / "evaluation.parquet").is_file()
     # its own world: scored (in process: the command line's path is the one above)
-    same = EvaluateConfig(run=str(worlds["geometric"]), data=[str(worlds["table"])], out=str(tmp_path / "g"))
+    same = EvaluateConfig(run=str(worlds["geometric"]), data=[str(worlds["fresh"])], out=str(tmp_path / "g"))
     assert evaluate_run(same)[0]["applicable"]
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import threading
 
 import numpy as np
 import pytest
@@ -144,7 +143,7 @@ def test_figures_rendered_beside_a_forked_child_are_the_bytes_rendered_alone(mon
         return real_fork()
 
     monkeypatch.setattr(os, "fork", counted)
-    monkeypatch.setattr(threading, "active_count", lambda: 1)  # pytest's own threads aside
+    monkeypatch.setattr(write, "only_thread", lambda: True)  # pytest's own threads aside
     drawn = {name: make() for name, make in FIGURES.items()} | {"missing": None}
     pngs, svgs = write._rendered(drawn)
     assert forks == [1]
