@@ -127,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"pantry: error: {err}", file=sys.stderr)
             return 2
     stage, rest = argv[0], argv[1:]
+    if not sys.stdout.isatty():  # a pipe or a log file: Ray's task lines without colour codes
+        os.environ.setdefault("RAY_COLOR_PREFIX", "0")
     if stage not in STAGES:
         print(f"pantry: error: {_unknown_stage(stage)}", file=sys.stderr)
         return 2

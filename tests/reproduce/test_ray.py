@@ -40,7 +40,9 @@ def test_a_training_sweep_on_a_local_ray_cluster_matches_plain_runs(tmp_path: Pa
     data = tmp_path / "n5"
     pantry("generate", "n_graphs=40", "seed=0", f"out={data}", "progress=false")
     common = [f"data={data}", "epochs=2", "progress=false"]
-    pantry("train", "-m", "seed=0,1", *common, *RAY, f"out={tmp_path}/ray/${{model.name}}_s${{seed}}")
+    swept = pantry("train", "-m", "seed=0,1", *common, *RAY, f"out={tmp_path}/ray/${{model.name}}_s${{seed}}")
+    # piped: the tasks' lines reach the log without terminal colour codes
+    assert "(" in swept.stdout + swept.stderr and "\x1b[" not in swept.stdout + swept.stderr
     pantry("train", "seed=1", *common, f"out={tmp_path}/plain")
     # same config and seed: a Ray task writes the bytes a plain run writes
     ray_run = tmp_path / "ray" / "gnn_s1"
