@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed
 
-# The main job: the paper's whole protocol (about 2 minutes on 2 cores).
+# The main job: the paper's whole protocol (its measured time: docs/results.md).
 demo: setup
 	$(PANTRY) reproduce profile=paper
 
