@@ -120,8 +120,10 @@ SCHEMA_SCENE = "foxglove.SceneUpdate"
 SCENE_FRAME_ID = "world"
 LOG_METADATA = "pantry"  # MCAP metadata record holding the run's provenance
 LOG_FORMAT_METADATA = "pantry.log"  # MCAP metadata record {"format_version": ...}
-LOG_FORMAT_VERSION = 2  # 2: a step's probabilities and move inside its state message (1: own topics)
-READABLE_LOG_FORMATS = ("1", "2")  # format 1 is read too: the two topics below, merged into the step
+# 3: a simulated log's camera images as protobuf foxglove.RawImage (2: base64 in JSON); 2: a
+# step's probabilities and move inside its state message (1: own topics)
+LOG_FORMAT_VERSION = 3
+READABLE_LOG_FORMATS = ("1", "2", "3")  # format 1 is read too: the two topics below, merged into the step
 TOPIC_PROBS_V1 = "/pantry/probs"  # format 1 only: a model policy's class probabilities, after its state
 TOPIC_MOVE_V1 = "/pantry/move"  # format 1 only: the step's move, after its state (and probabilities)
 LOG_CONFIG_ATTACHMENT = CONFIG_YAML

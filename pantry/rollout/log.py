@@ -262,8 +262,14 @@ class RolloutLogWriter:
         writer.metadata(keys.LOG_FORMAT_METADATA, {"format_version": str(keys.LOG_FORMAT_VERSION)})
         topics = SCHEMAS | (sim_log.SIM_SCHEMAS if self._sim else {})
         for topic, (name, _) in topics.items():
-            self._channels[topic] = writer.channel(topic, name, _schema_bytes(topic))
-        if self._sim:  # foxglove.FrameTransform world -> camera: the image sits in the 3-D panel
+            if topic not in sim_log.BINARY_TOPICS:
+                self._channels[topic] = writer.channel(topic, name, _schema_bytes(topic))
+        if self._sim:
+            image = sim_log.raw_image_schema()
+            for topic in sorted(sim_log.BINARY_TOPICS):
+                self._channels[topic] = writer.protobuf_channel(
+                    topic, image.name, image.data
+                )  # foxglove.FrameTransform world -> camera: the image sits in the 3-D panel
             schema = sim_log.frame_transform_schema()
             self._channels[keys.TOPIC_CAMERA_TF] = writer.protobuf_channel(
                 keys.TOPIC_CAMERA_TF, schema.name, schema.data
@@ -398,13 +404,15 @@ class RolloutLogWriter:
             self._add(keys.TOPIC_CAMERA_CALIBRATION, tick, sim_log.to_calibration(obs, time_ns))
         if obs.depth is not None:
             depth = sim_log.depth_millimetres(obs.depth)
-            self._add(keys.TOPIC_CAMERA_DEPTH, tick, sim_log.to_raw_image(depth, "16UC1", time_ns))
+            self._add_bytes(keys.TOPIC_CAMERA_DEPTH, tick, sim_log.encode_raw_image(depth, "16UC1", time_ns))
         if obs.segmentation is not None:
             seg = np.asarray(obs.segmentation, np.uint8)
-            self._add(keys.TOPIC_CAMERA_SEGMENTATION, tick, sim_log.to_raw_image(seg, "mono8", time_ns))
+            self._add_bytes(
+                keys.TOPIC_CAMERA_SEGMENTATION, tick, sim_log.encode_raw_image(seg, "mono8", time_ns)
+            )
         if obs.rgb is not None:
             rgb = np.asarray(obs.rgb, np.uint8)
-            self._add(keys.TOPIC_CAMERA_RGB, tick, sim_log.to_raw_image(rgb, "rgb8", time_ns))
+            self._add_bytes(keys.TOPIC_CAMERA_RGB, tick, sim_log.encode_raw_image(rgb, "rgb8", time_ns))
 
     def write_gripper(self, episode: int, step: int, positions: np.ndarray, orientations: np.ndarray) -> None:
         """Log the hand's poses along the move of `step`, spread over the time up to the next step."""
@@ -552,6 +560,12 @@ class _Scan:
                     continue
                 schema = schemas.get(channel.schema_id)
                 decode = decoders.decoder_for(channel.message_encoding, schema)
+                if (
+                    channel.message_encoding == "protobuf"
+                    and channel.topic in sim_log.BINARY_TOPICS
+                    and schema
+                ):
+                    decode = functools.partial(sim_log.decode_raw_image, schema.data)
                 if decode is None:
                     raise PantryError(
                         f"{self.path}: topic {channel.topic} has encoding "

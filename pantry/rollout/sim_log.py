@@ -11,8 +11,10 @@ world), then Foxglove's `CameraCalibration`, the depth image (`RawImage` 16UC1,
 millimetres, 0 = no reading), the segmentation (`RawImage` mono8: 0 nothing,
 object i as i + 1, SEG_TABLE, SEG_ARM) and the colour image (`RawImage` rgb8). The hand's poses along the move chosen at
 that step follow as `PoseInFrame` messages spread over the time up to the next step,
-so Foxglove plays the gripper moving. Only the first camera is logged. The Foxglove
-schemas are the official JSON Schemas (pantry/rollout/schemas/, from foxglove-sdk).
+so Foxglove plays the gripper moving, and a `FrameTransform` from `world` to `camera`
+places the images in the 3-D scene. Only the first camera is logged. The images and the
+transform are foxglove-sdk's own typed messages (protobuf: pixels as bytes); the rest are
+JSON under the official JSON Schemas (pantry/rollout/schemas/, from foxglove-sdk).
 """
 
 from __future__ import annotations
@@ -68,6 +70,11 @@ SIM_SCHEMAS: dict[str, tuple[str, dict[str, Any]]] = {  # topic -> (schema name,
     keys.TOPIC_CAMERA_RGB: (keys.SCHEMA_RAW_IMAGE, _official(keys.SCHEMA_RAW_IMAGE)),
     keys.TOPIC_GRIPPER: (keys.SCHEMA_POSE_IN_FRAME, _official(keys.SCHEMA_POSE_IN_FRAME)),
 }
+
+
+# The camera's images go as foxglove.RawImage encoded by foxglove-sdk (protobuf: the pixels as
+# bytes), not as JSON with base64 pixels (a third larger, and encoded and decoded in Python).
+BINARY_TOPICS = frozenset({keys.TOPIC_CAMERA_DEPTH, keys.TOPIC_CAMERA_SEGMENTATION, keys.TOPIC_CAMERA_RGB})
 
 
 @dataclass(eq=False)
@@ -160,18 +167,52 @@ def to_calibration(obs: SimObservation, time_ns: int) -> dict[str, Any]:
     }
 
 
-def to_raw_image(pixels: np.ndarray, encoding: str, time_ns: int) -> dict[str, Any]:
+def raw_image_schema():
+    """foxglove-sdk's own schema of foxglove.RawImage (protobuf descriptors)."""
+    from foxglove.messages import RawImage
+
+    return RawImage.get_schema()
+
+
+def encode_raw_image(pixels: np.ndarray, encoding: str, time_ns: int) -> bytes:
+    """`pixels` (H, W) or (H, W, C) as a foxglove.RawImage in frame `camera`, encoded by foxglove-sdk."""
+    from foxglove.messages import RawImage, Timestamp
+
     height, width = pixels.shape[:2]
     channels = pixels.shape[2] if pixels.ndim == 3 else 1
-    data = np.ascontiguousarray(pixels).tobytes()
+    return RawImage(
+        timestamp=Timestamp(sec=time_ns // 1_000_000_000, nsec=time_ns % 1_000_000_000),
+        frame_id=keys.CAMERA_FRAME_ID,
+        width=width,
+        height=height,
+        encoding=encoding,
+        step=width * channels * pixels.dtype.itemsize,
+        data=np.ascontiguousarray(pixels).tobytes(),
+    ).encode()
+
+
+_PROTOBUF_CLASSES: dict[bytes, Any] = {}
+
+
+def decode_raw_image(schema: bytes, data: bytes) -> dict[str, Any]:
+    """A protobuf foxglove.RawImage, decoded with the schema the log itself carries, as the
+    fields the JSON form has (`data` as bytes)."""
+    cls = _PROTOBUF_CLASSES.get(schema)
+    if cls is None:
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+        pool = descriptor_pool.DescriptorPool()
+        for file in descriptor_pb2.FileDescriptorSet.FromString(schema).file:
+            pool.Add(file)
+        cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(keys.SCHEMA_RAW_IMAGE))
+        _PROTOBUF_CLASSES[schema] = cls
+    msg = cls.FromString(data)
     return {
-        "timestamp": stamp(time_ns),
-        "frame_id": keys.CAMERA_FRAME_ID,
-        "width": width,
-        "height": height,
-        "encoding": encoding,
-        "step": width * channels * pixels.dtype.itemsize,
-        "data": base64.b64encode(data).decode("ascii"),
+        "width": msg.width,
+        "height": msg.height,
+        "encoding": msg.encoding,
+        "step": msg.step,
+        "data": msg.data,
     }
 
 
@@ -217,7 +258,8 @@ def to_pose(position: np.ndarray, orientation: np.ndarray, time_ns: int) -> dict
 
 
 def _image(msg: dict[str, Any], dtype: str, channels: int = 1) -> np.ndarray:
-    data = np.frombuffer(base64.b64decode(msg["data"]), dtype=dtype)
+    raw = msg["data"]  # bytes from a protobuf image; base64 text from a log of format 2
+    data = np.frombuffer(raw if isinstance(raw, bytes) else base64.b64decode(raw), dtype=dtype)
     shape = (int(msg["height"]), int(msg["width"])) + ((channels,) if channels > 1 else ())
     return data.reshape(shape)
 

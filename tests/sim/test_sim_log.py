@@ -203,3 +203,41 @@ def test_the_camera_frame_hangs_off_the_world_by_a_foxglove_frame_transform(arm_
     q = [msg.rotation.x, msg.rotation.y, msg.rotation.z, msg.rotation.w]
     np.testing.assert_allclose(q, episode.sim[0].camera_orientation)
     assert msg.timestamp.seconds * 10**9 + msg.timestamp.nanos == found[0][2].log_time
+
+
+def test_camera_images_are_binary_foxglove_raw_images(arm_log):
+    """Depth, segmentation and colour go as foxglove.RawImage in protobuf, the pixels as bytes
+    (no base64): decoded with the file's own schema they are the images the reader returns."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    cfg, path = arm_log
+    topics = {keys.TOPIC_CAMERA_DEPTH: ("16UC1", 2), keys.TOPIC_CAMERA_SEGMENTATION: ("mono8", 1)}
+    with open(path, "rb") as f:
+        found = list(make_reader(f).iter_messages(topics=list(topics)))
+    schema = found[0][0]
+    assert (schema.name, schema.encoding, found[0][1].message_encoding) == (
+        "foxglove.RawImage",
+        "protobuf",
+        "protobuf",
+    )
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.RawImage"))
+    obs = read_rollout_log(path).episodes[0].sim[0]
+    cam = cfg.sim.camera
+    first = {}
+    for _, channel, message in found:
+        first.setdefault(channel.topic, cls.FromString(message.data))
+    for topic, (encoding, itemsize) in topics.items():
+        msg = first[topic]
+        assert (msg.encoding, msg.width, msg.height, msg.frame_id) == (
+            encoding,
+            cam.width,
+            cam.height,
+            keys.CAMERA_FRAME_ID,
+        )
+        assert len(msg.data) == cam.width * cam.height * itemsize  # raw pixels, not base64 text
+    assert first[keys.TOPIC_CAMERA_SEGMENTATION].data == obs.segmentation.tobytes()
+    depth_mm = np.frombuffer(first[keys.TOPIC_CAMERA_DEPTH].data, "<u2").reshape(cam.height, cam.width)
+    np.testing.assert_allclose(depth_mm / 1000.0, obs.depth, atol=1e-6)
