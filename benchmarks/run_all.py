@@ -30,7 +30,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BENCHMARKS = {  # name -> arguments at make-bench size
-    "generate": ["generate.py", "--scale", "1", "--repeat", "1", "--large", "20000"],
+    "generate": ["generate.py", "--scale", "1", "--repeat", "3", "--large", "20000"],
     "train": ["train.py", "--epochs", "100", "--repeats", "1"],
     "graph_conv": ["graph_conv.py", "--objects", "5", "15", "50", "--repeats", "5"],
     "rollout": ["rollout.py", "--episodes", "20", "--repeats", "3"],  # fewer: writer start-up dominates

@@ -271,12 +271,19 @@ def build_tables(columns: dict[str, np.ndarray], names: list[str]) -> tuple[pa.T
         arrays = [
             v
             if isinstance(v, pa.Array)
-            else pa.array(np.ascontiguousarray(v).astype(f.type.to_pandas_dtype()))
+            else pa.array(np.ascontiguousarray(v).astype(_numpy_dtype(f.type)))
             for f, v in ((schema.field(name), values[name]) for name in schema.names)
         ]
         return pa.Table.from_arrays(arrays, schema=with_version(schema))
 
     return table(nodes, NODES_SCHEMA), table(graphs, GRAPHS_SCHEMA)
+
+
+@functools.cache
+def _numpy_dtype(arrow_type: pa.DataType) -> np.dtype:
+    """The numpy dtype of an Arrow column type (`to_pandas_dtype` gives the same, but
+    imports pandas: a second of every `pantry generate`'s start-up)."""
+    return pa.array([], type=arrow_type).to_numpy(zero_copy_only=False).dtype
 
 
 def generate_tables(

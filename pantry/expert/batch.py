@@ -17,10 +17,15 @@ import numpy as np
 
 from pantry.expert.intermediate import NoIntermediatePose, intermediate_pose, staging_poses
 from pantry.expert.labels import analyse_arrays
+from pantry.expert.near_labels import NearAnalysis, analyse_near
 from pantry.keys import INTERMEDIATE, TARGET
-from pantry.world.geometry import box_corners
+from pantry.world.geometry import GOAL_TOL, all_last, box_corners
 from pantry.world.scene import Scene, Table
 from pantry.world.transition import IllegalMoveError, move_violation
+
+# From this many objects the labels come from the pairs near each other (`near_labels`);
+# below, nearly every pair is near and the all-pairs arrays cost less (same labels either way).
+NEAR_FROM = 12
 
 
 @dataclass
@@ -58,24 +63,23 @@ def solve_batch(
     dropped = np.zeros(n_scenes, dtype=bool)
     active = np.arange(n_scenes)
     rounds: list[tuple[np.ndarray, ...]] = []
+    analyse = analyse_near if n >= NEAR_FROM else analyse_arrays
     for step in range(2 * n + 1):
-        lo, hi = box_corners(pos[active], sizes[active])
-        facts = analyse_arrays(pos[active], goal[active], lo, hi, goal_lo[active], goal_hi[active], table)
-        unsolved = facts.open.any(axis=1)
-        if not unsolved.all():
-            keep = np.flatnonzero(unsolved)
-            active, lo, hi = active[keep], lo[keep], hi[keep]
-            labels, is_open = facts.labels[keep], facts.open[keep]
-        else:
-            labels, is_open = facts.labels, facts.open
+        # solved episodes leave first: labelling their last state would decide nothing
+        unsolved = ~all_last(np.abs(pos[active] - goal[active]) <= GOAL_TOL).all(axis=1)
+        active = active[unsolved]
         if not len(active):
             break
         if step == 2 * n:
             raise RuntimeError(f"expert exceeded 2n = {2 * n} steps: this is a bug")
+        lo, hi = box_corners(pos[active], sizes[active])
+        facts = analyse(pos[active], goal[active], lo, hi, goal_lo[active], goal_hi[active], table)
+        labels, is_open = facts.labels, facts.open
         node, kind = choose_nodes(labels, goal[active, :, 2], pos[active, :, 2])
         dest = goal[active, node].copy()
         parked = np.flatnonzero(kind == INTERMEDIATE)
         if len(parked):
+            terms = facts.scene_terms(parked, node[parked]) if isinstance(facts, NearAnalysis) else None
             found = _park(
                 parked,
                 active,
@@ -92,6 +96,7 @@ def solve_batch(
                 table,
                 strategy,
                 grid_step,
+                terms,
             )
             lost = parked[~found]
             if len(lost):
@@ -163,9 +168,25 @@ def choose_nodes(labels: np.ndarray, goal_z: np.ndarray, z: np.ndarray) -> tuple
 
 
 def _park(
-    parked, active, node, dest, lo, hi, goal_lo, goal_hi, is_open, sizes, pos, goal, table, strategy, step
+    parked,
+    active,
+    node,
+    dest,
+    lo,
+    hi,
+    goal_lo,
+    goal_hi,
+    is_open,
+    sizes,
+    pos,
+    goal,
+    table,
+    strategy,
+    step,
+    terms=None,
 ):
-    """Fill `dest` for the episodes `parked` (rows of `active`); returns which found a pose."""
+    """Fill `dest` for the episodes `parked` (rows of `active`); returns which found a pose.
+    `terms`: the staging scan's `scene_terms` of the parked rows, when the labelling has them."""
     found = np.zeros(len(parked), dtype=bool)
     scenes = active[parked]
     if strategy == "staging":
@@ -179,6 +200,7 @@ def _park(
             node[parked],
             table,
             step,
+            terms,
         )
         dest[parked[found]] = poses[found]
         return found

@@ -15,10 +15,13 @@ import numpy as np
 
 from pantry.world.geometry import (
     TOL,
+    all_last,
+    any_last,
     box_corners,
     footprint_gap,
     intersects,
     off_diagonal,
+    self_cover,
     side_cover,
 )
 from pantry.world.scene import Scene, Table
@@ -99,11 +102,11 @@ def scene_terms(lo: np.ndarray, hi: np.ndarray, node: np.ndarray, clearance: flo
     the candidate poses: which objects are surrounded now, and which sides of each object
     the others, less the moved one, block (from one side cover of the scene for both)."""
     n = lo.shape[-2]
-    cover = side_cover(lo, hi, lo, hi, clearance)  # (B, m, j, 4)
+    cover = self_cover(lo, hi, clearance)  # (B, m, j, 4)
     cover &= off_diagonal(n)[None, :, :, None]
-    before = np.all(cover.any(axis=2), axis=-1)  # (B, n): `surrounded`
+    before = all_last(any_last(cover, axis=2))  # (B, n): `surrounded`
     others = np.arange(n)[None] != node[:, None]  # (B, n)
-    base = (cover & others[:, None, :, None]).any(axis=2)  # (B, m, 4)
+    base = any_last(cover & others[:, None, :, None], axis=2)  # (B, m, 4)
     return before, base
 
 
@@ -143,7 +146,7 @@ def qualifying_batch(
     # The moved object itself must not end up surrounded by the others.
     cover = side_cover(cand_lo, cand_hi, lo, hi, clearance)  # (B, C, n, 4): j blocks a side of c
     own_cover = cover & others[:, None, :, None]
-    ok &= ~np.all(own_cover.any(axis=2), axis=-1)
+    ok &= ~all_last(any_last(own_cover, axis=2))
 
     # Nobody else may become surrounded: their sides blocked by the rest, or by i's new box.
     before, base = scene_terms(lo, hi, node, clearance) if terms is None else terms  # (B, n), (B, m, 4)
@@ -151,7 +154,7 @@ def qualifying_batch(
     # same overlaps and the same gap), so the cover of the objects by the new box is `cover`
     # with its two box axes and each axis's two sides swapped (side_cover(lo, hi, cand_lo, ...)).
     by_new = cover.transpose(0, 2, 1, 3)[..., _MIRRORED]  # (B, m, C, 4)
-    after = np.all(base[:, :, None] | by_new, axis=-1)  # (B, m, C)
+    after = all_last(base[:, :, None] | by_new)  # (B, m, C)
     ok &= ~np.any(after & ~before[:, :, None] & others[:, :, None], axis=1)
     return ok
 
@@ -215,12 +218,12 @@ def _qualifying_one(t: _ScanTerms, size: np.ndarray, centres: np.ndarray, cleara
     ok = ~(hits & t.others).any(axis=-1)
 
     goal_over = np.minimum(cand_hi[:, None, :2], t.goal_hi) - np.maximum(cand_lo[:, None, :2], t.goal_lo)
-    gaps = -goal_over.min(axis=-1)  # footprint_gap: (C, n)
+    gaps = -np.minimum(goal_over[..., 0], goal_over[..., 1])  # footprint_gap: (C, n)
     ok &= ((gaps >= clearance - TOL) | ~t.still_open).all(axis=-1)
 
-    ok &= ~(cover & t.others[:, None]).any(axis=1).all(axis=-1)  # the moved box not surrounded
+    ok &= ~all_last((cover & t.others[:, None]).any(axis=1))  # the moved box not surrounded
     by_new = cover[..., _MIRRORED]  # (C, n, 4): the candidate blocks these sides of object j
-    after = (t.base | by_new).all(axis=-1)  # (C, n)
+    after = all_last(t.base | by_new)  # (C, n)
     ok &= ~(after & ~t.before & t.others).any(axis=-1)
     return ok
 
@@ -237,7 +240,7 @@ def _facing(
     """
     s_lo, s_hi = lo_s[:, None, :], hi_s[:, None, :]
     over = (np.minimum(s_hi, hi_n) - np.maximum(s_lo, lo_n)) > TOL  # (S, N, 3)
-    hits = over.all(axis=-1)
+    hits = all_last(over)
     facing = over[..., 1::-1] & over[..., 2:3]  # (S, N, 2): along y for the x sides, along x for y
     plus = lo_n[:, :2] - s_hi[..., :2]  # gaps past the subject's + faces
     minus = hi_n[:, :2] - s_lo[..., :2]  # the gaps past its - faces, negated
@@ -251,7 +254,7 @@ def _scan_terms(lo: np.ndarray, hi: np.ndarray, i: int, clearance: float) -> tup
     """`scene_terms` of one scene (boxes (n, 3)) and moved object i: (before (n,), base (n, 4))."""
     _, cover = _facing(lo, hi, lo, hi, clearance)
     cover &= off_diagonal(len(lo))[:, :, None]
-    before = cover.any(axis=1).all(axis=-1)
+    before = all_last(cover.any(axis=1))
     keep = np.arange(len(lo)) != i
     base = (cover & keep[None, :, None]).any(axis=1)
     return before, base
@@ -267,12 +270,14 @@ def staging_poses(
     node: np.ndarray,
     table: Table,
     step: float,
+    terms: SceneTerms | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(poses (B, 3), found (B,)): the `staging` pose for object `node[b]` of each scene b.
 
     The staging scans of all scenes advance together, a chunk at a time (small
     first, since the first candidates usually qualify), until every scene has its
-    pose or has run out of grid (`found` False: no intermediate pose).
+    pose or has run out of grid (`found` False: no intermediate pose). `terms`:
+    `scene_terms` of these scenes and nodes, when the caller has them.
     """
     rows = np.arange(len(node))
     grids = [_staging_centres(float(sx), float(sy), table, step) for sx, sy in sizes[rows, node, :2]]
@@ -280,7 +285,7 @@ def staging_poses(
     poses = np.zeros((len(node), 3))
     found = np.zeros(len(node), dtype=bool)
     todo = rows[lengths > 0]
-    before, base = scene_terms(lo, hi, node, table.gripper_clearance)  # once, for every chunk
+    before, base = scene_terms(lo, hi, node, table.gripper_clearance) if terms is None else terms  # once
     start, width = 0, FIRST_CHUNK
     while len(todo):
         centres = np.zeros((len(todo), width, 2))

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pantry.keys import INTERMEDIATE, LEAVE, TARGET
-from pantry.world.geometry import GOAL_TOL, off_diagonal, rests_on, side_cover
+from pantry.world.geometry import GOAL_TOL, all_last, any_last, off_diagonal, rests_on, self_cover, side_cover
 from pantry.world.scene import Scene, Table
 from pantry.world.transition import goal_moves_legal_arrays, pairwise_hits
 
@@ -61,22 +61,23 @@ def analyse_arrays(
     """
     n = pos.shape[-2]
     clearance = table.gripper_clearance
-    is_open = ~np.all(np.abs(pos - goal) <= GOAL_TOL, axis=-1)  # (..., n)
+    is_open = ~all_last(np.abs(pos - goal) <= GOAL_TOL)  # (..., n)
     on = rests_on(lo, hi)  # (..., n, n): [j, i] says j rests on i
     # which objects block which sides of which now: shared by `free` and `surrounds`
-    now = side_cover(lo, hi, lo, hi, clearance) & off_diagonal(n)[:, :, None]  # (..., m, j, 4)
-    free = ~on.any(axis=-2) & ~np.all(now.any(axis=-2), axis=-1)
+    now = self_cover(lo, hi, clearance) & off_diagonal(n)[:, :, None]  # (..., m, j, 4)
+    blockers = now.sum(axis=-2, dtype=np.int16)  # (..., m, 4) how many objects block each side now
+    free = ~any_last(on, axis=-2) & ~all_last(blockers > 0)
 
     both_open = is_open[..., :, None] & is_open[..., None, :]
-    surrounds = surrounds_matrix(lo, hi, goal_lo, goal_hi, clearance, now) & both_open
+    surrounds = surrounds_matrix(lo, hi, goal_lo, goal_hi, clearance, now, blockers) & both_open
 
     # (a): [k, i] says open k's goal box intersects i's current box.
     goal_hits = pairwise_hits(goal_lo, goal_hi, lo, hi)
-    blocks_a = (goal_hits & is_open[..., :, None]).any(axis=-2)
-    blocks_b = is_open & surrounds.any(axis=-2)
+    blocks_a = any_last(goal_hits & is_open[..., :, None], axis=-2)
+    blocks_b = is_open & any_last(surrounds, axis=-2)
     # (c) looks down the stack: must_move spreads from carriers to what rests on them, one
     # level per round, until nothing changes (stacks are acyclic, so this ends).
-    has_carrier = on.any(axis=-1)
+    has_carrier = any_last(on)
     carrier = on.argmax(axis=-1)
     must_move = is_open | blocks_a | blocks_b
     while True:
@@ -93,7 +94,7 @@ def analyse_arrays(
     below = np.maximum(goal_carrier, 0)
     settled = ~np.take_along_axis(is_open, below, axis=-1) & ~np.take_along_axis(must_move, below, axis=-1)
     carrier_settled = ~raised | settled
-    target = is_open & legal & ~surrounds.any(axis=-1) & carrier_settled
+    target = is_open & legal & ~any_last(surrounds) & carrier_settled
     labels = np.full(is_open.shape, LEAVE, dtype=np.int8)
     labels[free & blocks] = INTERMEDIATE
     labels[target] = TARGET
@@ -107,21 +108,25 @@ def surrounds_matrix(
     goal_hi: np.ndarray,
     clearance: float,
     now: np.ndarray | None = None,
+    blockers: np.ndarray | None = None,
 ) -> np.ndarray:
     """(..., n, n): [k, m] says m would be surrounded if k stood at its goal and the rest stayed.
 
     Computed for every k at once: a side of m is blocked with k moved when some
     object other than k blocks it now, or k's goal box would. The diagonal is False.
-    `now` is the side cover among the current boxes (diagonal False), if known.
+    `now` is the side cover among the current boxes (diagonal False), and `blockers` its
+    count per side (`now.sum(axis=-2)`), if known.
     """
     n = lo.shape[-2]
     others = off_diagonal(n)
     if now is None:
-        now = side_cover(lo, hi, lo, hi, clearance) & others[:, :, None]  # (..., m, j, 4)
-    blockers = now.sum(axis=-2)  # (..., m, 4) how many objects block each side now
-    without_k = blockers[..., None, :, :] - now.swapaxes(-3, -2)  # (..., k, m, 4) once k has left
+        now = self_cover(lo, hi, clearance) & others[:, :, None]  # (..., m, j, 4)
+    if blockers is None:
+        blockers = now.sum(axis=-2, dtype=np.int16)  # (..., m, 4) how many objects block each side now
+    # a side of m stays blocked once k has left when more block it than k alone: count > now[m, k]
+    still = blockers[..., None, :, :] > now.swapaxes(-3, -2)  # (..., k, m, 4)
     by_goal = side_cover(lo, hi, goal_lo, goal_hi, clearance).swapaxes(-3, -2)  # (..., k, m, 4)
-    return np.all((without_k > 0) | by_goal, axis=-1) & others  # (..., k, m)
+    return all_last(still | by_goal) & others  # (..., k, m)
 
 
 def label_state(scene: Scene) -> np.ndarray:

@@ -33,6 +33,32 @@ def off_diagonal(n: int) -> np.ndarray:
     return mask
 
 
+SHORT_AXIS = 16  # reductions over axes up to this long run as explicit ands / ors
+
+
+def all_last(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """`np.all(x, axis)` for a short axis (x, y, z, the four sides, a few objects), as
+    explicit ands: numpy's reduction over an axis of 2-16 costs 4-10 times more."""
+    if x.shape[axis] > SHORT_AXIS:
+        return np.all(x, axis=axis)
+    x = np.moveaxis(x, axis, 0)
+    out = x[0].copy()
+    for k in range(1, len(x)):
+        out &= x[k]
+    return out
+
+
+def any_last(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """`np.any(x, axis)` for a short axis (see `all_last`)."""
+    if x.shape[axis] > SHORT_AXIS:
+        return np.any(x, axis=axis)
+    x = np.moveaxis(x, axis, 0)
+    out = x[0].copy()
+    for k in range(1, len(x)):
+        out |= x[k]
+    return out
+
+
 def box_corners(pose: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper corners of boxes standing at `pose` (both (..., 3))."""
     # Halving is exact in floating point, so these equal `x - sx / 2` etc. bit for bit.
@@ -46,7 +72,7 @@ def overlap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarr
 
 def intersects(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
     """Whether boxes a and b share volume (broadcasting over leading axes)."""
-    return np.all(overlap(lo_a, hi_a, lo_b, hi_b) > TOL, axis=-1)
+    return all_last(overlap(lo_a, hi_a, lo_b, hi_b) > TOL)
 
 
 def pairwise_intersects(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -73,17 +99,34 @@ def side_cover(
     # per axis a of the sides (x, y): the other horizontal extent and the heights overlap
     facing = over[..., 1::-1] & over[..., 2:3]  # (..., m, k, 2): [along y, along x]
     # gaps beyond the subject's + faces and its - faces, per axis: (..., m, k, 2, 2)
-    gaps = np.stack([lo_n[..., :2] - hi_s[..., :2], lo_s[..., :2] - hi_n[..., :2]], axis=-1)
-    near = (gaps >= -TOL) & (gaps < clearance)
-    near &= facing[..., None]
+    near = np.empty(facing.shape + (2,), dtype=bool)
+    for side, gaps in enumerate((lo_n[..., :2] - hi_s[..., :2], lo_s[..., :2] - hi_n[..., :2])):
+        near[..., side] = (gaps >= -TOL) & (gaps < clearance) & facing
+    return near.reshape(*near.shape[:-2], 4)  # [+x, -x, +y, -y]: SIDES
+
+
+def self_cover(lo: np.ndarray, hi: np.ndarray, clearance: float) -> np.ndarray:
+    """`side_cover(lo, hi, lo, hi, clearance)` (..., n, n, 4), from half the gaps.
+
+    Among one set of boxes side -x of m is blocked by k exactly when side +x of k is by m
+    (the same overlaps, the same subtraction `lo_m - hi_k`), so the - sides are the +
+    sides with the two box axes swapped: the same booleans for half the comparisons.
+    """
+    over = overlap(lo[..., :, None, :], hi[..., :, None, :], lo[..., None, :, :], hi[..., None, :, :]) > TOL
+    facing = over[..., 1::-1] & over[..., 2:3]  # (..., m, k, 2): symmetric in m and k
+    gaps = lo[..., None, :, :2] - hi[..., :, None, :2]  # (..., m, k, 2): k beyond m's + faces
+    plus = (gaps >= -TOL) & (gaps < clearance) & facing
+    near = np.empty(plus.shape[:-1] + (2, 2), dtype=bool)
+    near[..., 0] = plus
+    near[..., 1] = plus.swapaxes(-2, -3)
     return near.reshape(*near.shape[:-2], 4)  # [+x, -x, +y, -y]: SIDES
 
 
 def surrounded(lo: np.ndarray, hi: np.ndarray, clearance: float) -> np.ndarray:
     """(..., n) whether every side of each box is blocked by some other box."""
-    cover = side_cover(lo, hi, lo, hi, clearance)  # (..., n, n, 4)
+    cover = self_cover(lo, hi, clearance)  # (..., n, n, 4)
     cover &= off_diagonal(lo.shape[-2])[:, :, None]
-    return np.all(np.any(cover, axis=-2), axis=-1)
+    return all_last(any_last(cover, axis=-2))
 
 
 def rests_on(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -94,10 +137,9 @@ def rests_on(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """
     centre = (lo[..., :2] + hi[..., :2]) / 2  # (..., n, 2)
     level = np.abs(lo[..., :, None, 2] - hi[..., None, :, 2]) <= TOL  # (..., n, n)
-    inside = np.all(
+    inside = all_last(
         (centre[..., :, None, :] >= lo[..., None, :, :2] - TOL)
-        & (centre[..., :, None, :] <= hi[..., None, :, :2] + TOL),
-        axis=-1,
+        & (centre[..., :, None, :] <= hi[..., None, :, :2] + TOL)
     )
     return level & inside & off_diagonal(lo.shape[-2])
 
@@ -112,4 +154,4 @@ def supporters(pose: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 def footprint_gap(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray) -> np.ndarray:
     """Gap between footprints: the larger of the x and y gaps (negative when they overlap)."""
     over = overlap(lo_a[..., :2], hi_a[..., :2], lo_b[..., :2], hi_b[..., :2])
-    return -np.min(over, axis=-1)
+    return -np.minimum(over[..., 0], over[..., 1])

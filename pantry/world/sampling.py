@@ -16,9 +16,10 @@ import numpy as np
 
 from pantry.config import WorldConfig
 from pantry.errors import PantryError
-from pantry.world.geometry import TOL, box_corners, footprint_gap, intersects, surrounded
+from pantry.world.geometry import TOL, box_corners, footprint_gap, intersects, side_cover
 from pantry.world.scene import Scene, Table
 
+_MIRRORED = [1, 0, 3, 2]  # the sides (+x, -x, +y, -y) seen from the other box of a pair
 TRIES_DRAWN = 32  # placement tries per object in a scene's table of numbers; most need one or two
 PER_TRY = 4  # numbers per try: stack or not, which carrier, x, y
 
@@ -60,6 +61,7 @@ def place_batch(
     hi = np.zeros((n_configs, n, 3))
     level = np.zeros((n_configs, n), dtype=np.int64)  # 1 on the table, 2 on one object, ...
     covered = np.zeros((n_configs, n), dtype=bool)  # something already rests on it
+    sides = np.zeros((n_configs, n, 4), dtype=bool)  # the sides of each box the others block
     for i in range(n):
         pending = np.arange(n_configs)
         for attempt in range(cfg.max_attempts):
@@ -68,7 +70,7 @@ def place_batch(
             else:
                 u = np.stack([more(int(c), PER_TRY) for c in pending])
             accepted = _try_place(
-                i, pending, u, sizes, pos, lo, hi, level, covered, cfg, stack_inset, stack_within
+                i, pending, u, sizes, pos, lo, hi, level, covered, sides, cfg, stack_inset, stack_within
             )
             pending = pending[~accepted]
             if not len(pending):
@@ -91,11 +93,16 @@ def _try_place(
     hi: np.ndarray,
     level: np.ndarray,
     covered: np.ndarray,
+    sides: np.ndarray,
     cfg: WorldConfig,
     stack_inset: float = 0.0,
     stack_within: bool = False,
 ) -> np.ndarray:
     """One try at object i in configurations `rows`; stores the accepted ones, returns which.
+
+    `sides` (C, n, 4) holds which sides of each placed box the other placed boxes block
+    (`side_cover`), kept up to date here, so that whether a try leaves anyone surrounded
+    takes the new box's pairs with the placed ones, not all pairs again.
 
     `stack_inset` > 0 keeps a stacked box's footprint centre that far inside its
     carrier's top (at most to the carrier's middle): the simulated rollout's margin
@@ -160,13 +167,23 @@ def _try_place(
         on_floor = np.abs(placed_pos[..., 2]) <= TOL  # (P, i)
         gaps = footprint_gap(new_lo[:, None], new_hi[:, None], placed_lo, placed_hi)  # (P, i)
         ok &= on | ~np.any(on_floor & (gaps < cfg.min_gap - TOL), axis=1)
-    if ok.any():
-        # Nobody may end up surrounded, the new box included.
+    own = np.zeros((len(rows), 4), dtype=bool)  # the new box's sides the placed ones block
+    by_new = np.zeros((len(rows), i, 4), dtype=bool)  # the placed boxes' sides the new one blocks
+    if ok.any() and i > 0:
+        # Nobody may end up surrounded, the new box included (`surrounded` of all the boxes).
         cand = np.flatnonzero(ok)
-        all_lo = np.concatenate([placed_lo[cand], new_lo[cand, None]], axis=1)
-        all_hi = np.concatenate([placed_hi[cand], new_hi[cand, None]], axis=1)
-        ok[cand] = ~surrounded(all_lo, all_hi, cfg.gripper_clearance).any(axis=1)
+        c_lo, c_hi = new_lo[cand, None], new_hi[cand, None]  # (K, 1, 3)
+        cover = side_cover(c_lo, c_hi, placed_lo[cand], placed_hi[cand], cfg.gripper_clearance)[:, 0]
+        own[cand] = cover.any(axis=1)  # (K, 4)
+        # Side cover is symmetric: j blocks side +x of the new box exactly when the new box
+        # blocks side -x of j (the same overlaps, the same gap), so the cover of the placed
+        # boxes by the new one is `cover` with each axis's two sides swapped.
+        by_new[cand] = cover[..., _MIRRORED]  # (K, i, 4)
+        trapped = own[cand].all(axis=-1) | (sides[rows[cand], :i] | by_new[cand]).all(axis=-1).any(axis=1)
+        ok[cand] = ~trapped
     done = rows[ok]
+    sides[done, :i] |= by_new[ok]
+    sides[done, i] = own[ok]
     pos[done, i], lo[done, i], hi[done, i] = pose[ok], new_lo[ok], new_hi[ok]
     stacked = ok & on
     level[done, i] = 1

@@ -6,6 +6,8 @@ import numpy as np
 
 from pantry.world.geometry import (
     TOL,
+    all_last,
+    any_last,
     box_corners,
     intersects,
     off_diagonal,
@@ -109,12 +111,12 @@ def goal_moves_legal_arrays(
     goal_z = goal[..., 2]
     level = np.abs(hi[..., None, :, 2] - goal_z[..., :, None]) <= TOL  # (..., i, j): j's top at i's goal
     centre = goal[..., :, None, :2]
-    inside = np.all((centre >= lo[..., None, :, :2] - TOL) & (centre <= hi[..., None, :, :2] + TOL), axis=-1)
+    inside = all_last((centre >= lo[..., None, :, :2] - TOL) & (centre <= hi[..., None, :, :2] + TOL))
     carriers = level & inside & others  # (..., i, j)
     count = carriers.sum(axis=-1)
     raised = np.abs(goal_z) > TOL
     fits = _inside_table(goal_lo, goal_hi, table)
-    legal = free & fits & ~hits.any(axis=-1) & (~raised | (count == 1))
+    legal = free & fits & ~any_last(hits) & (~raised | (count == 1))
     carrier = np.where(raised & (count == 1), carriers.argmax(axis=-1), -1)
     return legal, free, carrier
 
