@@ -269,9 +269,7 @@ def build_tables(columns: dict[str, np.ndarray], names: list[str]) -> tuple[pa.T
 
     def table(values: dict[str, object], schema: pa.Schema) -> pa.Table:
         arrays = [
-            v
-            if isinstance(v, pa.Array)
-            else pa.array(np.ascontiguousarray(v).astype(_numpy_dtype(f.type)))
+            v if isinstance(v, pa.Array) else pa.array(np.ascontiguousarray(v).astype(_numpy_dtype(f.type)))
             for f, v in ((schema.field(name), values[name]) for name in schema.names)
         ]
         return pa.Table.from_arrays(arrays, schema=with_version(schema))
