@@ -6,7 +6,8 @@ Prints the mean seconds per step of each part, as the rollout's sim_timing.json
 records them (wall time: under other jobs' load it grows), the process's CPU seconds
 per step (the whole rollout's, setup included, on one thread: OMP_NUM_THREADS=1 and
 torch's one thread), and the same episodes' success on the simulator's verdict, false
-successes, failures, and perception's pose and yaw error against the simulator.
+successes, failures, and perception's pose and yaw error against the simulator. With recovery (issue 20) it also prints the retries and the
+failed moves by reason.
 """
 
 from __future__ import annotations
@@ -45,6 +46,11 @@ def main() -> None:
     print(
         f"success {m['success_rate']:.0%} (believed {sim['belief_success_rate']:.0%}, false successes "
         f"{sim['false_successes']}), failures {sim['failures']}, unstable scenes skipped {sim['scenes_unstable']}"
+    )
+    counts = lambda d: {k: v for k, v in d.items() if v}  # noqa: E731
+    print(
+        f"episodes failed by {counts(sim['failures'])}, outcomes {counts(sim['outcomes'])}; failed moves "
+        f"{counts(sim['move_failures'])}, retries {sim['retries']}, recovered {sim['recovered']}"
     )
     pose, yaw = sim.get("pose_error") or {}, sim.get("yaw_error") or {}
     if pose:

@@ -70,6 +70,44 @@ def _node_rows(n_graphs: int, n_objects: int, what: str) -> None:
     )
 
 
+# The simulated Franka's grip (pantry.sim.panda, pantry.sim.arm): the force each finger presses
+# with, and the friction of its pads (PyBullet multiplies it with the box's `sim.friction`).
+FINGER_FORCE = 40.0  # N per finger (the Franka's continuous grasp force is 70 N)
+FINGER_FRICTION = 1.0  # the stock URDF's finger friction
+GRIP_SAFETY = 2.0  # the friction grip must hold this many times the heaviest box's weight
+# The arm takes a box across a side only if each finger can open this much wider than half of
+# it: to let go. A box yawed a degree or two in the grip spans more than its width (a pudding box
+# taken across its 110 mm side, fingers able to open 5 mm a side, stayed wedged and rode away).
+FINGER_CLEARANCE = 0.006
+
+
+def check_gripper(sim: SimConfig, objects: dict) -> None:
+    """Refuse a gripper that can never take some box of the catalog (executor=arm).
+
+    The Franka is a parallel gripper holding by friction: closing is never the problem
+    (the fingers shut to zero, narrower than any box), opening is. Each box must fit
+    between the open fingers across its narrower side, and the friction of two pads
+    pressing with FINGER_FORCE must carry its weight with GRIP_SAFETY to spare.
+    """
+    for name, size in objects.items():
+        narrow = min(float(size[0]), float(size[1]))
+        _require(
+            narrow / 2 + FINGER_CLEARANCE <= sim.finger_stroke,
+            f"sim.finger_stroke={sim.finger_stroke} m per finger opens {2 * sim.finger_stroke:.3f} m, "
+            f"too narrow for {name} ({narrow:.3f} m across its narrower side, plus "
+            f"{1000 * FINGER_CLEARANCE:.0f} mm a finger to let go): the arm could never take it",
+        )
+    grip = 2 * FINGER_FORCE * FINGER_FRICTION * sim.friction
+    heaviest = max(objects, key=lambda k: math.prod(float(v) for v in objects[k]))
+    weight = sim.density * math.prod(float(v) for v in objects[heaviest]) * sim.gravity
+    _require(
+        grip >= GRIP_SAFETY * weight,
+        f"sim.friction={sim.friction} with sim.density={sim.density}: two fingers pressing "
+        f"{FINGER_FORCE:.0f} N hold {grip:.1f} N by friction, less than {GRIP_SAFETY:.0f} x the "
+        f"{weight:.1f} N of {heaviest}: the arm could not lift it",
+    )
+
+
 def check_grid(world: WorldConfig, expert: ExpertConfig) -> None:
     """The expert's scan for intermediate poses stays within MAX_GRID_CELLS cells per move."""
     cells = (world.width / expert.grid_step) * ((world.depth + world.staging_depth) / expert.grid_step)
@@ -590,8 +628,14 @@ class SimConfig:
     grasp_depth: float = 0.02  # how far below an object's top the fingertips close
     clearance: float = 0.04  # transport height above everything under the path
     approach: float = 0.08  # pre-grasp / pre-place height above the grasp pose
-    speed: float = 0.3  # hand speed along the path, m/s (durations come from it)
-    control_steps: int = 4  # physics steps per interpolated waypoint
+    # The arm's motion, driven through physics: along each leg of the path the hand speeds up
+    # and slows down at `acceleration`, to at most `speed` (at most `carry_speed` holding a box,
+    # whose friction grip slips under a jerk), and no joint turns faster than `joint_speed`.
+    speed: float = 1.0  # m/s
+    carry_speed: float = 0.5  # m/s
+    acceleration: float = 5.0  # m/s^2
+    carry_acceleration: float = 2.0  # m/s^2: a 0.8 kg box then pulls 1.6 N on a grip of about 50 N
+    joint_speed: float = 2.0  # rad/s (the Franka's joints: 2.2 to 2.6)
     waypoint_spacing: float = 0.01  # metres between interpolated hand targets
     place_tol: float = 0.01  # a placed object settled further than this from its target: slipped
     disturb_tol: float = 0.005  # another object moved more than this: disturbed
@@ -612,10 +656,28 @@ class SimConfig:
     # Another, for the arm: a sampled stack's top box stands with its whole footprint on its carrier,
     # so no box overhangs another's start or goal, where a gripper from above cannot go.
     stack_within: bool = True
+    # Recovery: a move that failed in the world (a missed grasp, a drop, a slip, a neighbour
+    # knocked, an object not seen) is followed by a fresh look and a new plan from the policy,
+    # at most `retries` times an episode; the next failure ends it (move_failed).
+    retries: int = 3
+    # An episode ends as `time_budget` once its simulated time (physics steps x time_step)
+    # passes this many seconds per object (a move takes 5 to 15 s).
+    time_budget: float = 60.0
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self) -> None:
-        for name in ("gravity", "time_step", "density", "mount_height", "speed", "waypoint_spacing"):
+        for name in (
+            "gravity",
+            "time_step",
+            "density",
+            "mount_height",
+            "speed",
+            "carry_speed",
+            "acceleration",
+            "carry_acceleration",
+            "joint_speed",
+            "waypoint_spacing",
+        ):
             value = getattr(self, name)
             _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
         for name in (
@@ -630,13 +692,18 @@ class SimConfig:
         ):
             value = getattr(self, name)
             _require(value >= 0, f"sim.{name} must be >= 0, got {value!r}")
-        for name in ("solver_iterations", "control_steps"):
+        for name in ("solver_iterations",):
             value = getattr(self, name)
             _require(value >= 1, f"sim.{name} must be >= 1, got {value!r}")
         _require(
             self.settle_steps >= 1,
             f"sim.settle_steps must be >= 1 (physics steps after every placement and before the verdict), "
             f"got {self.settle_steps!r}",
+        )
+        _require(self.retries >= 0, f"sim.retries must be >= 0, got {self.retries!r}")
+        _require(
+            self.time_budget > 0,
+            f"sim.time_budget must be > 0 (seconds per object), got {self.time_budget!r}",
         )
         _require(
             0 < self.finger_stroke <= 0.1,
@@ -751,6 +818,8 @@ class RolloutConfig:
         _require(
             len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
         )
+        if self.executor == "arm":
+            check_gripper(self.sim, self.world.objects)
 
     @property
     def simulated(self) -> bool:

@@ -177,16 +177,28 @@ ENTITY_PERCEIVED = "world/perceived"  # world/perceived/<i>: wireframe boxes whe
 ENTITY_TRUE = "world/true"  # world/true/<i>: wireframe boxes where the simulator has them
 SIM_COLLISION = "collision"  # the planned path cuts into another object: refused, nothing moved
 SIM_UNREACHABLE = "unreachable"  # IK cannot reach a waypoint gripper-down
-SIM_SLIPPED = "slipped"  # no grasp, or the box settled beyond place_tol of its destination
+SIM_MISSED_GRASP = "missed_grasp"  # the fingers closed on nothing: the box was not where believed
+SIM_DROPPED = "dropped"  # the box left the grip on the way (the fingers closed further)
+SIM_SLIPPED = "slipped"  # the box settled beyond place_tol of its destination
 SIM_UNSTABLE = "unstable"  # the placed box tipped over
 SIM_DISTURBED = "disturbed"  # "disturbed k": object k moved during the move
 SIM_NOT_FOUND = "not_found"  # an object no view has shown this episode: nothing to plan on
-SIM_FAILURES = (SIM_COLLISION, SIM_UNREACHABLE, SIM_SLIPPED, SIM_UNSTABLE, SIM_DISTURBED, SIM_NOT_FOUND)
+SIM_FAILURES = (
+    SIM_COLLISION,
+    SIM_UNREACHABLE,
+    SIM_MISSED_GRASP,
+    SIM_DROPPED,
+    SIM_SLIPPED,
+    SIM_UNSTABLE,
+    SIM_DISTURBED,
+    SIM_NOT_FOUND,
+)
 OUTCOME_MOVE_FAILED = "move_failed"  # an episode's outcome when the arm's move failed (failure column: why)
 # the robot believed the scene solved, but the settled simulator has an object off its goal
 OUTCOME_OFF_GOAL = "off_goal"
 OUTCOME_NOT_FOUND = SIM_NOT_FOUND  # perception never found an object (failure column: not_found)
-SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED, OUTCOME_OFF_GOAL, OUTCOME_NOT_FOUND)
+OUTCOME_TIME_BUDGET = "time_budget"  # the episode's simulated time ran out (sim.time_budget per object)
+SIM_OUTCOME_REASONS = (OUTCOME_MOVE_FAILED, OUTCOME_OFF_GOAL, OUTCOME_NOT_FOUND, OUTCOME_TIME_BUDGET)
 # episodes.parquet columns and metrics.json keys of a simulated rollout
 SIM_FAILURE = "failure"
 SIM_POSE_ERROR_MEDIAN = "pose_error_median"
@@ -199,5 +211,7 @@ SIM_BELIEF_SOLVED = "belief_solved"  # the robot's own verdict at the end (succe
 SIM_AT_GOAL = "objects_at_goal"  # objects the settled simulator has within the goal tolerances
 SIM_GOAL_ERROR_MAX = "goal_error_max"  # metres: the largest settled object's distance from its goal pose
 SIM_TILT_MAX = "tilt_max"  # radians: the most tilted settled object
+SIM_RETRIES = "retries"  # failed moves the episode recovered from (re-perceived, replanned)
+SIM_MOVE_FAILURES = "move_failures"  # every failed move's reason, in order ("; " between)
 SIM_STEP_COST = ("render_s", "perception_s", "planning_s", "arm_s")  # mean seconds per step
 METRICS_SIM = "sim"

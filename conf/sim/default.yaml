@@ -15,8 +15,11 @@ finger_extension: 0.3  # a hardware choice: slim rods between hand and fingers (
 grasp_depth: 0.02
 clearance: 0.04
 approach: 0.08
-speed: 0.3
-control_steps: 4
+speed: 1.0  # m/s, the hand's top speed on the way
+carry_speed: 0.5  # m/s, holding a box
+acceleration: 5.0  # m/s^2
+carry_acceleration: 2.0  # m/s^2
+joint_speed: 2.0  # rad/s
 waypoint_spacing: 0.01
 place_tol: 0.01
 disturb_tol: 0.005
@@ -27,6 +30,8 @@ goal_yaw_tol: 0.1  # and turned this little from the goal's yaw (radians): pantr
 accept_tol: 0.005  # the planner reads a measured pose this close to its goal as at it (pantry.sim.belief)
 stack_inset: 0.005  # simulated rollouts only: sampled stacks keep the top box this far inside its carrier
 stack_within: true  # simulated rollouts only: a sampled stack's top box has its whole footprint on its carrier
+retries: 3  # failed moves an episode may retry (re-perceive, replan) before it ends as move_failed
+time_budget: 60.0  # simulated seconds per object before an episode ends as time_budget
 camera:
   width: 320
   height: 240

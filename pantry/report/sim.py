@@ -36,6 +36,13 @@ def _degrees(value: float | None) -> str:
     return "–" if value is None else f"{math.degrees(value):.2f}"
 
 
+def _failed_moves(episode: dict) -> int:
+    """The failed moves of an episode: each one recorded (recovery), else the one that ended it."""
+    if episode.get(keys.SIM_MOVE_FAILURES) is not None:
+        return len([m for m in episode[keys.SIM_MOVE_FAILURES].split("; ") if m])
+    return int(episode["reason"] == keys.OUTCOME_MOVE_FAILED)
+
+
 def _rows(root: Path) -> list[dict]:
     rows = []
     for metrics_path in sorted((root / "sim").glob("*/" + keys.METRICS_JSON)):
@@ -61,7 +68,7 @@ def _rows(root: Path) -> list[dict]:
                 "episodes": len(episodes),
                 "solved": sum(bool(e["success"]) for e in episodes),
                 "moves": sum(int(e["steps"]) for e in episodes),  # attempted, the failed one included
-                "failed_moves": sum(e["reason"] == keys.OUTCOME_MOVE_FAILED for e in episodes),
+                "failed_moves": sum(_failed_moves(e) for e in episodes),
                 # the robot's own verdict (older rollouts, judged on the belief, lack the column)
                 "believed": sum(bool(e.get(keys.SIM_BELIEF_SOLVED)) for e in episodes)
                 if episodes and keys.SIM_BELIEF_SOLVED in episodes[0]
@@ -139,6 +146,7 @@ def sim_section(root: Path) -> list[str]:
                 f"{percent(rate)} ({r['solved']} of {r['episodes']})",
                 f"{r['moves'] - r['failed_moves']} of {r['moves']}",
                 failures,
+                f"{sim['retries']} ({sim['recovered']})" if "retries" in sim else "–",
                 "–" if r["believed"] is None else r["believed"],
                 sim.get("false_successes", "–"),
                 sim.get("false_failures", "–"),
@@ -189,6 +197,7 @@ def sim_section(root: Path) -> list[str]:
                 "solved",
                 "moves done",
                 "failures by reason",
+                "retries (episodes recovered)",
                 "believed solved",
                 "false successes",
                 "false failures",

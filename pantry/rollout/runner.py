@@ -276,9 +276,17 @@ def run_episode(
             failed = world.execute(decision.node, decision.dest, planning, parking)
             if log is not None:
                 log.write_gripper(episode, result.steps - 1, *world.path)
-            if failed:
-                result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
+            if world.stats.sim_time > cfg.sim.time_budget * scene.n:
+                result.reason = keys.OUTCOME_TIME_BUDGET
+                world.stats.failure = failed
                 break
+            if failed:
+                if not _recoverable(failed) or world.stats.retries >= cfg.sim.retries:
+                    result.reason = keys.OUTCOME_MOVE_FAILED  # world.stats.failure says why
+                    world.stats.failure = failed
+                    break
+                world.stats.retries += 1  # look again, and let the policy plan from what is seen
+                continue
         dest = decision.dest if world is None else world.placed
         # a refusal here is a bug: it raises; where the arm placed it, it is always checked
         state = apply_move(state, decision.node, dest, check=checked or world is not None)
@@ -318,6 +326,13 @@ def run_episode(
             )
         )
     return result
+
+
+def _recoverable(reason: str) -> bool:
+    """Whether a failed move is worth a fresh look and a new plan: something moved in the world
+    (or was not seen). A refused plan (collision, unreachable) moved nothing: the same belief
+    would give the same plan."""
+    return reason.split(" ")[0] not in (keys.SIM_COLLISION, keys.SIM_UNREACHABLE)
 
 
 def _score_and_log(

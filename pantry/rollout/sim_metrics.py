@@ -30,6 +30,8 @@ def episode_columns(results: list[EpisodeResult]) -> list[tuple[str, pa.DataType
     stats = [r.sim for r in results]
     return [
         (keys.SIM_FAILURE, pa.string(), [s.failure for s in stats]),
+        (keys.SIM_RETRIES, pa.int32(), [s.retries for s in stats]),
+        (keys.SIM_MOVE_FAILURES, pa.string(), ["; ".join(s.move_failures) for s in stats]),
         (keys.SIM_POSE_ERROR_MEDIAN, pa.float64(), [_median(s.pose_errors) for s in stats]),
         (keys.SIM_YAW_ERROR_MEDIAN, pa.float64(), [_median(s.yaw_errors) for s in stats]),
         (keys.SIM_MISSED, pa.int32(), [s.missed for s in stats]),
@@ -61,9 +63,12 @@ def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
     stats = [r.sim for r in results]
     errors = np.array([e for s in stats for e in s.pose_errors])
     failures = {reason: 0 for reason in keys.SIM_FAILURES}
+    move_failures = dict(failures)
     for s in stats:
         if s.failure:
             failures[failure_kind(s.failure)] += 1
+        for reason in s.move_failures:
+            move_failures[failure_kind(reason)] += 1
     quantiles = _quantiles(errors)
     yaw = _quantiles(np.array([e for s in stats for e in s.yaw_errors]))
     solved = [r.success for r in results]  # the simulator's verdict
@@ -78,7 +83,13 @@ def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
         "objects_at_goal": float(np.mean(np.concatenate([s.verdict.at_goal for s in stats]))),
         "goal_error": {q: float(np.quantile(goal_errors, v)) for q, v in GOAL_QUANTILES},
         "outcomes": {reason: sum(r.reason == reason for r in results) for reason in keys.SIM_OUTCOME_REASONS},
-        "failures": failures,
+        "failures": failures,  # episodes by the failed move that ended them
+        # Recovery: every failed move by reason (those retried included), the retries made, and
+        # the episodes solved (on the simulator) after at least one failed move.
+        "move_failures": move_failures,
+        "retries": int(sum(s.retries for s in stats)),
+        "recovered": sum(bool(r.success and r.sim.retries) for r in results),
+        "sim_time_mean": float(np.mean([s.sim_time for s in stats])),  # simulated seconds per episode
         "pose_error": quantiles or None,  # metres over every seen object of every step
         "yaw_error": yaw or None,  # radians over every seen object of every step
         "missed_detections": int(sum(s.missed for s in stats)),

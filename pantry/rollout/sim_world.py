@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pantry import keys
-from pantry.config import RolloutConfig
+from pantry.config import RolloutConfig, check_gripper
 from pantry.errors import PantryError
 from pantry.expert.intermediate import qualifying, staging_grid, table_grid
 from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
@@ -36,9 +36,10 @@ from pantry.sim.belief import plan_view
 from pantry.sim.camera import Camera
 from pantry.sim.goal import GoalVerdict, judge_goal, signed_yaws
 from pantry.sim.perception import perceive
+from pantry.sim.planner import clear_of_neighbours
 from pantry.sim.scene import SimScene
 from pantry.sim.stability import stands
-from pantry.world import Scene
+from pantry.world import Scene, move_violation
 
 PARK_TRIES = 8  # other qualifying intermediate poses the arm tries when it cannot make the chosen one
 PARK_SPACING = 0.03  # metres between the intermediate poses tried (the grid's neighbours fail alike)
@@ -60,13 +61,16 @@ class StepCost:
 class SimStats:
     """What an episode in the simulator measured, beside the rollout's own counts."""
 
-    failure: str = ""  # "" or the reason of the move that failed
+    failure: str = ""  # "" or the reason of the failed move that ended the episode
+    move_failures: list[str] = field(default_factory=list)  # every failed move's reason, in order
+    retries: int = 0  # failed moves followed by a fresh look and a new plan
+    sim_time: float = 0.0  # seconds of simulated physics this episode
     pose_errors: list[float] = field(default_factory=list)  # metres, per seen object per step
     yaw_errors: list[float] = field(default_factory=list)  # radians, per seen object per step
     missed: int = 0  # object-steps perception did not see
     drift: float = 0.0  # metres: the largest gap between the settled world and the planner's state
     path_length: float = 0.0  # metres the hand travelled
-    duration: float = 0.0  # seconds of arm motion at the configured speed
+    duration: float = 0.0  # simulated seconds the arm moved
     cost: list[StepCost] = field(default_factory=list)
     # The episode's end (SimWorld.finish): the robot's own verdict, and the settled simulator's.
     belief_solved: bool = False
@@ -89,6 +93,11 @@ class SimWorld:
 
     def __init__(self, cfg: RolloutConfig) -> None:
         self.cfg = cfg
+        if cfg.executor == "arm":  # the world may be a run's, not the one the config was checked with
+            try:
+                check_gripper(cfg.sim, cfg.world.objects)
+            except ValueError as error:
+                raise PantryError(str(error)) from None
         self.sim = SimScene(cfg.sim)
         self.arm = Arm(self.sim) if cfg.executor == "arm" else None
         # The second view (the camera moved to the mirrored pose) looks for what the first missed.
@@ -109,8 +118,11 @@ class SimWorld:
         self.last: SimObservation | None = None  # the latest, for the log
         self.path = (np.zeros((0, 3)), np.zeros((0, 4)))  # the hand's path in the latest move
         self.placed: np.ndarray | None = None  # where the latest move put its object
+        self.steps0 = 0  # the physics step the episode started at
 
     def close(self) -> None:
+        if self.arm is not None:
+            self.arm.close()
         self.sim.close()
 
     def reset(self, scene: Scene, seed: list[int]) -> None:
@@ -119,6 +131,7 @@ class SimWorld:
         if self.arm is not None:
             self.arm.go_home()
         self.sim.settle()
+        self.steps0 = self.sim.steps  # the episode's simulated time counts from here
         self.rng = np.random.default_rng(seed)
         self.belief = np.full((scene.n, 3), np.nan)  # nothing known until the camera looks
         self.prior = self.belief.copy()
@@ -218,7 +231,7 @@ class SimWorld:
         `parking` (the believed scene) marks an intermediate move: where the arm cannot make it
         (refused before anything moved), it tries up to PARK_TRIES other poses that qualify as
         the expert's intermediate poses, in the expert's scan order (`self.placed` says which
-        one it used), and only then the arm's tight fallback (pantry.sim.arm), at the chosen
+        one it used), and only then the tight fallback (pantry.sim.planner), at the chosen
         pose and then the others: it leaves a finger 1 mm for perception error. The labels and the
         goals stay the expert's; only the parking spot moves.
         """
@@ -226,13 +239,17 @@ class SimWorld:
         cost.planning = planning
         clock = time.perf_counter()
         self.placed = np.asarray(dest, float).copy()
-        if self.arm is not None:
+        if self.arm is not None and not np.isfinite(self.belief[i]).all():
+            self.path = (np.zeros((0, 3)), np.zeros((0, 4)))
+            reason = keys.SIM_NOT_FOUND  # nothing to reach for: look again
+        elif self.arm is not None:
+            self.placed = self._clear(i, self.placed)
             if parking is None:
-                result = self.arm.move(i, self.belief, dest)
+                result = self.arm.move(i, self.belief, self.placed)
             else:  # other spots with the usual grasps first, then all of them with the tight ones
-                result = self.arm.move(i, self.belief, dest, USUAL)
+                result = self.arm.move(i, self.belief, self.placed, USUAL)
                 if result.reason in REFUSED:
-                    others = self._parking(parking, i, self.placed)
+                    others = [self._clear(i, o) for o in self._parking(parking, i, self.placed)]
                     tries = [(o, USUAL) for o in others] + [(o, TIGHT) for o in [self.placed.copy(), *others]]
                     for other, passes in tries:
                         retry = self.arm.move(i, self.belief, other, passes)
@@ -252,11 +269,22 @@ class SimWorld:
                 i, before, self.sim.poses(), self.sim.tilts(), np.asarray(dest, float), self.cfg.sim
             )
         cost.arm = time.perf_counter() - clock
+        self.stats.sim_time = (self.sim.steps - self.steps0) * self.cfg.sim.time_step
         if not reason:  # the next look measures where it is; the command only says where to look first
             self.prior[i] = self.placed
-        elif not self.stats.failure:
-            self.stats.failure = reason
+        else:
+            self.stats.move_failures.append(reason)
         return reason
+
+    def _clear(self, i: int, dest: np.ndarray) -> np.ndarray:
+        """`dest`, or where it stands PLACE_GAP clear of a flush neighbour when that is legal too
+        (pantry.sim.planner.clear_of_neighbours): the arm cannot lower a box flush along another."""
+        moved = clear_of_neighbours(self.sim.sizes, self.belief, i, dest)
+        if np.array_equal(moved, dest):
+            return dest
+        n = len(self.sim.sizes)
+        believed = Scene([""] * n, self.sim.sizes, self.belief, self.belief, self.sim.table)
+        return moved if move_violation(believed, i, moved) is None else dest
 
     def _parking(self, scene: Scene, i: int, chosen: np.ndarray) -> list[np.ndarray]:
         """Other intermediate poses of object i, in the expert's scan order, PARK_SPACING apart."""

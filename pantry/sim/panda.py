@@ -26,7 +26,7 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
-from pantry.config import SimConfig
+from pantry.config import FINGER_FORCE, FINGER_FRICTION, SimConfig
 
 RAIL_LIMITS = (-0.45, 1.25)  # metres along x: past both table edges, so the arm can park out of view
 PARK_X = -0.35  # the rail position while the camera looks: beside the table, out of the image
@@ -47,8 +47,8 @@ GRIPPER_DOWN_YAW = 0.0  # hand yaw at which the fingers close along world y (che
 SEED_MARGIN = 0.15  # radians: a seeded solution this clear of the joint limits is kept as is
 IK_TOLERANCE = 0.003  # metres: a hand target the solver misses by more is unreachable
 ARM_FORCE = 300.0  # N m per joint motor; the stock limits are 87 and 12
-FINGER_FORCE = 40.0  # N squeezing force per finger
 RAIL_FORCE = 2000.0
+FINGER_GEAR_FORCE = 200.0  # N the gear between the fingers may exert to keep them symmetric
 
 
 FINGER_JOINT_Z = 0.0584  # the stock URDF: the fingers' joints below the hand's frame
@@ -56,6 +56,22 @@ GRASP_TARGET_Z = 0.105  # the stock URDF: the point between the fingertips below
 # The rod behind each finger pad (finger frame: y away from the grasped box, z down the finger),
 # set back from the pad's face so that only the pad touches what it holds.
 ROD_WIDTH, ROD_SET_BACK, ROD_OUTER = 0.021, 0.008, 0.0264
+
+
+# A flat pad on each finger's face (finger frame: the stock collision mesh's face is the plane
+# y = 0, 17 mm wide in x, from z = 36 to 54 mm), PAD_PROUD in front of it: box on box, PyBullet
+# finds a patch of up to four contacts where the stock mesh gives one point, about which a held
+# box pivots and falls out of the grip.
+PAD_SIZE = (0.017, 0.002, 0.018)  # x, y (thickness), z
+PAD_Z = 0.045  # the pad's centre below the finger's joint
+PAD_PROUD = 0.0005  # metres in front of the stock face
+
+
+def _pad(side: float) -> str:
+    """The collision box of a finger's pad (`side` -1 for the mirrored finger)."""
+    y = side * (PAD_SIZE[1] / 2 - PAD_PROUD)
+    size = " ".join(f"{v:.6f}" for v in PAD_SIZE)
+    return f'<collision><origin rpy="0 0 0" xyz="0 {y:.6f} {PAD_Z}"/><geometry><box size="{size}"/></geometry></collision>'
 
 
 def _rod(length: float, side: float) -> str:
@@ -82,6 +98,9 @@ def rail_panda_urdf(finger_stroke: float, finger_extension: float = 0.0) -> str:
     )
     text = text.replace('<link name="panda_link0">', rail, 1)
     text = text.replace('upper="0.04" velocity="0.2"', f'upper="{finger_stroke}" velocity="0.2"')
+    for name, side in (("panda_leftfinger", 1.0), ("panda_rightfinger", -1.0)):
+        head = f'<link name="{name}">'
+        text = text.replace(head, head + _pad(side), 1)
     if finger_extension > 0:
         z = FINGER_JOINT_Z + finger_extension
         text = text.replace(f'xyz="0 0 {FINGER_JOINT_Z}"', f'xyz="0 0 {z:.6f}"')
@@ -134,6 +153,24 @@ class Panda:
         limits = [p.getJointInfo(self.body, j, physicsClientId=client)[8:10] for j in self.arm]
         self._lower, self._upper = np.array(limits).T
 
+        # The Franka's fingers move together (one motor, a rack): a gear between the two
+        # joints keeps them symmetric about the hand. Two independent motors, each pressing
+        # with its force limit, hold a box with no stiffness along the closing axis: it drifts
+        # with the fingers under any sideways pull (1 cm over a move, measured).
+        gear = p.createConstraint(
+            self.body,
+            self.fingers[0],
+            self.body,
+            self.fingers[1],
+            p.JOINT_GEAR,
+            [1, 0, 0],
+            [0, 0, 0],
+            [0, 0, 0],
+            physicsClientId=client,
+        )
+        p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=FINGER_GEAR_FORCE, physicsClientId=client)
+        for finger in self.fingers:  # the grip's friction, as pantry.config.check_gripper counts it
+            p.changeDynamics(self.body, finger, lateralFriction=FINGER_FRICTION, physicsClientId=client)
         self.set_joints(self.park_pose())
 
     @property

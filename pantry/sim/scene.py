@@ -99,16 +99,20 @@ class SimScene:
 
     def load(self, scene: Scene) -> None:
         """Replace the boxes with the scene's objects standing at `scene.pos` (at rest)."""
-        if self.table != scene.table:
-            self._build_table(scene.table)
+        self.load_boxes(scene.table, scene.sizes, scene.pos)
+
+    def load_boxes(self, table: Table, sizes: np.ndarray, pos: np.ndarray) -> None:
+        """Replace the boxes with one of each size standing at `pos` (at rest), on `table`."""
+        if self.table != table:
+            self._build_table(table)
         for body in self.body_ids:
             p.removeBody(body, physicsClientId=self.client)
-        self.sizes = scene.sizes.copy()
+        self.sizes = np.array(sizes, dtype=np.float64)
         self.body_ids = []
-        for i in range(scene.n):
-            half = scene.sizes[i] / 2
-            mass = self.cfg.density * float(np.prod(scene.sizes[i]))
-            self.body_ids.append(self._box(half, self._centre(i, scene.pos[i]), mass, object_colour(i)))
+        for i in range(len(self.sizes)):
+            half = self.sizes[i] / 2
+            mass = self.cfg.density * float(np.prod(self.sizes[i]))
+            self.body_ids.append(self._box(half, self._centre(i, pos[i]), mass, object_colour(i)))
         self.object_of = {body: i for i, body in enumerate(self.body_ids)}
 
     # --- poses ------------------------------------------------------------------

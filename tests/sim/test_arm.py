@@ -55,7 +55,8 @@ def test_a_free_move_lands_where_asked(sim):
     assert np.abs(sim.poses()[0] - dest).max() < 2e-3
     assert np.abs(sim.poses()[1] - scene.pos[1]).max() < 2e-3
     assert result.path_length > 2 * np.linalg.norm(dest[:2] - scene.pos[0, :2])  # there and back home
-    assert result.duration == pytest.approx(result.path_length / sim.cfg.speed)
+    # Driven through physics: no faster than the top speed, and no longer than the steps it took.
+    assert result.path_length / sim.cfg.speed <= result.duration <= result.sim_steps * sim.cfg.time_step
     assert len(result.hand_path) > 10
 
 
@@ -157,15 +158,15 @@ def test_a_box_is_put_down_beside_a_neighbour_closer_than_finger_and_margin(sim)
     arm.go_home()
     sim.settle()
     before = sim.poses()
-    safe = 0.21 + 0.21 - 0.02 + sim.cfg.clearance  # as Arm.plan sets it: over the other box, carrying one
-    state = p.saveState(physicsClientId=sim.client)  # checking a path carries the box along it
+    safe = 0.21 + 0.21 - 0.02 + sim.cfg.clearance  # as the planner sets it: over the other box, carrying one
+    planner = arm.planner
+    planner.use(sim.table, sim.sizes, before)  # the planning client: the believed scene
+    planner.start = planner.home.copy()
     for depth in (sim.cfg.grasp_depth, 0.008):
         for quarter in (1, 3):  # across x, both wrist turns
-            for shift in arm._shifts(sim.sizes[0], quarter):
-                _, reason = arm._check(0, before[0], dest, quarter, safe, [1], depth, shift)
+            for shift in planner._shifts(sim.sizes[0], quarter):
+                _, reason = planner._check(0, before[0], dest, quarter, safe, [1], depth, shift)
                 assert reason == keys.SIM_COLLISION, (depth, quarter, shift)
-    p.restoreState(state, physicsClientId=sim.client)
-    p.removeState(state, physicsClientId=sim.client)
     result = arm.move(0, before, dest)
     assert result.ok, result.reason
     after = sim.poses()
@@ -173,16 +174,13 @@ def test_a_box_is_put_down_beside_a_neighbour_closer_than_finger_and_margin(sim)
     assert np.abs(after[1] - before[1]).max() < 1e-3
 
 
-def test_descents_planned_from_the_bottom_up_put_a_box_down_beside_a_tall_one(sim, monkeypatch):
+def test_a_tuna_can_is_put_down_beside_a_tall_bottle_and_nothing_else_moves(sim):
     # Rollout scene 25 at n = 15 (world=sim, seed 2000), reduced to the boxes that matter: a
     # tuna can goes 8.5 mm from a mustard bottle on -x (no finger fits there: across y only),
-    # and a 0.289 m tower elsewhere sets the safe height. The usual planner follows the IK
-    # down from there and, where a waypoint collides, crosses to another branch on the spot:
-    # every usual choice is refused (in the whole scene, across y, the crossing swung the held
-    # can into the bottle). Planned from the free branches at the grasp and the release up,
-    # any crossing happens at the top, above everything.
-    from pantry.sim import arm as arm_module
-
+    # and a 0.289 m tower elsewhere sets the safe height. The kinematic planner of before
+    # crossed IK branches on the way down with the can in the hand and swung it into the
+    # bottle; with the box held by friction no branch switch is made while carrying (the
+    # can stays on its branch), and the move, driven through physics, leaves the rest alone.
     sizes = [[0.085, 0.085, 0.033], [0.058, 0.095, 0.19], [0.038, 0.089, 0.175], [0.028, 0.085, 0.114]]
     pos = [[0.178, 0.123, 0.0], [0.179, 0.439, 0.0], [0.493, 0.087, 0.0], [0.493, 0.087, 0.175]]
     dest = np.array([0.259, 0.447, 0.0])
@@ -191,19 +189,61 @@ def test_descents_planned_from_the_bottom_up_put_a_box_down_beside_a_tall_one(si
     arm.go_home()
     sim.settle()
     before = sim.poses()
-    safe = 0.175 + 0.114 + 0.033 - 0.008 + sim.cfg.clearance  # as Arm.plan sets it
-    state = p.saveState(physicsClientId=sim.client)  # checking a path carries the box along it
-    for depth in (sim.cfg.grasp_depth, 0.008):
-        for quarter in range(4):
-            for shift in arm._shifts(sim.sizes[0], quarter):
-                _, reason = arm._check(0, before[0], dest, quarter, safe, [1, 2, 3], depth, shift)
-                assert reason == keys.SIM_COLLISION, (depth, quarter, shift)
-    p.restoreState(state, physicsClientId=sim.client)
-    p.removeState(state, physicsClientId=sim.client)
-    # The descents alone do it: the fingers open as wide as usual.
-    monkeypatch.setattr(arm_module, "TIGHT_MARGIN", arm_module.FINGER_MARGIN)
     result = arm.move(0, before, dest)
     assert result.ok, result.reason
     after = sim.poses()
-    assert np.abs(after[0] - dest).max() < 2e-3
-    assert np.abs(after[1:] - before[1:]).max() < 1e-3
+    assert np.abs(after[0] - dest).max() < 3e-3
+    # Physics runs while the arm moves: the tower sways by a millimetre or two (measured 1.6 mm),
+    # well inside the judge's disturb_tol.
+    assert np.abs(after[1:] - before[1:]).max() < sim.cfg.disturb_tol / 2
+
+
+def test_a_move_is_driven_through_physics_with_no_reset_of_joints_or_boxes(sim, monkeypatch):
+    # Along the path nothing in the simulated world is teleported: every reset PyBullet offers
+    # (joints, a body's pose or velocity) is counted in the physics client while the arm moves.
+    scene = scene_of([[0.05, 0.097, 0.082], [0.085, 0.085, 0.033]], [[0.2, 0.2, 0.0], [0.6, 0.3, 0.0]])
+    sim.load(scene)
+    sim.arm.go_home()
+    sim.settle()
+    resets = []
+    for name in (
+        "resetJointState",
+        "resetJointStatesMultiDof",
+        "resetBasePositionAndOrientation",
+        "resetBaseVelocity",
+    ):
+        real = getattr(p, name)
+
+        def spy(*args, _real=real, _name=name, **kwargs):
+            if kwargs.get("physicsClientId") == sim.client:
+                resets.append(_name)
+            return _real(*args, **kwargs)
+
+        monkeypatch.setattr(p, name, spy)
+    steps = sim.steps
+    result = sim.arm.move(0, sim.poses(), np.array([0.6, 0.3, 0.033]))
+    assert result.ok, result.reason
+    assert resets == []
+    assert sim.steps - steps == result.sim_steps > 1000  # the simulator stepped all along
+
+
+def test_the_arm_plans_on_the_belief_and_the_carried_box_knocks_what_the_belief_missed(sim):
+    # A tall box stands across the path; the robot believes it is elsewhere (a perception
+    # error). The plan clears the believed scene, so it goes through the real box's place:
+    # driven through physics, the hand or the carried box hits it and knocks it (disturbed).
+    scene = scene_of([[0.05, 0.097, 0.082], [0.06, 0.158, 0.21]], [[0.2, 0.3, 0.0], [0.6, 0.3, 0.0]])
+    sim.load(scene)
+    sim.arm.go_home()
+    sim.settle()
+    before = sim.poses()
+    believed = before.copy()
+    believed[1] = [0.4, 0.8, 0.0]  # on the staging strip, out of the way
+    dest = np.array([0.6, 0.3, 0.0])  # where the tall box really stands
+    result = sim.arm.move(0, believed, dest)
+    assert not result.ok
+    moved = np.abs(sim.poses()[1] - before[1]).max()
+    assert moved > sim.cfg.disturb_tol
+    # Whatever physics made of it (the neighbour knocked, the held box knocked out of the grip):
+    # a failure of the world, not a refusal of the plan.
+    physical = (keys.SIM_DISTURBED, keys.SIM_DROPPED, keys.SIM_UNSTABLE, keys.SIM_SLIPPED)
+    assert result.reason.split(" ")[0] in physical

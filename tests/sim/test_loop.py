@@ -56,17 +56,22 @@ def test_the_default_loop_writes_no_simulator_columns(tmp_path):
 
 def test_the_expert_with_noise_free_perception_and_the_arm_solves_every_episode(tmp_path):
     # world=sim (the arm's gaps and two-level stacks): 5 episodes of 4 objects, camera + arm.
+    # Episode 0 is refused: a pudding box's goal is 1.5 mm from the table's right edge, where the
+    # Franka takes it only across its 110 mm side, and then the 60 mm stroke per finger cannot open
+    # wide enough to let go (pantry.config.FINGER_CLEARANCE): `collision`, counted, nothing moved.
     overrides = ["perception=camera", "executor=arm", "world=sim", "n_objects=4", "episodes=5"]
     metrics, rows = run(tmp_path, "solve", *overrides)
-    assert [row["reason"] for row in rows] == ["solved"] * 5
-    assert metrics["success_rate"] == 1.0
+    assert [row["reason"] for row in rows] == [keys.OUTCOME_MOVE_FAILED] + ["solved"] * 4
+    assert rows[0][keys.SIM_FAILURE] == keys.SIM_COLLISION
+    assert metrics["success_rate"] == 0.8
     sim = metrics[keys.METRICS_SIM]
-    assert sum(sim["failures"].values()) == 0
+    assert sum(sim["failures"].values()) == 1
     assert sim["pose_error"]["p50"] <= 5e-3
     assert sim["max_drift"] < 0.01  # the settled world stays where the planner put it
-    assert all(row[keys.SIM_AT_GOAL] == 4 and row[keys.SIM_BELIEF_SOLVED] for row in rows)
+    assert all(row[keys.SIM_AT_GOAL] == 4 and row[keys.SIM_BELIEF_SOLVED] for row in rows[1:])
+    assert not rows[0][keys.SIM_BELIEF_SOLVED]
     assert sim["false_successes"] == sim["false_failures"] == 0
-    assert sim["goal_error"]["max"] <= 0.01
+    assert max(row[keys.SIM_GOAL_ERROR_MAX] for row in rows[1:]) <= 0.01
     assert sim["yaw_error"]["p50"] <= np.radians(2.0)  # read from each top face's outline
     assert all(row[keys.SIM_YAW_ERROR_MEDIAN] is not None for row in rows)
 
@@ -131,7 +136,7 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
         placed = world.placed
         assert placed[0] >= 0.09 + 0.03 - 1e-9 and placed[1] >= scene.table.depth  # on the strip, apart
         apply_move(scene, 0, placed)  # a legal move of the world (raises otherwise)
-        assert np.abs(world.sim.poses()[0] - placed).max() < 3e-3
+        assert np.abs(world.sim.poses()[0] - placed).max() < cfg.sim.place_tol / 2  # put down by physics
         # the belief waits for the next look (a measurement); the command says only where to look first
         assert np.array_equal(world.prior[0], placed) and np.abs(world.belief[0] - pos[0]).max() < 1e-3
         world.observe(apply_move(state, 0, placed))

@@ -13,7 +13,7 @@ from pantry.cli.app import compose_config, to_schema
 from pantry.replay.to_rerun import save_rrd
 from pantry.rollout.log import read_rollout_log
 from pantry.rollout.runner import rollout
-from pantry.sim.arm import HOME_Z
+from pantry.sim.planner import HOME_Z
 
 
 @pytest.fixture(autouse=True)
