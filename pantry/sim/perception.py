@@ -12,8 +12,10 @@ points within `LEVEL_TOL` (plus twice the depth noise) of its highest level, whi
 must cover an area, not lines (`_filled`: the upper edges of side faces are lines); the
 face's yaw is read from the sides of its outline (`_fit_yaw`), its extent and
 centre (2-98 % quantiles) in that turned frame. An instance with no level face is
-the carrier of a box covering its top: its sides reach up to that top, and it stands
-under the box above it (sampled stacks keep the top box's footprint on the carrier).
+the carrier of a box covering its top: its sides reach up to that top; a side facing
+the camera is seen whole, so the centre lies half the catalog size beyond it; along
+an axis where neither side is seen it stands under the box above it (sampled stacks
+keep the top box's footprint on the carrier).
 
 Identity comes from the catalog, the sizes of the scene's objects, which the robot
 knows: a detection fits object i when its top minus i's height lands on a support
@@ -51,11 +53,20 @@ LEVEL_TOL = 0.0015
 FILL_CELL = 0.008
 FILL_SHARE = 0.5
 MIN_INNER = 2  # or at least this many cells with four face neighbours (a U or L of wide strips)
+# A face this much longer (in variance) than wide takes its yaw from its principal axis: every
+# point counts, where a hull's short sides alias to the pixel rows (4-5 mm a pixel on the table).
+ELONGATED = 1.5
+WHOLE_FILL = 0.85  # ...when its points fill this share of their rectangle (seen whole, not an L or U)
+YAW_BIN = np.radians(2.0)  # hull edges this close in direction vote together
+YAW_CANDIDATES = 3  # strongest directions tried against the points' rectangle
+YAW_AREA_MARGIN = 0.03  # a weaker direction wins only with a rectangle this much smaller
 HEIGHT_GATE = 0.015  # metres: a detection's bottom further than this from every support fits nothing
 SIZE_GATE = 0.015  # metres: a face this much larger than a footprint is not that object's
+DEFICIT_WEIGHT = 0.1  # cost per metre of face smaller than the footprint (it may be partly hidden)
 PRIOR_WEIGHT = 0.05  # cost per metre from the prior: decides between look-alikes, never over size
 EDGE_PROBE = 0.008  # metres beyond a face's edge probed for a nearer box hiding it
 UNFIT = 1e3  # cost of a pair outside the gates
+SIDE_MARGIN = 0.01  # metres: a camera this far beyond a box's side sees that side face
 
 
 @dataclass
@@ -79,6 +90,7 @@ class Detection:
     hidden: np.ndarray  # (2, 2) bool: [axis, low / high edge] hidden behind a nearer box
     pixels: int
     level: bool  # False: no level top face (a carrier under a box of its footprint)
+    eye: np.ndarray | None = None  # (2,) the camera's x, y: which side faces it could see
 
 
 def _axes(yaw: float) -> np.ndarray:
@@ -88,17 +100,43 @@ def _axes(yaw: float) -> np.ndarray:
 
 
 def _fit_yaw(xy: np.ndarray) -> float:
-    """The face's turn in [-pi/4, pi/4): the sides of its outline (convex hull), each weighing by
-    its length, averaged on the quarter-turn circle (a rectangle's four sides agree there)."""
+    """The face's turn in [-pi/4, pi/4): a long face's principal axis, else the sides of its outline.
+
+    A squarish face's hull: each edge votes for its direction folded to a quarter turn, weighing by its length; the
+    strongest direction wins unless one of the next (a face partly covered by the box on it has
+    hull edges across the covered part too) gives a clearly smaller 2-98 % rectangle of the points;
+    and it is refined as the length-weighted mean of the edges within YAW_BIN of it.
+    """
+    centred = xy - xy.mean(axis=0)
+    values, vectors = np.linalg.eigh(centred.T @ centred / len(xy))
+    if values[1] >= ELONGATED * values[0] and _share_filled(centred @ vectors) >= WHOLE_FILL:
+        # A long face seen whole (it fills its rectangle, no L or U of a face partly covered):
+        # its principal axis, from every point.
+        long_axis = vectors[:, 1]
+        return float((np.arctan2(long_axis[1], long_axis[0]) + np.pi / 4) % (np.pi / 2) - np.pi / 4)
     try:
         hull = xy[ConvexHull(xy).vertices]  # counter-clockwise
     except QhullError:  # all points on a line: no area to read a turn from
         return 0.0
     edges = np.roll(hull, -1, axis=0) - hull
     length = np.linalg.norm(edges, axis=1)
-    angle = 4 * np.arctan2(edges[:, 1], edges[:, 0])
-    mean = np.arctan2((length * np.sin(angle)).sum(), (length * np.cos(angle)).sum()) / 4
-    return float((mean + np.pi / 4) % (np.pi / 2) - np.pi / 4)
+    folded = (np.arctan2(edges[:, 1], edges[:, 0]) + np.pi / 4) % (np.pi / 2) - np.pi / 4
+
+    def gap(a: np.ndarray, b: float) -> np.ndarray:  # on the quarter-turn circle
+        return np.abs((a - b + np.pi / 4) % (np.pi / 2) - np.pi / 4)
+
+    votes = np.array([length[gap(folded, a) <= YAW_BIN].sum() for a in folded])
+    candidates = folded[np.argsort(-votes, kind="stable")[:YAW_CANDIDATES]]
+    area = [np.prod(np.diff(np.quantile(xy @ _axes(a).T, [0.02, 0.98], axis=0), axis=0)) for a in candidates]
+    # The strongest direction, unless another's rectangle is clearly smaller (a small turn barely
+    # changes the area, and the quantiles' own scatter would decide).
+    best = float(
+        candidates[0] if min(area) >= (1 - YAW_AREA_MARGIN) * area[0] else candidates[int(np.argmin(area))]
+    )
+    near = gap(folded, best) <= YAW_BIN
+    offset = (folded[near] - best + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    best += float((length[near] * offset).sum() / length[near].sum())
+    return float((best + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
 def detect(frame: Frame, camera: Camera, background: set[int]) -> list[Detection]:
@@ -137,7 +175,9 @@ def detect(frame: Frame, camera: Camera, background: set[int]) -> list[Detection
             top = float(np.quantile(group[:, 2], 0.98))
         centre = ((lo + hi) / 2) @ _axes(yaw)
         hidden = _hidden_edges(frame, camera, yaw, lo, hi, top) if level else np.zeros((2, 2), bool)
-        out.append(Detection(centre, yaw, top, hi - lo, lo, hi, hidden, len(face), level))
+        out.append(
+            Detection(centre, yaw, top, hi - lo, lo, hi, hidden, len(face), level, camera.eye[:2].copy())
+        )
     return out
 
 
@@ -166,6 +206,14 @@ def _hidden_edges(
             along = float((point - camera.eye) @ camera.rotation[:, 2])
             out[a, side] = frame.segmentation[row, col] != NO_BODY and 0 < depth < along - 0.005
     return out
+
+
+def _share_filled(uv: np.ndarray) -> float:
+    """The share of FILL_CELL cells of the points' bounding rectangle that hold a point."""
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    cells = np.maximum(np.ceil((hi - lo) / FILL_CELL).astype(int), 1)
+    index = np.clip(((uv - lo) / FILL_CELL).astype(int), 0, cells - 1)
+    return len(np.unique(index[:, 0] * cells[1] + index[:, 1])) / float(cells[0] * cells[1])
 
 
 def _filled(uv: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
@@ -209,12 +257,15 @@ def _fit_cost(detections: list[Detection], sizes: np.ndarray, prior: np.ndarray)
     for d, det in enumerate(detections):
         bottom = det.top - sizes[:, 2]  # (n,) where each object's bottom would be
         height = np.abs(bottom[:, None] - supports[d][None]).min(axis=1)
-        excess = np.clip(det.extent[None] - sizes[:, :2], 0.0, None).max(axis=1) if det.level else 0.0
+        # A face (or, seen by its sides only, a footprint) larger than i's is not i's; a smaller
+        # face may be partly hidden, so it costs a little (a whole can's face prefers the can).
+        excess = np.clip(det.extent[None] - sizes[:, :2], 0.0, None).max(axis=1)
+        deficit = np.clip(sizes[:, :2] - det.extent[None], 0.0, None).sum(axis=1) if det.level else 0.0
         fits = (height <= HEIGHT_GATE) & (excess <= SIZE_GATE)
         implied = np.column_stack([np.broadcast_to(det.centre, (len(sizes), 2)), bottom])  # (n, 3)
         near = np.linalg.norm(prior - implied, axis=1)  # with the height: look-alikes stacked
         near = np.where(np.isnan(near), 0.0, near)
-        cost[d] = np.where(fits, height + excess + PRIOR_WEIGHT * near, UNFIT)
+        cost[d] = np.where(fits, height + excess + DEFICIT_WEIGHT * deficit + PRIOR_WEIGHT * near, UNFIT)
     return cost
 
 
@@ -232,8 +283,17 @@ def identify(detections: list[Detection], sizes: np.ndarray, prior: np.ndarray) 
 
 def _pose(det: Detection, size: np.ndarray, carrier: Detection | None) -> tuple[np.ndarray, float]:
     """(x, y, bottom z) and yaw of the object `det` shows, of catalog `size`."""
-    if not det.level and carrier is not None:  # under the box above: its footprint centre
-        return np.array([*carrier.centre, det.top - size[2]]), carrier.yaw
+    if not det.level and carrier is not None:  # under the box above, seen by its sides
+        # A side facing the camera is seen whole: its edge is the box's, and the centre lies half
+        # the catalog size beyond it; along an axis where the camera sees neither side, the box
+        # stands under the one it carries (sampled stacks keep that footprint on the carrier).
+        centre = carrier.centre.copy()
+        for a in range(2):
+            if det.eye[a] < det.lo[a] - SIDE_MARGIN:
+                centre[a] = det.lo[a] + size[a] / 2
+            elif det.eye[a] > det.hi[a] + SIDE_MARGIN:
+                centre[a] = det.hi[a] - size[a] / 2
+        return np.array([*centre, det.top - size[2]]), carrier.yaw
     uv = (det.lo + det.hi) / 2
     if det.level:
         axis_size = size[:2]  # the face's first axis is the one nearest world x (|yaw| < 45 degrees)
