@@ -36,6 +36,7 @@ BENCHMARKS = {  # name -> arguments at make-bench size
     "rollout": ["rollout.py", "--episodes", "20", "--repeats", "3"],  # fewer: writer start-up dominates
     "sim_step": ["sim_step.py", "5", "2"],
     "cli_start": ["cli_start.py", "--calls", "3"],
+    "pairwise": ["pairwise.py", "--counts", "5", "15", "30", "50", "--graphs", "200", "--repeats", "1"],
 }
 HEADLINE = re.compile(r"goal|/ floor|seeds /|/ pantry|/ python|overhead")
 

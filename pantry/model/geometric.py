@@ -9,6 +9,7 @@ from torch import Tensor, nn
 
 from pantry.keys import N_CLASSES
 from pantry.model.dense import dense_layout, flat_output
+from pantry.model.pairs import close_pairs
 from pantry.model.relational import parse_aggregations
 
 EPS = 1e-5  # float32 poses: touching faces and equal heights agree to ~1e-7 m; real gaps are >= 1e-3
@@ -208,11 +209,68 @@ class Geometric(nn.Module):
         if x.shape[1] != self.in_features:
             raise ValueError(f"expected {self.in_features} node features, got x of shape {tuple(x.shape)}")
         dense, valid, rank = dense_layout(x, batch, n_graphs)  # (G, n, 9)
+        return flat_output(self.forward_pairs(dense, valid), batch, rank)  # (N, C)
+
+    def all_pairs_forward(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
+        """`forward` computed over every pair, the far ones masked away (`forward_dense`): the
+        plain form of the model, which tests hold `forward` to."""
+        dense, valid, rank = dense_layout(x, batch, n_graphs)  # (G, n, 9)
         n = dense.shape[1]
         pairs = ~torch.eye(n, dtype=torch.bool, device=x.device)  # (n, n)
         if valid is not None:  # mixed sizes: padding neither sends nor receives
             pairs = valid.unsqueeze(2) & valid.unsqueeze(1) & pairs  # (G, n, n)
         return flat_output(self.forward_dense(dense, pairs), batch, rank)  # (N, C)
+
+    def forward_pairs(self, x: Tensor, valid: Tensor | None = None) -> Tensor:
+        """Logits (G, n, C) for scenes laid out as (G, n, 9), messages over the close pairs only.
+
+        `forward_dense` computes every pair's relations and messages and masks all but the
+        close ones away; here only the close pairs (a few per object: about 7 % of them at
+        100 objects) are listed (`pairs.close_pairs`, the same test on the same numbers),
+        their relations computed by the same expressions, and their messages pooled per
+        receiver: max into zeros (messages are >= 0, so that is the masked max), sums by
+        `index_add`, means over the close pairs' count. The pair-wise Linears run on (E, F)
+        rows instead of (G, n, n, F) ones, which may round the last bit differently: the
+        logits equal `forward_dense`'s to float precision (tests compare them).
+        """
+        g_count, n = x.shape[:2]
+        pos, goal, size = x[..., 0:3], x[..., 3:6], x[..., 6:9]  # (G, n, 3) each
+        lo_pos, hi_pos = corners(pos, size)
+        lo_goal, hi_goal = corners(goal, size)
+        lo = torch.stack([lo_pos, lo_goal], dim=2)  # (G, n, 2, 3): [g, object, box]
+        hi = torch.stack([hi_pos, hi_goal], dim=2)
+        g, i, j = close_pairs(lo, hi, 2 * self.clearance, valid)  # (E,) each: graph, receiver, sender
+        relations = _edge_relations(lo[g, i], hi[g, i], lo[g, j], hi[g, j], self.clearance)  # (E, 40)
+        receivers, senders = g * n + i, g * n + j  # (E,) rows of the flat (G n, H) node states
+        degree = None
+        if "mean" in self.aggregations:
+            degree = torch.bincount(receivers, minlength=g_count * n).clamp(min=1).to(x.dtype)[:, None]
+        h = self.embed(self.node_features(pos, goal, size)).relu()  # (G, n, H)
+        for receiver, sender, pair, message, update, norm in zip(
+            self.lin_receiver,
+            self.lin_sender,
+            self.lin_pair,
+            self.lin_message,
+            self.update,
+            self.norms,
+            strict=True,
+        ):
+            flat = h.reshape(g_count * n, -1)
+            r, s = receiver(flat), sender(flat)  # (G n, H)
+            # index_select, not r[receivers]: its backward is one index_add, not a sort
+            hidden_ij = (r.index_select(0, receivers) + s.index_select(0, senders) + pair(relations)).relu()
+            messages = message(hidden_ij).relu()  # (E, H), >= 0
+            pooled = []
+            for a in self.aggregations:
+                if a == "max":
+                    index = receivers[:, None].expand_as(messages)
+                    pooled.append(torch.zeros_like(flat).scatter_reduce(0, index, messages, "amax"))
+                else:
+                    total = torch.zeros_like(flat).index_add(0, receivers, messages)
+                    pooled.append(total / degree if a == "mean" else total)
+            pooled = [p.reshape(g_count, n, -1) for p in pooled]
+            h = norm(h + update(torch.cat([h, *pooled], dim=-1)))  # (G, n, H)
+        return self.head(h)  # (G, n, C)
 
     def node_features(self, pos: Tensor, goal: Tensor, size: Tensor) -> Tensor:
         """(G, n, 11) what each object is on its own: :func:`node_features`."""
@@ -246,54 +304,12 @@ class Geometric(nn.Module):
 
     def frozen(self, n: int) -> Callable[[Tensor], Tensor]:
         """Logits (G n, n_classes) of G scenes of n objects, x (G n, 9) scene after scene, with
-        the weights as they are now: the planning loop's sparse form of `forward`.
-
-        `forward` computes every pair's relations and messages and masks all but the close
-        pairs away; here only the close pairs (a few per object, about 7 % of them at 100
-        objects) are gathered, their relations computed by the same expressions and their
-        messages max-pooled per receiver into zeros, which is the dense masked max (messages
-        are >= 0). Elementwise the same operations on the same values; the two pair-wise
-        Linears run on (E, F) rows instead of (n, n, F) ones, which may round the last bit
-        differently, so the logits equal `forward`'s to float precision (tests compare
-        them). About 9x faster at 100 objects. Only the max aggregation has this form; any
-        other runs `forward`.
-        """
-        if self.aggregations != ("max",):
-            batch = torch.zeros(n, dtype=torch.int64)
-            return lambda x: torch.cat([self(one, batch, 1) for one in x.reshape(-1, n, x.shape[1])])
-        layers = list(
-            zip(self.lin_receiver, self.lin_sender, self.lin_pair, self.lin_message, self.update, self.norms)
-        )
-        off_diagonal = ~torch.eye(n, dtype=torch.bool)
+        the weights as they are now: the planning loop's form of `forward` (no graph index,
+        no layout: the scenes are whole and of one size)."""
 
         def logits(x: Tensor) -> Tensor:
             dense = x.reshape(-1, n, x.shape[1])  # (G, n, 9)
-            g_count = dense.shape[0]
-            pos, goal, size = dense[..., 0:3], dense[..., 3:6], dense[..., 6:9]
-            lo_pos, hi_pos = corners(pos, size)
-            lo_goal, hi_goal = corners(goal, size)
-            lo = torch.stack([lo_pos, lo_goal], dim=2)  # (G, n, 2, 3)
-            hi = torch.stack([hi_pos, hi_goal], dim=2)
-            # pair_relations' `close`, from the footprints alone: over x and y of every box pair
-            over_xy = torch.minimum(hi[:, :, None, :, None, :2], hi[:, None, :, None, :, :2]) - torch.maximum(
-                lo[:, :, None, :, None, :2], lo[:, None, :, None, :, :2]
-            )  # (G, n, n, 2, 2, 2)
-            gap = -torch.minimum(over_xy[..., 0], over_xy[..., 1])
-            close = (gap < 2 * self.clearance).flatten(-2).any(dim=-1) & off_diagonal  # (G, n, n)
-            g, i, j = close.nonzero(as_tuple=True)  # (E,) each: scene, receiver, sender
-            relations = _edge_relations(lo[g, i], hi[g, i], lo[g, j], hi[g, j], self.clearance)  # (E, 40)
-            receivers = g * n + i  # (E,) rows of the flat (G n, H) node states
-            h = self.embed(self.node_features(pos, goal, size)).relu()  # (G, n, H)
-            for receiver, sender, pair, message, update, norm in layers:
-                flat = h.reshape(g_count * n, -1)
-                r, s = receiver(h).reshape(g_count * n, -1), sender(h).reshape(g_count * n, -1)
-                hidden_ij = (r[receivers] + s[g * n + j] + pair(relations)).relu()  # (E, H)
-                messages = message(hidden_ij).relu()  # (E, H), >= 0
-                index = receivers[:, None].expand_as(messages)
-                pooled = torch.zeros_like(flat).scatter_reduce_(0, index, messages, "amax")  # (G n, H)
-                pooled = pooled.reshape(g_count, n, -1)
-                h = norm(h + update(torch.cat([h, pooled], dim=-1)))  # (G, n, H)
-            return self.head(h).reshape(g_count * n, -1)  # (G n, C)
+            return self.forward_pairs(dense).reshape(dense.shape[0] * n, -1)  # (G n, C)
 
         return logits
 

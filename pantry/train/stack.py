@@ -62,10 +62,13 @@ class StackedModel:
         self.params = dict(zip(self.names, self.views(self.flat), strict=True))  # name -> (S, *shape) leaf
         for p in self.params.values():
             p.requires_grad_()
-        # vmap needs every op to batch; scenes of mixed sizes take index_add_ paths that
-        # do not, so a stack of one may run the plain forward instead (see forward).
-        self.vectorise = vectorise or self.n_seeds > 1
         self._stacked = stacked_forward(models[0])  # hand-batched paper networks; else vmap
+        # A stack of one runs the network's own forward: vmap's batching of every op costs a
+        # single seed more than its network (56 % of a geometric epoch), and scenes of mixed
+        # sizes take index_add_ paths that vmap cannot batch at all. The paper networks keep
+        # their hand-batched form where the data allows it (a seed's bits do not depend on
+        # the size of its stack, tests/train/test_stack.py).
+        self.vectorise = self.n_seeds > 1 or (vectorise and self._stacked is not None)
 
     def forward(self, x: Tensor, batch: Tensor, n_graphs: int) -> Tensor:
         """Logits (S, N, C) from node features (S, N, F); `batch` (N,) is shared by the seeds."""

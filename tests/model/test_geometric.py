@@ -217,7 +217,7 @@ def test_geometric_learns_far_more_than_the_gnn(tmp_path) -> None:
 
 @pytest.mark.parametrize("aggr", ["max", "max+add"])
 @pytest.mark.parametrize("n", [1, 2, 9])
-def test_the_frozen_sparse_planning_form_equals_forward(n: int, aggr: str) -> None:
+def test_the_frozen_planning_form_equals_the_all_pairs_forward(n: int, aggr: str) -> None:
     """Close pairs only, several scenes per call: forward's logits (to float precision) and its
     argmax, on crowded scenes where many pairs are close and many are not."""
     net = network(aggr=aggr)
@@ -226,6 +226,39 @@ def test_the_frozen_sparse_planning_form_equals_forward(n: int, aggr: str) -> No
     x[:n, [0, 3]] *= 4.0  # the first scene spread out: few close pairs
     with torch.inference_mode():
         frozen = net.frozen(n)(x)  # (graphs n, C)
-        alone = torch.cat([net(x[batch == g], torch.zeros(n, dtype=torch.int64), 1) for g in range(graphs)])
+        alone = torch.cat(
+            [
+                net.all_pairs_forward(x[batch == g], torch.zeros(n, dtype=torch.int64), 1)
+                for g in range(graphs)
+            ]
+        )
     torch.testing.assert_close(frozen, alone, **TOL)
     assert torch.equal(frozen.argmax(dim=1), alone.argmax(dim=1))
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    sizes=st.lists(st.integers(1, 30), min_size=1, max_size=5),
+    spread=st.sampled_from([1.0, 3.0, 8.0]),
+    aggr=st.sampled_from(["max", "add", "mean", "max+add+mean"]),
+    seed=st.integers(0, 2**16),
+)
+def test_close_pairs_forward_equals_the_all_pairs_forward(sizes, spread, aggr, seed) -> None:
+    """`forward` (close pairs listed) against `all_pairs_forward` (every pair, far ones masked):
+    the same logits and the same weight gradients, to float precision, mixed sizes padded."""
+    net = network(aggr=aggr)
+    x, batch, n_graphs = scenes(sizes, seed=seed)
+    x[:, [0, 1, 3, 4]] *= spread  # from crowded (most pairs close) to sparse (few)
+    out = {}
+    for name, fn in (("pairs", net.forward), ("all", net.all_pairs_forward)):
+        net.zero_grad()
+        logits = fn(x, batch, n_graphs)
+        (logits * torch.linspace(-1, 1, logits.numel()).reshape(logits.shape)).sum().backward()
+        out[name] = (
+            logits.detach(),
+            {k: p.grad.clone() for k, p in net.named_parameters() if p.grad is not None},
+        )
+    torch.testing.assert_close(out["pairs"][0], out["all"][0], **TOL)
+    assert out["pairs"][1].keys() == out["all"][1].keys()
+    for k, grad in out["all"][1].items():
+        torch.testing.assert_close(out["pairs"][1][k], grad, rtol=1e-4, atol=1e-5, msg=k)
