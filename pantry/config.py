@@ -357,6 +357,12 @@ class ModelConfig:
     heads: int = 4  # attention: heads per layer (must divide hidden)
     clearance: float = 0.03  # geometric: the world's gripper_clearance, which its hemmed-in relation uses
     reach: float = 2.0  # learned: pairs whose footprints come closer than this many clearances pass messages
+    # learned: where its inputs saturate, in clearances (distances to the table's edges; the
+    # pairs' corner offsets); these defaults are the first design's, conf/model/learned.yaml's
+    # the ones that extrapolate (pantry/model/learned.py)
+    edge_clip: float = 10.0
+    pair_low: float = -20.0
+    pair_high: float = 20.0
     # Your own network (pantry/model/custom.py): `model._target_=my_package.MyNet`, built by
     # Hydra's instantiate with `args` (`+model.args.heads=4`); its name is the class name.
     _target_: str = ""
@@ -402,6 +408,11 @@ class ModelConfig:
         )
         _require(self.clearance > 0, f"model.clearance must be > 0, got {self.clearance!r}")
         _require(self.reach > 0, f"model.reach must be > 0, got {self.reach!r}")
+        _require(self.edge_clip > 0, f"model.edge_clip must be > 0, got {self.edge_clip!r}")
+        _require(
+            self.pair_low < 0 < self.pair_high,
+            f"model.pair_low must be < 0 < model.pair_high, got {self.pair_low!r}, {self.pair_high!r}",
+        )
         _require(
             self.name != "attention" or (self.heads >= 1 and self.hidden % self.heads == 0),
             f"model.heads must be >= 1 and divide model.hidden={self.hidden}, got {self.heads!r}",

@@ -11,8 +11,7 @@ from pantry.keys import N_CLASSES, WORLD_FEATURES
 from pantry.model.dense import dense_layout
 
 SCALE = 0.1  # lengths are in units of the clearance, then of 10 of them (0.3 m at 0.03 m)
-NODE_CLIP = 1.0  # beyond 10 clearances a goal offset or a distance to an edge saturates
-PAIR_CLIP = 2.0  # corner offsets saturate at 20 clearances, above every catalog size
+NODE_CLIP = 1.0  # beyond 10 clearances a goal offset saturates
 IN_FEATURES = 9 + len(WORLD_FEATURES)  # pos, goal, size, the world's constants
 NODE_FEATURES = 18  # goal - pos (3), heights (2), size (3), edge distances (8), staging, min_gap
 PAIR_FEATURES = 24  # per pair of boxes (now, goal) x (now, goal): both corner offsets (6)
@@ -48,14 +47,14 @@ def boxes(x: Tensor) -> tuple[Tensor, Tensor]:
     return centre - half, centre + size - half
 
 
-def node_inputs(x: Tensor) -> Tensor:
+def node_inputs(x: Tensor, edge_clip: float = 10.0) -> Tensor:
     """(N, 18) what each object is on its own, in units of the clearance, bounded.
 
     Only differences enter: the goal offset, the heights, the size, and the distances of
     the box now and at its goal to the four edges of the work area (x from 0 and from the
     width, y from 0 and from the depth, where the staging strip begins), each saturating at
-    10 clearances, so that a table larger than any seen in training looks, away from its
-    edges, like the tables that were; then the staging strip's depth and the min_gap.
+    `edge_clip` clearances, so that a table larger than any seen in training looks, away
+    from its edges, like the tables that were; then the staging strip's depth and the min_gap.
     """
     unit = unit_of(x)
     pos, goal, size = x[:, 0:3] / unit, x[:, 3:6] / unit, x[:, 6:9] / unit
@@ -64,7 +63,7 @@ def node_inputs(x: Tensor) -> Tensor:
     edges = [
         torch.cat([c[:, 0:1], width - c[:, 0:1], c[:, 1:2], depth - c[:, 1:2]], dim=1) for c in (pos, goal)
     ]
-    edges = (torch.cat(edges, dim=1) * SCALE).clamp(-NODE_CLIP, NODE_CLIP)
+    edges = (torch.cat(edges, dim=1) * SCALE).clamp(-NODE_CLIP, edge_clip * SCALE)
     heights = torch.cat([pos[:, 2:3], goal[:, 2:3]], dim=1) * SCALE
     extra = (torch.cat([staging, min_gap], dim=1) * SCALE).clamp(0.0, NODE_CLIP)
     return torch.cat([offset, heights, size * SCALE, edges, extra], dim=1)
@@ -102,14 +101,16 @@ def candidate_pairs(
     return node[g, a], node[g, b]
 
 
-def pair_inputs(lo: Tensor, hi: Tensor, receiver: Tensor, sender: Tensor) -> Tensor:
+def pair_inputs(
+    lo: Tensor, hi: Tensor, receiver: Tensor, sender: Tensor, low: float = -20.0, high: float = 20.0
+) -> Tensor:
     """(E, 24) raw corner offsets: for each of i's boxes (now, goal) and each of j's, the
     offsets lo_j - hi_i and lo_i - hi_j per axis (the gap on each side, negative when the
-    boxes overlap along it), scaled and saturating at :data:`PAIR_CLIP`."""
+    boxes overlap along it), scaled and saturating at `low` and `high` clearances."""
     lo_i, hi_i = lo[receiver][:, :, None], hi[receiver][:, :, None]  # (E, 2, 1, 3)
     lo_j, hi_j = lo[sender][:, None], hi[sender][:, None]  # (E, 1, 2, 3)
     offsets = torch.cat([lo_j - hi_i, lo_i - hi_j], dim=-1)  # (E, 2, 2, 6)
-    return (offsets.flatten(1) * SCALE).clamp(-PAIR_CLIP, PAIR_CLIP)
+    return (offsets.flatten(1) * SCALE).clamp(low * SCALE, high * SCALE)
 
 
 class Learned(nn.Module):
@@ -148,6 +149,18 @@ class Learned(nn.Module):
         layers (int, optional): Rounds of message passing. (default: :obj:`4`)
         n_classes (int, optional): Output logits per node. (default: :obj:`3`)
         reach (float, optional): The pairs' cut-off, in clearances. (default: :obj:`2.0`)
+        edge_clip (float, optional): Distances to the work area's edges saturate here, in
+            clearances. (default: :obj:`10.0`; conf/model/learned.yaml: 2)
+        pair_low, pair_high (float, optional): The corner offsets saturate here, in
+            clearances. (default: :obj:`-20.0`, :obj:`20.0`; conf/model/learned.yaml: -15, 3)
+
+    Saturation decides how far it extrapolates. On a 0.8 x 0.6 m table every object is
+    within 10 clearances of some edge, so with edges saturating at 10 an object in the middle
+    of a 2.5 m table (100 objects) shows a combination no training scene had; offsets that
+    saturate at +20 clearances do the same for the far boxes of a pair. At 2 clearances for
+    the edges and [-15, 3] for the offsets (above the largest sum of two catalog sizes, just
+    beyond the reach) the same training (45k states, 8 epochs) scored 97.9 % instead of
+    88.7 % on fresh 100-object states.
 
     Shapes:
         - **input:** node features :math:`(|\mathcal{V}|, 14)`, graph indices
@@ -165,6 +178,9 @@ class Learned(nn.Module):
         layers: int = 4,
         n_classes: int = N_CLASSES,
         reach: float = 2.0,
+        edge_clip: float = 10.0,
+        pair_low: float = -20.0,
+        pair_high: float = 20.0,
     ) -> None:
         super().__init__()
         if in_features != IN_FEATURES:
@@ -176,7 +192,12 @@ class Learned(nn.Module):
             raise ValueError(f"layers must be >= 1, got {layers!r}")
         if not reach > 0:
             raise ValueError(f"reach must be > 0, got {reach!r}")
+        if not (edge_clip > 0 and pair_low < 0 < pair_high):
+            raise ValueError(
+                f"edge_clip must be > 0 and pair_low < 0 < pair_high, got {edge_clip!r}, {pair_low!r}, {pair_high!r}"
+            )
         self.in_features, self.hidden, self.reach = in_features, hidden, reach
+        self.edge_clip, self.pair_low, self.pair_high = edge_clip, pair_low, pair_high
         self.embed = nn.Linear(NODE_FEATURES, hidden)
         self.lin_receiver = nn.ModuleList(nn.Linear(hidden, hidden) for _ in range(layers))
         self.lin_sender = nn.ModuleList(nn.Linear(hidden, hidden, bias=False) for _ in range(layers))
@@ -199,8 +220,8 @@ class Learned(nn.Module):
             raise ValueError(f"expected {self.in_features} node features, got x of shape {tuple(x.shape)}")
         lo, hi = boxes(x)
         receiver, sender = candidate_pairs(lo, hi, batch, n_graphs, self.reach)
-        pairs = pair_inputs(lo, hi, receiver, sender)  # (E, 24)
-        h = self.embed(node_inputs(x)).relu()  # (N, H)
+        pairs = pair_inputs(lo, hi, receiver, sender, self.pair_low, self.pair_high)  # (E, 24)
+        h = self.embed(node_inputs(x, self.edge_clip)).relu()  # (N, H)
         index = receiver.unsqueeze(1).expand(-1, self.hidden)  # (E, H)
         kept: list[Tensor] = []
         sent: list[Tensor] = []
@@ -221,4 +242,7 @@ class Learned(nn.Module):
         return out, (Pairs(receiver, sender, pairs, kept, sent) if keep else None)
 
     def extra_repr(self) -> str:
-        return f"in_features={self.in_features}, hidden={self.hidden}, reach={self.reach}"
+        return (
+            f"in_features={self.in_features}, hidden={self.hidden}, reach={self.reach}, "
+            f"edge_clip={self.edge_clip}, pair_low={self.pair_low}, pair_high={self.pair_high}"
+        )

@@ -30,7 +30,12 @@ def model_from_config(cfg: ModelConfig) -> torch.nn.Module:
         "relational": {"aggr": cfg.aggr, "residual": cfg.residual, "norm": cfg.norm},
         "attention": {"heads": cfg.heads},
         "geometric": {"aggr": cfg.aggr, "clearance": cfg.clearance},
-        "learned": {"reach": cfg.reach},
+        "learned": {
+            "reach": cfg.reach,
+            "edge_clip": cfg.edge_clip,
+            "pair_low": cfg.pair_low,
+            "pair_high": cfg.pair_high,
+        },
     }.get(cfg.name, {"aggr": cfg.aggr})
     return build_model(
         cfg.name, in_features=cfg.in_features, hidden=cfg.hidden, layers=cfg.layers, **specific

@@ -226,3 +226,21 @@ def test_kept_pairs_are_the_forward_passs_own() -> None:
     assert len(pairs.hidden) == len(pairs.messages) == 3
     assert all(h.shape == (len(receiver), 16) for h in pairs.hidden + pairs.messages)
     assert pairs.inputs.shape == (len(receiver), 24) and bool((torch.cat(pairs.messages) >= 0).all())
+
+
+def test_saturation_comes_from_the_config_in_clearances() -> None:
+    from pantry.cli.app import compose_config, to_schema
+
+    net = model_from_config(to_schema(compose_config("train", ["model=learned"])).model)
+    assert (net.reach, net.edge_clip, net.pair_low, net.pair_high) == (2.0, 2.0, -15.0, 3.0)
+    # a checkpoint from before these keys existed rebuilds the first design's saturation
+    old = ModelConfig(name="learned", aggr="max", include_sizes=True)
+    assert (old.edge_clip, old.pair_low, old.pair_high) == (10.0, -20.0, 20.0)
+    # a box 0.5 m from every edge and one 0.1 m from them saturate alike at 2 clearances
+    x = torch.tensor([[0.5, 0.5, 0.0, 0.5, 0.5, 0.0, 0.05, 0.05, 0.05, 1.0, 1.0, 0.3, 0.01, 0.03]])
+    wide = learned_module.node_inputs(x, edge_clip=2.0)
+    x[:, 9:11] = 0.2
+    x[:, [0, 1, 3, 4]] = 0.1
+    assert torch.equal(learned_module.node_inputs(x, edge_clip=2.0)[:, 8:16], wide[:, 8:16])
+    with pytest.raises(ValueError, match="pair_low must be < 0 < model.pair_high"):
+        ModelConfig(name="learned", aggr="max", include_sizes=True, pair_low=1.0)
