@@ -254,7 +254,7 @@ def test_model_scorer_reuses_its_buffer_and_matches_the_plain_forward(trained_ru
         (["n_objects=0"], "n_objects must be >= 1, got 0"),
         (["episodes=0"], "episodes must be in 1..1000000, got 0"),
         (["step_budget_factor=0"], "step_budget_factor must be >= 1"),
-        (["policy=greedy"], "policy/greedy"),
+        (["policy=greedy"], r"policy=greedy: no such option \(policy: expert, .*masked"),
         (["world.width=wide"], "Value 'wide' of type 'str' could not be converted to Float"),
     ],
 )

@@ -44,7 +44,9 @@ def test_every_model_config_composes_and_runs(name: str, data: Path, tmp_path) -
 
     model = model_from_config(cfg.model)
     batch = load_dataset(data).subset(torch.arange(4))
-    logits = model(batch.features(cfg.model.include_sizes), batch.batch, batch.n_graphs)
+    logits = model(
+        batch.features(cfg.model.include_sizes, cfg.model.include_world), batch.batch, batch.n_graphs
+    )
     assert logits.shape == (20, keys.N_CLASSES)
 
 
