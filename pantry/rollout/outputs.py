@@ -24,7 +24,7 @@ from pantry.provenance import provenance_json
 from pantry.rollout import sim_metrics
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
-    from pantry.rollout.runner import EpisodeResult
+    from pantry.rollout.results import EpisodeResult
     from pantry.rollout.trained_run import TrainedRun
 
 EPISODES_SCHEMA = pa.schema(

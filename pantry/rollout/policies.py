@@ -256,28 +256,3 @@ def first_feasible(
         if dest is not None:
             return Decision(node, INTERMEDIATE, dest, True, probs)
     return None
-
-
-def make_policy(name: str, scorer: ModelScorer | None = None) -> Policy:
-    """The policy called `name` (conf/policy/); model policies need a scorer."""
-    if name == "expert":
-        return ExpertPolicy()
-    if name == "random":
-        return RandomPolicy()
-    if scorer is None:
-        raise ValueError(f"policy {name!r} needs a trained model")
-    if name == "model":
-        return ModelPolicy(scorer)
-    if name == "masked":
-        return MaskedPolicy(scorer)
-    if name == "ordered":
-        return OrderedPolicy(scorer)
-    if name == "verified":
-        from pantry.rollout.verified import VerifiedPolicy  # it builds on this module
-
-        return VerifiedPolicy(scorer)
-    if name == "lookahead":
-        from pantry.rollout.lookahead import LookaheadPolicy  # it builds on this module
-
-        return LookaheadPolicy(scorer)
-    raise ValueError(f"unknown policy {name!r}")

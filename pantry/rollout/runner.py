@@ -38,13 +38,15 @@ from pantry.rollout import records
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.log import RolloutLogWriter, resolve_log_start
 from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
-from pantry.rollout.policies import Decision, ModelScorer, Policy, make_policy
+from pantry.rollout.policies import Decision, ModelScorer, Policy
+from pantry.rollout.policy_choice import make_policy
+from pantry.rollout.results import EpisodeResult
 from pantry.rollout.trained_run import TrainedRun, load_run
 from pantry.world import Scene, apply_move, sample_scene
 from pantry.world.sampling import sample_scenes_seeded
 
 if TYPE_CHECKING:  # pybullet loads only for a simulated rollout
-    from pantry.rollout.sim_world import SimStats, SimWorld
+    from pantry.rollout.sim_world import SimWorld
 
 RANDOM_STREAM = 1  # the random policy's choices in scene k: default_rng([seed, k, RANDOM_STREAM])
 SIM_STREAM = 2  # depth noise and dropout in scene k: default_rng([seed, k, SIM_STREAM])
@@ -53,22 +55,6 @@ MIN_SCENES_FOR_SKIP_CHECK = 20  # judge the skip rate only once it means somethi
 # so the transition does not check it again (a tenth of a random rollout's step at n = 15);
 # with this set in the environment (the tests set it), it does, and an illegal one raises.
 CHECK_MOVES_ENV = "PANTRY_CHECK_MOVES"
-
-
-@dataclass
-class EpisodeResult:
-    """One row of episodes.parquet, and what the metrics sum over."""
-
-    episode: int
-    scene: int  # the scene index k it was drawn with
-    success: bool
-    steps: int  # moves made, the refused one included
-    expert_steps: int  # len(solve(scene))
-    illegal_moves: int
-    reason: str  # keys.OUTCOME_REASONS
-    nodes_scored: int = 0  # objects whose model prediction was compared with the expert's label
-    nodes_agreed: int = 0
-    sim: SimStats | None = None  # perception=camera / executor=arm only
 
 
 @dataclass

@@ -15,7 +15,7 @@ import pyarrow as pa
 from pantry import keys
 
 if TYPE_CHECKING:
-    from pantry.rollout.runner import EpisodeResult
+    from pantry.rollout.results import EpisodeResult
 
 TIMING_FILE = "sim_timing.json"
 GOAL_QUANTILES = (("p50", 0.5), ("p99", 0.99), ("max", 1.0))  # of every object's final distance to its goal

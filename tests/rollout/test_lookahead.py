@@ -15,7 +15,8 @@ from pantry.expert.optimal import optimal_length
 from pantry.keys import INTERMEDIATE, N_CLASSES, TARGET
 from pantry.rollout.expert_cache import ExpertCache
 from pantry.rollout.lookahead import LookaheadPolicy
-from pantry.rollout.policies import make_policy, ordered_moves, ranked_moves
+from pantry.rollout.policies import ordered_moves, ranked_moves
+from pantry.rollout.policy_choice import make_policy
 from pantry.world import Scene, Table, apply_move, sample_scene
 from tests.conftest import world_config
 

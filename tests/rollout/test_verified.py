@@ -9,7 +9,8 @@ import torch
 from pantry.expert import NoIntermediatePose, solve
 from pantry.keys import INTERMEDIATE
 from pantry.rollout.expert_cache import ExpertCache
-from pantry.rollout.policies import ModelScorer, make_policy
+from pantry.rollout.policies import ModelScorer
+from pantry.rollout.policy_choice import make_policy
 from pantry.world import apply_move, sample_scene
 from tests.conftest import world_config
 

@@ -9,7 +9,7 @@ from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.errors import PantryError
 from pantry.expert import solve
-from pantry.rollout.policies import make_policy
+from pantry.rollout.policy_choice import make_policy
 from pantry.rollout.runner import run_episode
 from pantry.rollout.sim_world import SimWorld
 from pantry.world import Scene, Table
