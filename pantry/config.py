@@ -42,6 +42,7 @@ MAX_LR = 10.0  # Adam steps of more than this move every weight past any useful 
 # torch starts `threads` OS threads per pool; a machine refuses a few thousand (a segfault in
 # torch), and more threads than cores never helps these small graphs.
 MAX_THREADS = 256
+STREAM_ABOVE_BYTES = 256 << 20  # train stream=auto: datasets larger on disk are read in batches
 MAX_SEEDS = 1000
 
 
@@ -481,6 +482,10 @@ class TrainConfig:
     score_every: int = 10  # train and val scored every k epochs (and first, last); test every epoch
     checkpoint_every: int = 10  # checkpoint and metrics.parquet every k epochs, and at the end
     fused: bool = False  # Adam's fused kernel: faster steps, last-bit differences in the weights
+    # Read the datasets in Parquet record batches into the training tensors, never a whole
+    # table (pantry/dataset/stream.py): the same bytes out, a third of the peak memory.
+    # auto: when their files exceed STREAM_ABOVE_BYTES on disk | true | false
+    stream: str = "auto"
     # Training for generalisation (pantry/train/schedule.py)
     lr_schedule: str = "constant"  # constant (the paper) | cosine | onecycle
     class_weighted: bool = False  # inverse-frequency class weights in the loss
@@ -491,6 +496,11 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         self.progress = progress_mode(self.progress)
+        stream = str(self.stream).strip().lower()  # Hydra hands `stream=true` over as a bool
+        _require(
+            stream in ("auto", "true", "false"), f"stream must be auto, true or false, got {self.stream!r}"
+        )
+        self.stream = stream
         _finite(self, "")
         if isinstance(self.data, str):
             self.data = [self.data]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -201,67 +202,98 @@ def _first(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-def _column(table: pa.Table, name: str) -> np.ndarray:
+def _column(table: pa.Table | pa.RecordBatch, name: str) -> np.ndarray:
     return table.column(name).to_numpy()
 
 
 def check_values(nodes: pa.Table, graphs: pa.Table, info: dict, where: str) -> None:
     """The ranges and cross-table consistency the schema implies (DESIGN.md section 4)."""
+    layout = check_graphs(graphs, info, nodes.num_rows, where)
+    check_nodes(nodes, 0, layout, where)
 
-    def fail(problem: str) -> None:
-        raise PantryError(f"dataset {where!r} is inconsistent: {problem}")
 
-    n_graphs, n_nodes = graphs.num_rows, nodes.num_rows
+def _fail(where: str, problem: str) -> None:
+    raise PantryError(f"dataset {where!r} is inconsistent: {problem}")
+
+
+@dataclass(frozen=True)
+class GraphLayout:
+    """What the nodes table must follow, from a checked graphs table: where each graph's nodes
+    end and the episode and step every node of it repeats. Lets the nodes table be checked a
+    record batch at a time (pantry.dataset.stream) with the same rules as whole."""
+
+    ends: np.ndarray  # (G,) one past each graph's last node row
+    sizes: np.ndarray  # (G,) object counts
+    episode: np.ndarray  # (G,)
+    step: np.ndarray  # (G,)
+
+
+def check_graphs(graphs: pa.Table, info: dict, n_nodes: int, where: str) -> GraphLayout:
+    """The graphs table's own rules and its agreement with info.json and the node count."""
+    n_graphs = graphs.num_rows
     if n_graphs == 0:
-        fail("it holds no graphs")
-    for table, file, names in (
-        (nodes, "nodes", (*keys.POS, *keys.GOAL, *keys.SIZE)),
-        (graphs, "graphs", keys.DEST),
-    ):
-        for name in names:
-            values = _column(table, name)
-            bad = np.flatnonzero(~np.isfinite(values))
-            if len(bad):
-                fail(f"{file} column {name!r} holds {len(bad)} non-finite values (first in row {bad[0]})")
-    for name in keys.SIZE:
-        if (_column(nodes, name) <= 0).any():
-            fail(f"nodes column {name!r} holds sizes <= 0")
-    labels = _column(nodes, keys.LABEL)
-    if ((labels < 0) | (labels >= keys.N_CLASSES)).any():
-        fail(
-            f"nodes column {keys.LABEL!r} holds codes outside 0..{keys.N_CLASSES - 1}: "
-            f"{sorted(set(labels[(labels < 0) | (labels >= keys.N_CLASSES)].tolist()))[:5]}"
-        )
+        _fail(where, "it holds no graphs")
+    for name in keys.DEST:
+        values = _column(graphs, name)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            _fail(where, f"graphs column {name!r} holds {len(bad)} non-finite values (first in row {bad[0]})")
     kinds = _column(graphs, keys.ACTION_KIND)
     allowed = sorted(keys.ACTION_KIND_NAMES)
     if not np.isin(kinds, allowed).all():
-        fail(
+        _fail(
+            where,
             f"graphs column {keys.ACTION_KIND!r} holds codes outside {allowed}: "
-            f"{sorted(set(kinds[~np.isin(kinds, allowed)].tolist()))[:5]}"
+            f"{sorted(set(kinds[~np.isin(kinds, allowed)].tolist()))[:5]}",
         )
     sizes = _column(graphs, keys.N_OBJECTS).astype(np.int64)
     if (sizes < 1).any():
-        fail(f"graphs column {keys.N_OBJECTS!r} holds counts < 1")
+        _fail(where, f"graphs column {keys.N_OBJECTS!r} holds counts < 1")
     if int(sizes.sum()) != n_nodes:
-        fail(f"the graphs table counts {int(sizes.sum())} nodes, the nodes table has {n_nodes}")
+        _fail(where, f"the graphs table counts {int(sizes.sum())} nodes, the nodes table has {n_nodes}")
     if not np.array_equal(_column(graphs, keys.GRAPH_ID), np.arange(n_graphs)):
-        fail(f"graphs column {keys.GRAPH_ID!r} is not 0..{n_graphs - 1} in order")
-    owner = np.repeat(np.arange(n_graphs), sizes)
-    if not np.array_equal(_column(nodes, keys.GRAPH_ID), owner):
-        fail(f"nodes column {keys.GRAPH_ID!r} does not follow the graphs table's object counts")
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    if not np.array_equal(_column(nodes, keys.NODE), np.arange(n_nodes) - np.repeat(starts, sizes)):
-        fail(f"nodes column {keys.NODE!r} is not 0..n-1 within each graph")
-    for name in (keys.EPISODE_ID, keys.STEP):
-        if not np.array_equal(_column(nodes, name), np.repeat(_column(graphs, name), sizes)):
-            fail(f"nodes and graphs disagree on {name!r}")
+        _fail(where, f"graphs column {keys.GRAPH_ID!r} is not 0..{n_graphs - 1} in order")
     actor = _column(graphs, keys.ACTION_NODE).astype(np.int64)
     if ((actor < 0) | (actor >= sizes)).any():
-        fail(f"graphs column {keys.ACTION_NODE!r} names objects a graph does not have")
+        _fail(where, f"graphs column {keys.ACTION_NODE!r} names objects a graph does not have")
     counts = info.get("counts") if isinstance(info.get("counts"), dict) else {}
     for name, actual in (("graphs", n_graphs), ("nodes", n_nodes)):
         if name in counts and counts[name] != actual:
-            fail(f"info.json counts {counts[name]} {name}, the tables hold {actual}")
+            _fail(where, f"info.json counts {counts[name]} {name}, the tables hold {actual}")
+    episode, step = _column(graphs, keys.EPISODE_ID), _column(graphs, keys.STEP)
+    return GraphLayout(np.cumsum(sizes), sizes, episode, step)
+
+
+def check_nodes(nodes: pa.Table | pa.RecordBatch, first: int, layout: GraphLayout, where: str) -> None:
+    """The rules of rows `first` .. `first + len(nodes)` of the nodes table, against `layout`."""
+    rows = np.arange(first, first + nodes.num_rows)
+    for name in (*keys.POS, *keys.GOAL, *keys.SIZE):
+        values = _column(nodes, name)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            _fail(
+                where,
+                f"nodes column {name!r} holds {len(bad)} non-finite values (first in row {first + bad[0]})",
+            )
+    for name in keys.SIZE:
+        if (_column(nodes, name) <= 0).any():
+            _fail(where, f"nodes column {name!r} holds sizes <= 0")
+    labels = _column(nodes, keys.LABEL)
+    if ((labels < 0) | (labels >= keys.N_CLASSES)).any():
+        _fail(
+            where,
+            f"nodes column {keys.LABEL!r} holds codes outside 0..{keys.N_CLASSES - 1}: "
+            f"{sorted(set(labels[(labels < 0) | (labels >= keys.N_CLASSES)].tolist()))[:5]}",
+        )
+    owner = np.searchsorted(layout.ends, rows, side="right")  # the graph each row belongs to
+    if not np.array_equal(_column(nodes, keys.GRAPH_ID), owner):
+        _fail(where, f"nodes column {keys.GRAPH_ID!r} does not follow the graphs table's object counts")
+    starts = layout.ends[owner] - layout.sizes[owner]
+    if not np.array_equal(_column(nodes, keys.NODE), rows - starts):
+        _fail(where, f"nodes column {keys.NODE!r} is not 0..n-1 within each graph")
+    for name, per_graph in ((keys.EPISODE_ID, layout.episode), (keys.STEP, layout.step)):
+        if not np.array_equal(_column(nodes, name), per_graph[owner]):
+            _fail(where, f"nodes and graphs disagree on {name!r}")
 
 
 def read_tables(path: str | Path, old_layout: bool = False) -> tuple[pa.Table, pa.Table, dict]:

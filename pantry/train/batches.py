@@ -46,13 +46,19 @@ def buckets_of(
     found = {}
     for n in sorted(counts[0]):
         graphs = torch.stack([torch.nonzero(p.n_objects == n).flatten() for p in parts])  # (S, G_n)
-        subs = [p.subset(g) for p, g in zip(parts, graphs)]
-        x = torch.stack(
+        # A split of one count is its own bucket, in order: no copy of it to take the subset
+        subs = [p if len(g) == p.n_graphs else p.subset(g) for p, g in zip(parts, graphs)]
+        x = _stack(
             [s.features(include_sizes, include_world).reshape(len(g), n, -1) for s, g in zip(subs, graphs)]
         )
-        y = torch.stack([s.y.reshape(len(g), n) for s, g in zip(subs, graphs)])
+        y = _stack([s.y.reshape(len(g), n) for s, g in zip(subs, graphs)])
         found[n] = Bucket(n, graphs, x, y)
     return found
+
+
+def _stack(tensors: list[torch.Tensor]) -> torch.Tensor:
+    # a lone seed's tensor gains its seed axis as a view: a large split is not held twice
+    return tensors[0].unsqueeze(0) if len(tensors) == 1 else torch.stack(tensors)
 
 
 @dataclass

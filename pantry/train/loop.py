@@ -27,8 +27,9 @@ from omegaconf import OmegaConf
 
 from pantry import keys
 from pantry.atomic import write_bytes
-from pantry.config import TrainConfig
-from pantry.dataset.reader import fingerprint, read_info
+from pantry.config import STREAM_ABOVE_BYTES, TrainConfig
+from pantry.dataset.reader import dataset_files, dataset_folder, fingerprint, read_info
+from pantry.dataset.stream import stream_datasets
 from pantry.dataset.tensors import GraphDataset, load_datasets
 from pantry.errors import PantryError
 from pantry.model import MODELS
@@ -551,7 +552,8 @@ def train_many(cfgs: list[TrainConfig], seconds_per_epoch: dict[str, float] | No
     for i, cfg, status in todo:
         data = datasets.get(tuple(cfg.data))
         if data is None:
-            data = datasets[tuple(cfg.data)] = load_datasets(cfg.data)
+            read = stream_datasets if streams(cfg) else load_datasets
+            data = datasets[tuple(cfg.data)] = read(cfg.data)
         run = load_run_data(cfg, data)
         groups.setdefault(cohort_key(cfg, status, run), []).append((i, cfg, status, run))
     for group in groups.values():
@@ -569,6 +571,15 @@ def train_many(cfgs: list[TrainConfig], seconds_per_epoch: dict[str, float] | No
                 )
         finals.update({i: final for (i, *_), final in zip(group, results, strict=True)})
     return [finals[i] for i in range(len(cfgs))]
+
+
+def streams(cfg: TrainConfig) -> bool:
+    """Whether the run reads its data in record batches: stream=true, or auto and the datasets'
+    files exceed STREAM_ABOVE_BYTES (the tensors are the same either way)."""
+    if cfg.stream != "auto":
+        return cfg.stream == "true"
+    size = sum(f.stat().st_size for d in cfg.data for f in dataset_files(dataset_folder(d)) if f.is_file())
+    return size > STREAM_ABOVE_BYTES
 
 
 def _stage(commits: contextlib.ExitStack, cfg: TrainConfig, status: str, run: RunData) -> Path:

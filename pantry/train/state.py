@@ -30,6 +30,7 @@ NOT_CONTENT = (
     "threads",
     "evaluate",
     "checkpoint_every",
+    "stream",  # how the data is read, not what is read: the same tensors either way
 )
 
 

@@ -15,6 +15,7 @@ import pytest
 
 from pantry import keys
 from pantry.dataset import read_tables, write_dataset
+from pantry.dataset.stream import stream_dataset
 from pantry.errors import PantryError
 from tests.conftest import generate_config
 
@@ -62,9 +63,10 @@ def test_a_flipped_byte_is_caught_by_the_digest(clean: Path, tmp_path) -> None:
     data = bytearray((copy / keys.NODES_FILE).read_bytes())
     data[len(data) // 2] ^= 0x01
     (copy / keys.NODES_FILE).write_bytes(bytes(data))
-    with pytest.raises(PantryError, match=r"(does not match the sha256|not a readable Parquet)") as err:
-        read_tables(copy)
-    assert "\n" not in str(err.value)
+    for reader in (read_tables, stream_dataset):
+        with pytest.raises(PantryError, match=r"(does not match the sha256|not a readable Parquet)") as err:
+            reader(copy)
+        assert "\n" not in str(err.value)
 
 
 @pytest.mark.parametrize(
@@ -85,10 +87,26 @@ def test_a_flipped_byte_is_caught_by_the_digest(clean: Path, tmp_path) -> None:
         (keys.GRAPHS_FILE, lambda t: t.slice(0, 0), "holds no graphs"),
     ],
 )
-def test_values_the_schema_rules_out_are_one_line_errors(clean, tmp_path, name, edit, message) -> None:
+@pytest.mark.parametrize("read", ["whole", "streamed"])
+def test_values_the_schema_rules_out_are_one_line_errors(clean, tmp_path, name, edit, message, read) -> None:
+    # streamed: the nodes table in record batches of 7 rows, which cut graphs of 4 objects
+    reader = read_tables if read == "whole" else lambda path: stream_dataset(path, batch_rows=7)
     with pytest.raises(PantryError, match=message) as err:
-        read_tables(_edited(clean, tmp_path, name, edit))
+        reader(_edited(clean, tmp_path, name, edit))
     assert "\n" not in str(err.value)
+
+
+def test_the_streamed_reader_names_the_row_of_a_bad_value_past_its_first_batch(clean, tmp_path) -> None:
+    def at(row: int, value: float):
+        def put(values: np.ndarray) -> np.ndarray:
+            values[row] = value
+            return values
+
+        return put
+
+    edited = _edited(clean, tmp_path, keys.NODES_FILE, _set(keys.POS[1], at(50, np.nan)))
+    with pytest.raises(PantryError, match=r"'pos_y' holds 1 non-finite values \(first in row 50\)"):
+        stream_dataset(edited, batch_rows=7)
 
 
 def test_counts_in_info_must_match_the_tables(clean: Path, tmp_path) -> None:
