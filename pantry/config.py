@@ -483,7 +483,7 @@ class TrainConfig:
     checkpoint_every: int = 10  # checkpoint and metrics.parquet every k epochs, and at the end
     fused: bool = False  # Adam's fused kernel: faster steps, last-bit differences in the weights
     # Read the datasets in Parquet record batches into the training tensors, never a whole
-    # table (pantry/dataset/stream.py): the same bytes out, a third of the peak memory.
+    # table (pantry/dataset/stream.py): the same bytes out, less memory held while reading.
     # auto: when their files exceed STREAM_ABOVE_BYTES on disk | true | false
     stream: str = "auto"
     # Training for generalisation (pantry/train/schedule.py)

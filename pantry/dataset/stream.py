@@ -6,7 +6,7 @@ an Arrow table of ~100 bytes per object, the tensors). Here each file is hashed 
 chunks, the graphs table (a row per state) is read whole, and the nodes table is read
 in record batches of the columns training uses, each checked by the reader's rules
 (`check_nodes`) and copied into tensors allocated once: what stays is the tensors
-alone (44 bytes per object, 32 per state), and what passes through is one batch.
+alone (52 bytes per object, 36 per state), and what passes through is one batch.
 
 The result is the GraphDataset `load_dataset` gives, value for value and with the
 same fingerprint, so a run trains to the same bytes whichever reader it used.
