@@ -1,0 +1,84 @@
+"""CPU cost per step of the `lookahead` planner against `masked`, and of `masked` as n grows.
+
+    python benchmarks/planning.py [--counts 15 50 100] [--episodes 2]
+
+A gnn trained for 2 epochs on 200 states of 5 objects (as benchmarks/rollout.py) plays
+`--episodes` episodes per object count (world=table_large, log=false) with each policy;
+the figure is the rollout's CPU seconds over the steps its episodes took (expert caches
+cold: the intermediate-pose scans a policy needs are its cost). Printed per count:
+masked and lookahead ms per step and their ratio; then masked at the largest count over
+masked at the smallest, with the load average.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import pyarrow.parquet as pq  # noqa: E402
+
+from pantry import keys  # noqa: E402
+from pantry.cli.app import compose_config, to_schema  # noqa: E402
+from pantry.dataset import write_dataset  # noqa: E402
+from pantry.rollout.runner import rollout  # noqa: E402
+from pantry.train.loop import train  # noqa: E402
+
+POLICIES = ("masked", "lookahead")
+
+
+def tiny_run(root: Path) -> Path:
+    data, run = root / "data", root / "run"
+    write_dataset(data, to_schema(compose_config("generate", ["world=table_large", "n_graphs=200", "seed=5", f"out={data}"])))
+    train(to_schema(compose_config("train", [f"data={data}", f"out={run}", "epochs=2", "progress=false"])))
+    return run
+
+
+def per_step(run: Path, out: Path, policy: str, n: int, episodes: int) -> tuple[float, int]:
+    """(CPU ms per step, steps) of one rollout."""
+    overrides = [f"run={run}", f"policy={policy}", f"n_objects={n}", f"episodes={episodes}", "log=false"]
+    overrides += ["world=table_large", f"out={out}", "progress=false"]
+    cfg = to_schema(compose_config("rollout", overrides))
+    start = time.process_time()
+    rollout(cfg)
+    seconds = time.process_time() - start
+    steps = int(sum(pq.read_table(out / keys.EPISODES_FILE).column("steps").to_pylist()))
+    return 1000 * seconds / max(steps, 1), steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--counts", type=int, nargs="+", default=[15, 50, 100])
+    parser.add_argument("--episodes", type=int, default=2)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="pantry-planning-") as tmp:
+        run = tiny_run(Path(tmp))
+        cost: dict[tuple[str, int], float] = {}
+        print(
+            f"{'n':>4} {'masked ms/step':>15} {'lookahead ms/step':>18} {'steps':>12} {'lookahead/masked':>17}"
+        )
+        for n in args.counts:
+            steps = []
+            for policy in POLICIES:
+                cost[policy, n], count = per_step(run, Path(tmp) / f"{policy}_{n}", policy, n, args.episodes)
+                steps.append(count)
+            ratio = cost["lookahead", n] / cost["masked", n]
+            print(
+                f"{n:>4} {cost['masked', n]:>15.2f} {cost['lookahead', n]:>18.2f} "
+                f"{'/'.join(map(str, steps)):>12} {ratio:>16.1f}x"
+            )
+    load = " / ".join(f"{x:.1f}" for x in os.getloadavg())
+    shown = ", ".join(f"{cost['lookahead', n] / cost['masked', n]:.1f}x at n={n}" for n in args.counts)
+    print(f"lookahead / masked per step: {shown} (goal <= 5 at n=50); load average {load}")
+    lo, hi = min(args.counts), max(args.counts)
+    print(
+        f"masked per step, n={hi} / n={lo}: {cost['masked', hi] / cost['masked', lo]:.2f} (goal <= 2 for 100 / 15)"
+    )
+
+
+if __name__ == "__main__":
+    main()
