@@ -33,7 +33,10 @@ POLICIES = ("masked", "lookahead")
 
 def tiny_run(root: Path) -> Path:
     data, run = root / "data", root / "run"
-    write_dataset(data, to_schema(compose_config("generate", ["world=table_large", "n_graphs=200", "seed=5", f"out={data}"])))
+    write_dataset(
+        data,
+        to_schema(compose_config("generate", ["world=table_large", "n_graphs=200", "seed=5", f"out={data}"])),
+    )
     train(to_schema(compose_config("train", [f"data={data}", f"out={run}", "epochs=2", "progress=false"])))
     return run
 
