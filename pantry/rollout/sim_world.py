@@ -112,6 +112,7 @@ class SimWorld:
         self.belief = np.zeros((0, 3))  # (n, 3) the last measurement of each object; NaN: never seen
         self.prior = np.zeros((0, 3))  # where perception looks for each object first (identity ties)
         self.lost = np.zeros(0, dtype=int)  # objects never seen this episode: nothing to plan on
+        self.uncertainty = np.zeros(0)  # (n,) metres each belief's measurement cannot tell (perception)
         self.stats = SimStats()
         self.frames: list = []
         self.observations = 0  # observe() calls this episode: observation k is of step k
@@ -135,6 +136,7 @@ class SimWorld:
         self.rng = np.random.default_rng(seed)
         self.belief = np.full((scene.n, 3), np.nan)  # nothing known until the camera looks
         self.prior = self.belief.copy()
+        self.uncertainty = np.zeros(scene.n)  # metres: what each belief's measurement cannot tell
         self.lost = np.zeros(0, dtype=int)
         self.stats = SimStats()
         self.observations = 0
@@ -150,8 +152,10 @@ class SimWorld:
         if self.cfg.perception == "camera":
             estimate = self._look(state.sizes, cost)
             measured, seen, yaw = estimate.pos, estimate.seen, estimate.yaw
+            uncertainty = estimate.uncertainty
         else:
             measured, seen = truth, np.ones(state.n, dtype=bool)
+            uncertainty = np.zeros(state.n)
         # Look-alikes are one to the robot: the simulator's names for their bodies follow the robot's.
         self.sim.follow(np.where(seen[:, None], measured, self.belief))
         truth = self.sim.poses()
@@ -164,6 +168,7 @@ class SimWorld:
         # Seen: the measurement. Not seen: where it was last measured, a remembered pose; never seen:
         # unknown, and the episode cannot be planned (SimWorld.lost).
         self.belief[seen] = measured[seen]
+        self.uncertainty[seen] = uncertainty[seen]
         self.lost = np.flatnonzero(np.isnan(self.belief).any(axis=1))
         self.prior = self.belief.copy()
         out = state.copy()
@@ -171,7 +176,10 @@ class SimWorld:
             if not self.stats.failure:
                 self.stats.failure = keys.SIM_NOT_FOUND
             return out
-        out.pos = plan_view(self.belief, state.sizes, state.goal, state.table, self.cfg.sim.accept_tol)
+        sim = self.cfg.sim
+        out.pos = plan_view(
+            self.belief, state.sizes, state.goal, state.table, sim.accept_tol, self.uncertainty, sim.goal_tol
+        )
         return out
 
     def _look(self, sizes: np.ndarray, cost: StepCost):
@@ -186,6 +194,7 @@ class SimWorld:
             self.frames.append(frame)
             found = again.seen & ~estimate.seen
             estimate.pos[found], estimate.yaw[found] = again.pos[found], again.yaw[found]
+            estimate.uncertainty[found] = again.uncertainty[found]
             estimate.seen = estimate.seen | found
         cost.render = sum(f.render_time for f in self.frames)
         return estimate

@@ -1,9 +1,12 @@
-"""pantry.sim: the world in a physics simulator (PyBullet): scene, camera, perception, arm.
+"""pantry.sim: the world in a physics simulator (PyBullet): scene, camera, perception, arm, verdict.
 
     perception=camera executor=arm   (pantry rollout) runs camera -> perception -> policy -> arm
 
 Downstream of `world` and `expert`; the rollout runner calls it through
-`pantry.rollout.sim_loop`, so nothing here knows about logging or policies.
+`pantry.rollout.sim_world`, so nothing here knows about logging or policies. Modules:
+scene (bodies), camera (depth, segmentation, colour), perception (poses and identities
+from the images and the catalog), belief (the planner's reading of measurements), goal
+(the settled simulator's verdict), stability, panda and arm.
 """
 
 import os as _os

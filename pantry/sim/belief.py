@@ -12,8 +12,10 @@ but the measurement:
   footprint) is put on it, and the centre into the carrier's footprint;
 - at the goal: an object measured within `accept_tol` (Euclidean, `sim.accept_tol`,
   smaller than the verdict's `sim.goal_tol`) of its goal is read as at its goal:
-  the planner's decision "done" needs a tolerance, and this is it. A reading
-  further off is the reading, however near the goal it is;
+  the planner's decision "done" needs a tolerance, and this is it. Where part of
+  the object's top face was not seen and no seen edge anchors its centre, the
+  tolerance widens by that uncertainty, never beyond the verdict's `goal_tol`. A
+  reading further off is the reading, however near the goal it is;
 - touching, not overlapping: two boxes whose measured footprints overlap by less
   than `OVERLAP_TOL` (flush neighbours, read a millimetre into each other) are moved
   apart along the axis of least overlap, the one not at its goal moving (both
@@ -82,11 +84,25 @@ def _apart(pos: np.ndarray, sizes: np.ndarray, fixed: np.ndarray, table: Table) 
 
 
 def plan_view(
-    measured: np.ndarray, sizes: np.ndarray, goal: np.ndarray, table: Table, accept_tol: float
+    measured: np.ndarray,
+    sizes: np.ndarray,
+    goal: np.ndarray,
+    table: Table,
+    accept_tol: float,
+    uncertainty: np.ndarray | None = None,
+    cap: float | None = None,
 ) -> np.ndarray:
-    """(n, 3) the configuration the planner is given for `measured` (see the module docstring)."""
+    """(n, 3) the configuration the planner is given for `measured` (see the module docstring).
+
+    `uncertainty` (n,) widens each object's acceptance by what its measurement cannot tell (a
+    partly hidden face, perception's `Estimate.uncertainty`), never beyond `cap` (the verdict's
+    goal_tol): re-placing a box whose reading is that uncertain would only read it the same again.
+    """
     pos = on_supports(np.asarray(measured, float), sizes)
-    at_goal = np.linalg.norm(pos - goal, axis=1) <= accept_tol
+    accept = np.full(len(pos), accept_tol) if uncertainty is None else accept_tol + np.asarray(uncertainty)
+    if cap is not None:
+        accept = np.minimum(accept, max(cap, accept_tol))
+    at_goal = np.linalg.norm(pos - goal, axis=1) <= accept
     pos[at_goal] = goal[at_goal]
     pos = _apart(pos, sizes, at_goal, table)
     return on_supports(pos, sizes)

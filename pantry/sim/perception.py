@@ -77,6 +77,8 @@ class Estimate:
     extent: np.ndarray  # (n, 2) observed top-face extent along the face's axes (the size: none hidden)
     pixels: np.ndarray  # (n,) top-face pixels used
     time: float  # seconds spent
+    # (n,) metres the centre may be off because part of the face was not seen (`_pose`); 0: anchored
+    uncertainty: np.ndarray | None = None
 
 
 @dataclass
@@ -281,30 +283,37 @@ def identify(detections: list[Detection], sizes: np.ndarray, prior: np.ndarray) 
     return assigned
 
 
-def _pose(det: Detection, size: np.ndarray, carrier: Detection | None) -> tuple[np.ndarray, float]:
-    """(x, y, bottom z) and yaw of the object `det` shows, of catalog `size`."""
+def _pose(det: Detection, size: np.ndarray, carrier: Detection | None) -> tuple[np.ndarray, float, float]:
+    """(x, y, bottom z), yaw and the centre's uncertainty (metres) of the object `det` shows, of
+    catalog `size`. The uncertainty is half the part of the face not seen along each axis where
+    no seen edge anchors it (the centre may lie anywhere in that span), combined over both axes."""
     if not det.level and carrier is not None:  # under the box above, seen by its sides
         # A side facing the camera is seen whole: its edge is the box's, and the centre lies half
         # the catalog size beyond it; along an axis where the camera sees neither side, the box
         # stands under the one it carries (sampled stacks keep that footprint on the carrier).
         centre = carrier.centre.copy()
+        loose = np.zeros(2)
         for a in range(2):
             if det.eye[a] < det.lo[a] - SIDE_MARGIN:
                 centre[a] = det.lo[a] + size[a] / 2
             elif det.eye[a] > det.hi[a] + SIDE_MARGIN:
                 centre[a] = det.hi[a] - size[a] / 2
-        return np.array([*centre, det.top - size[2]]), carrier.yaw
+            else:  # somewhere under the box it carries
+                loose[a] = max(0.0, size[a] - carrier.extent[a]) / 2
+        return np.array([*centre, det.top - size[2]]), carrier.yaw, float(np.linalg.norm(loose))
     uv = (det.lo + det.hi) / 2
-    if det.level:
-        axis_size = size[:2]  # the face's first axis is the one nearest world x (|yaw| < 45 degrees)
-        for a in range(2):
-            short = axis_size[a] - det.extent[a] > 0.004  # more than a pixel of the face not seen
-            low, high = det.hidden[a]
-            if short and high and not low:  # the low edge is the face's own
-                uv[a] = det.lo[a] + axis_size[a] / 2
-            elif short and low and not high:
-                uv[a] = det.hi[a] - axis_size[a] / 2
-    return np.array([*(uv @ _axes(det.yaw)), det.top - size[2]]), det.yaw
+    loose = np.zeros(2)
+    axis_size = size[:2]  # the face's first axis is the one nearest world x (|yaw| < 45 degrees)
+    for a in range(2):
+        short = axis_size[a] - det.extent[a] > 0.004  # more than a pixel of the face not seen
+        low, high = det.hidden[a]
+        if short and high and not low:  # the low edge is the face's own
+            uv[a] = det.lo[a] + axis_size[a] / 2
+        elif short and low and not high:
+            uv[a] = det.hi[a] - axis_size[a] / 2
+        elif short:
+            loose[a] = (axis_size[a] - det.extent[a]) / 2
+    return np.array([*(uv @ _axes(det.yaw)), det.top - size[2]]), det.yaw, float(np.linalg.norm(loose))
 
 
 def perceive(
@@ -322,6 +331,7 @@ def perceive(
     weight = np.zeros(n)
     pixels = np.zeros(n, dtype=np.int64)
     extent = np.zeros((n, 2))
+    uncertainty = np.zeros(n)
     for frame, camera in zip(frames, cameras):
         detections = detect(frame, camera, background)
         assigned = identify(detections, sizes, prior)
@@ -333,7 +343,8 @@ def perceive(
             carrier = _covering(det, detections, owner, sizes) if not det.level else None
             if not det.level and carrier is None:
                 continue  # sides with nothing on them: not where its top is
-            pose, yaw = _pose(det, sizes[i], carrier)
+            pose, yaw, loose = _pose(det, sizes[i], carrier)
+            uncertainty[i] = loose if weight[i] == 0 else min(uncertainty[i], loose)
             total[i] += pose
             yaw_total[i] += yaw
             weight[i] += 1
@@ -344,7 +355,7 @@ def perceive(
     yaw = np.full(n, np.nan)
     pos[seen] = total[seen] / weight[seen, None]
     yaw[seen] = yaw_total[seen] / weight[seen]
-    return Estimate(pos, yaw, seen, extent, pixels, time.perf_counter() - clock)
+    return Estimate(pos, yaw, seen, extent, pixels, time.perf_counter() - clock, uncertainty)
 
 
 def _covering(

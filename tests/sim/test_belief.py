@@ -84,6 +84,17 @@ def test_nothing_is_snapped_onto_the_goal_beyond_accept_tol():
     assert pos[1, 2] == CAN[2]
 
 
+def test_a_partly_hidden_reading_widens_acceptance_but_never_past_the_verdicts_tolerance():
+    # 7 mm off with 3 mm it cannot tell (half a hidden part of its face): at the goal; 12 mm off
+    # with 10 mm of doubt: the widening stops at goal_tol (1 cm), so it is not.
+    sizes = np.array([CAN, PUDDING])
+    goal = np.array([[0.3, 0.3, 0.0], [0.6, 0.3, 0.0]])
+    measured = goal + [[0.007, 0.0, 0.0], [0.0, 0.012, 0.0]]
+    pos = plan_view(measured, sizes, goal, Table(), 0.005, np.array([0.003, 0.010]), 0.01)
+    np.testing.assert_array_equal(pos[0], goal[0])
+    np.testing.assert_allclose(pos[1], measured[1])
+
+
 def test_flush_neighbours_read_into_each_other_are_planned_touching():
     # Two boxes flush along x, measured 1.2 mm into each other: the one not at its goal gives way.
     sizes = np.array([PUDDING, PUDDING])
