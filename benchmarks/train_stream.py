@@ -26,6 +26,8 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 PANTRY = str(Path(sys.executable).parent / "pantry")
 
+from pantry.dataset.reader import is_dataset  # noqa: E402
+
 CHILD = r"""
 import json, resource, sys, time
 from pantry.cli.app import compose_config, to_schema
@@ -57,7 +59,7 @@ print(json.dumps({
 
 def generate(root: Path, graphs: int, objects: int) -> Path:
     out = root / f"n{objects}_g{graphs}"
-    if not (out / "info.json").is_file():
+    if not is_dataset(out):
         cmd = [PANTRY, "generate", f"n_graphs={graphs}", f"n_objects={objects}",
                "workers=2", "block_size=10000", f"out={out}", "progress=false", "overwrite=true"]  # fmt: skip
         subprocess.run(cmd, check=True)

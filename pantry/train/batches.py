@@ -80,7 +80,7 @@ class Scored:
             n: (ptr[b.graphs[0]].unsqueeze(1) + torch.arange(n)).flatten()  # (G_n n,)
             for n, b in buckets.items()
         }
-        return cls(buckets, nodes, torch.stack([p.y for p in parts]))
+        return cls(buckets, nodes, _stack([p.y for p in parts]))
 
     def logits(self, model) -> torch.Tensor:
         """(S, N, C) logits of `model` (a StackedModel) for every node, in the split's order."""

@@ -131,9 +131,10 @@ def data_record(cfg: TrainConfig, fingerprints: list[str]) -> list[dict]:
 
 @dataclass
 class RunData:
-    """The loaded data of one run, split by its seed."""
+    """The loaded data of one run, split by its seed: the splits' own copies, so that the
+    whole dataset they were taken from can be let go before training."""
 
-    data: GraphDataset
+    fingerprints: tuple[str, ...]  # the datasets', in order
     splits: dict[str, torch.Tensor]  # split name -> graph indices
     parts: dict[str, GraphDataset]  # the non-empty splits
 
@@ -211,7 +212,7 @@ def load_run_data(cfg: TrainConfig, data: GraphDataset) -> RunData:
             f"train_fraction={cfg.train_fraction} + test_fraction={cfg.test_fraction} of {data.n_graphs} "
             f"graphs (split={cfg.split}) leaves it empty; lower them or use more data"
         )
-    return RunData(data, splits, {name: data.subset(idx) for name, idx in splits.items() if len(idx)})
+    return RunData(data.fingerprints, splits, {n: data.subset(idx) for n, idx in splits.items() if len(idx)})
 
 
 def selects(cfg: TrainConfig) -> bool:
@@ -243,7 +244,7 @@ def resume(member: Member) -> None:
     """Load the checkpoint in the member's staging folder: weights, moments, generator, rows."""
     cfg, out = member.cfg, member.out
     payload = load_checkpoint(out / keys.CHECKPOINT_FILE)
-    if payload["fingerprints"] != list(member.run.data.fingerprints):
+    if payload["fingerprints"] != list(member.run.fingerprints):
         raise PantryError(f"resume=true but the data in {cfg.data} changed since the checkpoint")
     # a finished run that selected its best epoch keeps the weights it trained on beside them
     member.model.load_state_dict(payload.get("trained_model", payload["model"]))
@@ -391,7 +392,7 @@ def write_checkpoint(cohort: Cohort, k: int, epoch: int, last: bool = False) -> 
         "batch_order": member.batch_order.get_state(),
         "epoch": epoch,
         "config": dataclasses.asdict(member.cfg),
-        "fingerprints": list(member.run.data.fingerprints),
+        "fingerprints": list(member.run.fingerprints),
         "split_sizes": member.run.split_sizes,
     }
     if selects(member.cfg):
@@ -433,7 +434,7 @@ def member_inputs(member: Member) -> dict:
     """What the run was trained on (provenance.json's inputs)."""
     return {
         "data": list(member.cfg.data),
-        "fingerprints": list(member.run.data.fingerprints),
+        "fingerprints": list(member.run.fingerprints),
         "split_sizes": member.run.split_sizes,
     }
 
@@ -556,6 +557,8 @@ def train_many(cfgs: list[TrainConfig], seconds_per_epoch: dict[str, float] | No
             data = datasets[tuple(cfg.data)] = read(cfg.data)
         run = load_run_data(cfg, data)
         groups.setdefault(cohort_key(cfg, status, run), []).append((i, cfg, status, run))
+    datasets.clear()  # the runs hold their splits: the whole datasets are not needed in training
+    data = None  # (the last one read, too)
     for group in groups.values():
         torch.set_num_threads(group[0][1].threads)
         # Every file goes into each run's staging folder, which replaces OUT whole when the
@@ -593,7 +596,7 @@ def _stage(commits: contextlib.ExitStack, cfg: TrainConfig, status: str, run: Ru
             "train",
             overwrite=True,
             config=content_config(cfg),
-            extra={"data": data_record(cfg, list(run.data.fingerprints))},  # evaluate's leakage guard
+            extra={"data": data_record(cfg, list(run.fingerprints))},  # evaluate's leakage guard
             resume=resume,
             resumable=True,
         )
