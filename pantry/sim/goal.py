@@ -7,7 +7,8 @@
 The robot's belief decides when an episode stops; this decides whether it succeeded.
 An object is at its goal when its pose (footprint centre and bottom height, pantry's
 convention, read from the body) lies within `sim.goal_tol` metres (Euclidean) of the
-goal pose, it stands within `sim.goal_tilt_tol` radians of upright, and its yaw is
+goal pose, it stands within `sim.goal_tilt_tol` radians of upright (or of upside
+down: the bodies are uniform cuboids, which fill the same space), and its yaw is
 within `sim.goal_yaw_tol` radians of the goal's (the goal is axis-aligned; a box
 turned half a turn, or a quarter turn with a square footprint, covers the same
 footprint). ravens judges its placing tasks alike: 1 cm and 15 degrees, and so
@@ -69,7 +70,10 @@ def judge_goal(sim: SimScene, goal: np.ndarray, cfg: SimConfig) -> GoalVerdict:
     identical blocks to their targets alike); row i is then the body judged at goal pose i.
     """
     goal = np.asarray(goal, float)
-    poses, tilts, yaws = sim.poses(), sim.tilts(), yaw_offsets(sim)
+    # A box turned upside down fills the space it filled upright (the sim's bodies are uniform
+    # cuboids): its tilt is folded by the half turn, as its yaw is.
+    tilts = sim.tilts()
+    poses, tilts, yaws = sim.poses(), np.minimum(tilts, np.pi - tilts), yaw_offsets(sim)
     body = np.arange(len(goal))  # body[i]: the body judged against goal pose i
     _, group = np.unique(sim.sizes, axis=0, return_inverse=True)
     for g in np.unique(group):

@@ -74,6 +74,12 @@ def test_the_verdict_holds_each_object_to_the_stated_tolerances():
         verdict = judge_goal(sim, scene.goal, cfg)
         assert verdict.tilt[1] == pytest.approx(0.15, abs=1e-6)
         assert verdict.at_goal.tolist() == [True, False, True]
+        sim.set_poses(scene.goal)
+        _turn(sim, 1, roll=np.pi)  # upside down: the same cuboid in the same space
+        _turn(sim, 2, roll=np.pi / 2)  # on its side: 100 mm tall standing, 50 mm lying
+        verdict = judge_goal(sim, scene.goal, cfg)
+        assert verdict.tilt[1:] == pytest.approx([0.0, np.pi / 2], abs=1e-6)
+        assert verdict.at_goal.tolist() == [True, True, False]
 
 
 def test_look_alike_objects_share_their_goals_out_and_a_swap_is_no_failure():
