@@ -106,7 +106,8 @@ def test_a_run_is_plainly_finished_only_with_its_own_config_and_data(smoke) -> N
     assert finished(run)
     assert not finished(dataclasses.replace(run, lr=run.lr * 2))  # another config trains anew
     assert not finished(dataclasses.replace(run, epochs=run.epochs + 1))  # more epochs extend it
-    assert not finished(dataclasses.replace(run, data=[train_data[0], train_data[0]]))
+    more_data = [train_data[0], str(next((Path(cfg.data_root) / "eval").glob("n5_*")))]
+    assert not finished(dataclasses.replace(run, data=more_data))  # other data trains anew
     assert not finished(dataclasses.replace(run, out=str(out / "train" / "nowhere")))
 
 
