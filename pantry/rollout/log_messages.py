@@ -126,7 +126,8 @@ OUTCOME_SCHEMA = _object_schema(
         "steps": {**_INT, "minimum": 0},
         "expert_steps": {**_INT, "minimum": 0},
         "illegal_moves": {**_INT, "minimum": 0},
-        "reason": {"enum": list(keys.OUTCOME_REASONS)},
+        # the symbolic loop's reasons and the simulated loop's (an arm that failed, a box off its goal, ...)
+        "reason": {"enum": [*keys.OUTCOME_REASONS, *keys.SIM_OUTCOME_REASONS]},
     },
 )
 

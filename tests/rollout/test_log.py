@@ -164,6 +164,19 @@ def test_every_message_is_valid_against_its_json_schema(log_path: Path, episodes
     assert seen == expected_counts(episodes)
 
 
+def test_the_outcome_schema_admits_every_reason_an_episode_can_end_with() -> None:
+    """A simulated episode ends off_goal, not_found, move_failed or time_budget: its outcome
+    message must still validate, and a reason no loop gives must not."""
+    from pantry.rollout.log_messages import OUTCOME_SCHEMA
+
+    validator = jsonschema.Draft202012Validator(OUTCOME_SCHEMA)
+    outcome = {"episode": 0, "success": False, "steps": 3, "expert_steps": 2, "illegal_moves": 0}
+    for reason in ("solved", "step_budget", "loop", "off_goal", "not_found", "move_failed", "time_budget"):
+        validator.validate({**outcome, "reason": reason})
+    with pytest.raises(jsonschema.ValidationError):
+        validator.validate({**outcome, "reason": "gave_up"})
+
+
 def _centres(cubes: list[dict]) -> np.ndarray:
     return np.array([[c["pose"]["position"][a] for a in "xyz"] for c in cubes])
 
