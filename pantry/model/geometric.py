@@ -246,15 +246,7 @@ class Geometric(nn.Module):
         if "mean" in self.aggregations:
             degree = torch.bincount(receivers, minlength=g_count * n).clamp(min=1).to(x.dtype)[:, None]
         h = self.embed(self.node_features(pos, goal, size)).relu()  # (G, n, H)
-        for receiver, sender, pair, message, update, norm in zip(
-            self.lin_receiver,
-            self.lin_sender,
-            self.lin_pair,
-            self.lin_message,
-            self.update,
-            self.norms,
-            strict=True,
-        ):
+        for receiver, sender, pair, message, update, norm in self._rounds():
             flat = h.reshape(g_count * n, -1)
             r, s = receiver(flat), sender(flat)  # (G n, H)
             # index_select, not r[receivers]: its backward is one index_add, not a sort
@@ -272,6 +264,18 @@ class Geometric(nn.Module):
             h = norm(h + update(torch.cat([h, *pooled], dim=-1)))  # (G, n, H)
         return self.head(h)  # (G, n, C)
 
+    def _rounds(self):
+        """Each round's layers, in order: receiver, sender, pair, message, update, norm."""
+        return zip(
+            self.lin_receiver,
+            self.lin_sender,
+            self.lin_pair,
+            self.lin_message,
+            self.update,
+            self.norms,
+            strict=True,
+        )
+
     def node_features(self, pos: Tensor, goal: Tensor, size: Tensor) -> Tensor:
         """(G, n, 11) what each object is on its own: :func:`node_features`."""
         return node_features(pos, goal, size)
@@ -282,15 +286,7 @@ class Geometric(nn.Module):
         relations, close = pair_relations(pos, goal, size, self.clearance)  # (G, n, n, 40), (G, n, n)
         mask = (close & pairs).unsqueeze(-1)  # (G, n, n, 1)
         h = self.embed(self.node_features(pos, goal, size)).relu()  # (G, n, H)
-        for receiver, sender, pair, message, update, norm in zip(
-            self.lin_receiver,
-            self.lin_sender,
-            self.lin_pair,
-            self.lin_message,
-            self.update,
-            self.norms,
-            strict=True,
-        ):
+        for receiver, sender, pair, message, update, norm in self._rounds():
             hidden_ij = (
                 receiver(h).unsqueeze(2) + sender(h).unsqueeze(1) + pair(relations)
             ).relu()  # (G, n, n, H)
