@@ -93,6 +93,21 @@ def test_train_and_rollout_refuse_with_the_same_line(worlds, tmp_path) -> None:
     assert resolve_config(to_schema(gnn))[0].world.gripper_clearance == 0.05
 
 
+def test_rollout_refuses_a_world_override_that_the_run_would_replace(worlds, tmp_path) -> None:
+    # before: the run's world silently replaced world.gripper_clearance=0.05 and the episodes
+    # were played on the training table
+    rollout = ["rollout", f"run={worlds['gnn']}", "n_objects=3", "episodes=1", "log=false"]
+    for override in ("world.gripper_clearance=0.05", "world=table_large", "expert.intermediate=nearest_free"):
+        out = tmp_path / override.replace("=", "_")
+        refused(
+            pantry(*rollout, override, f"out={out}"),
+            "pantry rollout: error:",
+            f"{override} would be ignored",
+            "world_from_run=false",
+        )
+        assert not out.exists()
+
+
 def test_the_rule_by_hand() -> None:
     # a model whose world constants are inputs accepts any world, whatever its config says
     fixed = {"clearance": 0.03}
