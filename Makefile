@@ -33,8 +33,8 @@ test-all: setup
 	$(PY) -m pytest $(XDIST) --runslow
 
 lint: setup
-	$(VENV)/bin/ruff check pantry tests benchmarks examples
-	$(VENV)/bin/ruff format --check pantry tests benchmarks examples
+	$(VENV)/bin/ruff check pantry tests benchmarks examples scripts
+	$(VENV)/bin/ruff format --check pantry tests benchmarks examples scripts
 
 # Every benchmark at a size that runs in under 5 minutes; one table in benchmarks/results.md.
 bench: setup
