@@ -21,7 +21,7 @@ from pathlib import Path
 
 from pantry.cli.app import compose_config, to_schema
 from pantry.rollout.runner import rollout
-from pantry.rollout.sim_metrics import TIMING_FILE
+from pantry.sim.loop_metrics import TIMING_FILE
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ import rerun as rr
 from pantry import keys
 from pantry.rollout.foxglove_scene import box_center
 from pantry.rollout.records import EpisodeHeader
-from pantry.rollout.sim_log import SimObservation
+from pantry.sim.loop_log import SimObservation
 from pantry.sim.scene import object_colour
 
 PERCEIVED_COLOR = (255, 140, 0, 255)

@@ -32,7 +32,7 @@ CONDITIONS = ("truth", "camera", "camera_noisy")  # perception, and the camera's
 LOG_START = (
     "1767225600000000000"  # 2026-01-01 UTC in ns: a fixed log clock, the same protocol writes the same logs
 )
-TIMING_FILE = "sim_timing.json"  # pantry.rollout.sim_metrics.TIMING_FILE (not imported: pybullet)
+TIMING_FILE = "sim_timing.json"  # pantry.sim.loop_metrics.TIMING_FILE (not imported: it loads pyarrow)
 
 
 def sim_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:

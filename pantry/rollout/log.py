@@ -40,9 +40,9 @@ from pantry import __version__, keys
 from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
 from pantry.rollout import log_messages as msgs
-from pantry.rollout import sim_log
 from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_bytes
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepArrays, StepRecord
+from pantry.sim import loop_log
 
 STEP_NS = 1_000_000_000  # default: one step per second of log time, so Foxglove plays a step a second
 CHUNK_BYTES = 1024 * 1024  # a chunk closes at the first step boundary past this size (mcap's default)
@@ -91,7 +91,7 @@ _json_bytes = json_bytes
 @functools.cache
 def _schema_bytes(topic: str) -> bytes:
     """The JSON Schema of `topic`'s messages as the log stores it (Foxglove's SceneUpdate is 21 KB: once a process)."""
-    _, schema = (SCHEMAS | sim_log.SIM_SCHEMAS)[topic]
+    _, schema = (SCHEMAS | loop_log.SIM_SCHEMAS)[topic]
     return _json_bytes(schema)
 
 
@@ -206,7 +206,7 @@ class RolloutLogWriter:
             metadata record `pantry`.
         start_ns: log time of the first step, ns since 1970 (see `resolve_log_start`).
         step_ns: log time from one step to the next.
-        sim: register the simulator's topics (pantry.rollout.sim_log); a plain
+        sim: register the simulator's topics (pantry.sim.loop_log); a plain
             rollout's log leaves them out and keeps its bytes.
         scene_text: a text label over each object in the Foxglove scene (its class,
             the expert's, the probabilities); off, a step's scene is a third of the bytes.
@@ -260,17 +260,17 @@ class RolloutLogWriter:
         writer.attach(keys.LOG_CONFIG_ATTACHMENT, "application/yaml", self._config_yaml.encode())
         writer.metadata(keys.LOG_METADATA, self._provenance)
         writer.metadata(keys.LOG_FORMAT_METADATA, {"format_version": str(keys.LOG_FORMAT_VERSION)})
-        topics = SCHEMAS | (sim_log.SIM_SCHEMAS if self._sim else {})
+        topics = SCHEMAS | (loop_log.SIM_SCHEMAS if self._sim else {})
         for topic, (name, _) in topics.items():
-            if topic not in sim_log.BINARY_TOPICS:
+            if topic not in loop_log.BINARY_TOPICS:
                 self._channels[topic] = writer.channel(topic, name, _schema_bytes(topic))
         if self._sim:
-            image = sim_log.raw_image_schema()
-            for topic in sorted(sim_log.BINARY_TOPICS):
+            image = loop_log.raw_image_schema()
+            for topic in sorted(loop_log.BINARY_TOPICS):
                 self._channels[topic] = writer.protobuf_channel(
                     topic, image.name, image.data
                 )  # foxglove.FrameTransform world -> camera: the image sits in the 3-D panel
-            schema = sim_log.frame_transform_schema()
+            schema = loop_log.frame_transform_schema()
             self._channels[keys.TOPIC_CAMERA_TF] = writer.protobuf_channel(
                 keys.TOPIC_CAMERA_TF, schema.name, schema.data
             )
@@ -387,7 +387,7 @@ class RolloutLogWriter:
                 self._close_chunk()
         self._pending.clear()
 
-    def write_observation(self, obs: sim_log.SimObservation) -> None:
+    def write_observation(self, obs: loop_log.SimObservation) -> None:
         """Log what the simulated robot saw at the step just written (`write_step` first)."""
         self._current(obs.episode)
         self._write_pending()
@@ -397,22 +397,22 @@ class RolloutLogWriter:
             )
         tick = self._start_tick + obs.step
         time_ns = self._time_ns(tick)
-        self._add(keys.TOPIC_SIM_PERCEPTION, tick, sim_log.to_perception(obs))
+        self._add(keys.TOPIC_SIM_PERCEPTION, tick, loop_log.to_perception(obs))
         if obs.camera_position is not None:
-            self._add_bytes(keys.TOPIC_CAMERA_TF, tick, sim_log.camera_transform(obs, time_ns))
+            self._add_bytes(keys.TOPIC_CAMERA_TF, tick, loop_log.camera_transform(obs, time_ns))
         if obs.K is not None:
-            self._add(keys.TOPIC_CAMERA_CALIBRATION, tick, sim_log.to_calibration(obs, time_ns))
+            self._add(keys.TOPIC_CAMERA_CALIBRATION, tick, loop_log.to_calibration(obs, time_ns))
         if obs.depth is not None:
-            depth = sim_log.depth_millimetres(obs.depth)
-            self._add_bytes(keys.TOPIC_CAMERA_DEPTH, tick, sim_log.encode_raw_image(depth, "16UC1", time_ns))
+            depth = loop_log.depth_millimetres(obs.depth)
+            self._add_bytes(keys.TOPIC_CAMERA_DEPTH, tick, loop_log.encode_raw_image(depth, "16UC1", time_ns))
         if obs.segmentation is not None:
             seg = np.asarray(obs.segmentation, np.uint8)
             self._add_bytes(
-                keys.TOPIC_CAMERA_SEGMENTATION, tick, sim_log.encode_raw_image(seg, "mono8", time_ns)
+                keys.TOPIC_CAMERA_SEGMENTATION, tick, loop_log.encode_raw_image(seg, "mono8", time_ns)
             )
         if obs.rgb is not None:
             rgb = np.asarray(obs.rgb, np.uint8)
-            self._add_bytes(keys.TOPIC_CAMERA_RGB, tick, sim_log.encode_raw_image(rgb, "rgb8", time_ns))
+            self._add_bytes(keys.TOPIC_CAMERA_RGB, tick, loop_log.encode_raw_image(rgb, "rgb8", time_ns))
 
     def write_gripper(self, episode: int, step: int, positions: np.ndarray, orientations: np.ndarray) -> None:
         """Log the hand's poses along the move of `step`, spread over the time up to the next step."""
@@ -421,12 +421,12 @@ class RolloutLogWriter:
         if step != self._last_step:
             raise ValueError(f"gripper path of step {step}, but the last step written is {self._last_step}")
         tick = self._start_tick + step
-        rows = np.arange(0, len(positions), sim_log.GRIPPER_EVERY)
+        rows = np.arange(0, len(positions), loop_log.GRIPPER_EVERY)
         if len(positions) and rows[-1] != len(positions) - 1:
             rows = np.append(rows, len(positions) - 1)  # the end of the move, always
         for k, row in enumerate(rows):
             time_ns = self._time_ns(tick) + (k * self._step_ns) // max(len(rows), 1)
-            message = sim_log.to_pose(positions[row], orientations[row], time_ns)
+            message = loop_log.to_pose(positions[row], orientations[row], time_ns)
             self._add_bytes(keys.TOPIC_GRIPPER, tick, _json_bytes(message), time_ns)
 
     def write_outcome(self, outcome: Outcome) -> None:
@@ -484,10 +484,10 @@ class _Scan:
         current: Episode | None = None
         seen: set[int] = set()
         for topic, msg in self._messages():
-            if topic in sim_log.SIM_SCHEMAS:
+            if topic in loop_log.SIM_SCHEMAS:
                 if current is None:
                     raise PantryError(f"{self.path}: a {topic} message does not follow its episode's header")
-                self._parse(topic, sim_log.absorb, current.sim, current.header.episode, topic, msg)
+                self._parse(topic, loop_log.absorb, current.sim, current.header.episode, topic, msg)
                 continue
             if topic == keys.TOPIC_EPISODE:
                 if current is not None:
@@ -552,7 +552,7 @@ class _Scan:
                     raise self._not_pantry()
                 known = (
                     channel.topic in SCHEMAS
-                    or channel.topic in sim_log.SIM_SCHEMAS
+                    or channel.topic in loop_log.SIM_SCHEMAS
                     or (self.format_version == "1" and channel.topic in FORMAT_1_STEP_TOPICS)
                 )
                 if not known or channel.topic in SCENE_TOPICS:
@@ -562,10 +562,10 @@ class _Scan:
                 decode = decoders.decoder_for(channel.message_encoding, schema)
                 if (
                     channel.message_encoding == "protobuf"
-                    and channel.topic in sim_log.BINARY_TOPICS
+                    and channel.topic in loop_log.BINARY_TOPICS
                     and schema
                 ):
-                    decode = functools.partial(sim_log.decode_raw_image, schema.data)
+                    decode = functools.partial(loop_log.decode_raw_image, schema.data)
                 if decode is None:
                     raise PantryError(
                         f"{self.path}: topic {channel.topic} has encoding "

@@ -21,7 +21,7 @@ from pantry.errors import PantryError
 from pantry.outputs import check_out, strict_json
 from pantry.parquet import parquet_bytes
 from pantry.provenance import provenance_json
-from pantry.rollout import sim_metrics
+from pantry.sim import loop_metrics
 
 if TYPE_CHECKING:  # runtime imports would be circular: the runner imports this module
     from pantry.rollout.results import EpisodeResult
@@ -167,12 +167,12 @@ def write_outputs(
     facts = inputs(cfg, run)
     summary = metrics(results, cfg, skipped)
     if cfg.simulated:  # the simulator's columns and metrics, and its timings beside them
-        for name, kind, values in sim_metrics.episode_columns(results):
+        for name, kind, values in loop_metrics.episode_columns(results):
             table = table.append_column(pa.field(name, kind), pa.array(values, type=kind))
-        summary[keys.METRICS_SIM] = sim_metrics.sim_metrics(results, unstable)
+        summary[keys.METRICS_SIM] = loop_metrics.sim_metrics(results, unstable)
         # metrics.json holds numbers only: how the loop perceived and acted is provenance
         facts |= {"perception": cfg.perception, "executor": cfg.executor}
-        (out / sim_metrics.TIMING_FILE).write_text(strict_json(sim_metrics.timing(results)))
+        (out / loop_metrics.TIMING_FILE).write_text(strict_json(loop_metrics.timing(results)))
     (out / keys.EPISODES_FILE).write_bytes(parquet_bytes(table))
     (out / keys.PROVENANCE_FILE).write_text(provenance_json(facts))
     (out / keys.METRICS_JSON).write_text(strict_json(summary))

@@ -9,11 +9,12 @@ is well formed; equality compares arrays element-wise.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from pantry import keys
+from pantry.records_equal import records_equal
 
 
 def _array(value: object, dtype: type, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -21,21 +22,6 @@ def _array(value: object, dtype: type, shape: tuple[int, ...], name: str) -> np.
     if array.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
     return array
-
-
-def _equal(a: object, b: object) -> bool:
-    if type(a) is not type(b):
-        return False
-    for f in fields(a):  # type: ignore[arg-type]
-        x, y = getattr(a, f.name), getattr(b, f.name)
-        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
-            if not (isinstance(x, np.ndarray) and isinstance(y, np.ndarray)):
-                return False
-            if x.dtype != y.dtype or not np.array_equal(x, y):
-                return False
-        elif x != y:
-            return False
-    return True
 
 
 @dataclass(frozen=True)
@@ -80,7 +66,7 @@ class EpisodeHeader:
         self.start = _array(self.start, np.float64, (n, 3), "start")
         self.goals = _array(self.goals, np.float64, (n, 3), "goals")
 
-    __eq__ = _equal
+    __eq__ = records_equal
 
 
 @dataclass(eq=False)
@@ -100,7 +86,7 @@ class Move:
             )
         self.dest = _array(self.dest, np.float64, (3,), "dest")
 
-    __eq__ = _equal
+    __eq__ = records_equal
 
 
 @dataclass(eq=False)
@@ -141,7 +127,7 @@ class StepRecord:
             return np.argmax(self.probs, axis=1).astype(np.int8)
         return self.labels
 
-    __eq__ = _equal
+    __eq__ = records_equal
 
 
 @dataclass(frozen=True)
@@ -171,9 +157,9 @@ class Episode:
     header: EpisodeHeader
     steps: list[StepRecord] = field(default_factory=list)
     outcome: Outcome | None = None
-    sim: dict = field(default_factory=dict)  # step -> pantry.rollout.sim_log.SimObservation (simulated only)
+    sim: dict = field(default_factory=dict)  # step -> pantry.sim.loop_log.SimObservation (simulated only)
 
-    __eq__ = _equal
+    __eq__ = records_equal
 
 
 @dataclass(frozen=True)

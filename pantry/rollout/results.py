@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # pybullet loads only for a simulated rollout
-    from pantry.rollout.sim_world import SimStats
+    from pantry.sim.loop import SimStats
 
 
 @dataclass

@@ -46,7 +46,7 @@ from pantry.world import Scene, apply_move, sample_scene
 from pantry.world.sampling import sample_scenes_seeded
 
 if TYPE_CHECKING:  # pybullet loads only for a simulated rollout
-    from pantry.rollout.sim_world import SimWorld
+    from pantry.sim.loop import SimWorld
 
 RANDOM_STREAM = 1  # the random policy's choices in scene k: default_rng([seed, k, RANDOM_STREAM])
 SIM_STREAM = 2  # depth noise and dropout in scene k: default_rng([seed, k, SIM_STREAM])
@@ -445,7 +445,7 @@ def rollout(cfg: RolloutConfig, memo: SceneMemo | None = None) -> RolloutSummary
     scenes = SceneStream(cfg, memo)
     world = None
     if cfg.simulated:
-        from pantry.rollout.sim_world import SimWorld
+        from pantry.sim.loop import SimWorld
 
         world = SimWorld(cfg)
     episodes = scenes if world is None else _standing(scenes, world)
@@ -486,7 +486,7 @@ class _standing:
         self.scenes, self.unstable = scenes, 0
 
     def __iter__(self) -> Iterator[tuple[int, Scene, list[Step], ExpertCache]]:
-        from pantry.rollout.sim_world import physically_stable
+        from pantry.sim.loop import physically_stable
 
         for k, scene, solution, expert in self.scenes:
             if physically_stable(scene, solution):

@@ -1,32 +1,22 @@
-"""pantry.sim: the world in a physics simulator (PyBullet): scene, camera, perception, arm, verdict.
+"""pantry.sim: the robot loop in a physics simulator (PyBullet), in one package.
 
-    perception=camera executor=arm   (pantry rollout) runs camera -> perception -> policy -> arm
+    pantry rollout world=sim perception=camera executor=arm    # camera -> perception -> policy -> arm
 
-Downstream of `world` and `expert`; the rollout runner calls it through
-`pantry.rollout.sim_world`, so nothing here knows about logging or policies. Modules:
-scene (bodies), camera (depth, segmentation, colour), perception (poses and identities
-from the images and the catalog), belief (the planner's reading of measurements), goal
-(the settled simulator's verdict), stability, panda and arm.
+Layers, each importing only those above it (and pantry.world, pantry.expert, config, keys):
+
+    bullet        pybullet with its banner muted (every physics module imports it from here)
+    scene, stability   the bodies of a pantry Scene; the physical support rule
+    camera        depth, segmentation and colour frames
+    perception    poses and identities from the frames and the catalog
+    belief        the planner's reading of the measurements (plan_view)
+    panda, planner, arm   the rail-mounted Panda, motion planning on the belief, execution in physics
+    goal          the settled simulator's verdict on an episode
+    loop_log      the loop's topics in the rollout log (no pybullet)
+    loop_metrics  what the loop adds to episodes.parquet, metrics.json, sim_timing.json (no pybullet)
+    loop          SimWorld: the rollout's world in the simulator (reset, observe, execute, finish)
+
+Where it sits: world -> expert -> sim -> rollout. It imports nothing from dataset, model,
+train, evaluate, rollout or later; the rollout runner drives SimWorld, the rollout log and
+outputs call loop_log and loop_metrics, and the replay reads loop_log's records. Importing
+the package loads nothing (pybullet comes with the physics modules only).
 """
-
-import os as _os
-import sys as _sys
-
-
-def _import_quietly() -> None:
-    """Import pybullet with its build-time banner (printed on stderr by the C module) muted:
-    a stage's stderr carries pantry's one-line errors and nothing else."""
-    if "pybullet" in _sys.modules:
-        return
-    _sys.stderr.flush()
-    saved = _os.dup(2)
-    try:
-        with open(_os.devnull, "w") as null:
-            _os.dup2(null.fileno(), 2)
-            import pybullet  # noqa: F401
-    finally:
-        _os.dup2(saved, 2)
-        _os.close(saved)
-
-
-_import_quietly()

@@ -41,10 +41,10 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
 
 from pantry import keys
 from pantry.config import FINGER_FORCE
+from pantry.sim.bullet import p
 from pantry.sim.panda import ARM_FORCE, RAIL_FORCE, Panda
 from pantry.sim.planner import GRASP_LEG, RELEASE_LEG, MotionPlanner, Plan
 from pantry.sim.scene import SimScene

@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from pantry.config import CameraConfig
+from pantry.sim.bullet import p
 
 NO_BODY = -1  # segmentation value of background pixels
 PIXEL_U, PIXEL_V = 0.0, 1.0  # where in pixel (u, v) the renderer's ray passes (GL rows run bottom-up)

@@ -21,10 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 from scipy.optimize import linear_sum_assignment
 
 from pantry.config import SimConfig
+from pantry.sim.bullet import p
 from pantry.sim.scene import SimScene
 
 SQUARE_TOL = 1e-6  # metres: a footprint this close to square looks the same a quarter turn round

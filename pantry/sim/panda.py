@@ -23,10 +23,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 import pybullet_data
 
 from pantry.config import FINGER_FORCE, FINGER_FRICTION, SimConfig
+from pantry.sim.bullet import p
 
 RAIL_LIMITS = (-0.45, 1.25)  # metres along x: past both table edges, so the arm can park out of view
 PARK_X = -0.35  # the rail position while the camera looks: beside the table, out of the image

@@ -29,10 +29,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
 
 from pantry import keys
 from pantry.config import FINGER_CLEARANCE, SimConfig
+from pantry.sim.bullet import p
 from pantry.sim.panda import PARK_X, Panda
 from pantry.sim.scene import SimScene
 from pantry.world import Table

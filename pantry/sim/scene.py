@@ -12,9 +12,9 @@ world plane z = 0, so the two conventions differ only by half a box height.
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 
 from pantry.config import SimConfig
+from pantry.sim.bullet import p
 from pantry.world import Scene, Table
 
 TABLE_THICKNESS = 0.05  # the slab under z = 0; only its top face matters

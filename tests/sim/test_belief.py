@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.expert import label_state
-from pantry.rollout.sim_world import SimWorld
 from pantry.sim.belief import plan_view
+from pantry.sim.loop import SimWorld
 from pantry.sim.perception import Detection, identify
 from pantry.world import Scene, Table
 from pantry.world.transition import configuration_violation

@@ -13,8 +13,8 @@ from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.config import SimConfig
 from pantry.rollout.runner import rollout
-from pantry.rollout.sim_world import SimWorld
 from pantry.sim.goal import judge_goal
+from pantry.sim.loop import SimWorld
 from pantry.sim.scene import SimScene
 from pantry.world import Scene, Table
 

@@ -12,7 +12,7 @@ from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.rollout.outputs import EPISODES_SCHEMA
 from pantry.rollout.runner import rollout
-from pantry.rollout.sim_metrics import TIMING_FILE
+from pantry.sim.loop_metrics import TIMING_FILE
 
 
 def run(tmp_path, name: str, *overrides: str) -> tuple[dict, list[dict]]:
@@ -112,7 +112,7 @@ def test_the_arm_parks_elsewhere_when_the_experts_intermediate_pose_is_flush_aga
     # far left of the staging strip, and the expert's first intermediate pose for the other is
     # flush against it (x = 0.03 + 0.03 + 0.03 = 0.09), where a finger cannot go down between them.
     from pantry.expert import intermediate_pose
-    from pantry.rollout.sim_world import TIGHT, USUAL, SimWorld
+    from pantry.sim.loop import TIGHT, USUAL, SimWorld
     from pantry.world import Scene, Table, apply_move
 
     cfg = to_schema(compose_config("rollout", ["perception=truth", "executor=arm"]))

@@ -11,7 +11,7 @@ from pantry.errors import PantryError
 from pantry.expert import solve
 from pantry.rollout.policy_choice import make_policy
 from pantry.rollout.runner import run_episode
-from pantry.rollout.sim_world import SimWorld
+from pantry.sim.loop import SimWorld
 from pantry.world import Scene, Table
 
 POTTED_MEAT = [0.050, 0.097, 0.082]

@@ -30,11 +30,11 @@ from pantry import keys
 from pantry.config import RolloutConfig, check_gripper
 from pantry.errors import PantryError
 from pantry.expert.intermediate import qualifying, staging_grid, table_grid
-from pantry.rollout.sim_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.arm import Arm, judge
 from pantry.sim.belief import plan_view
 from pantry.sim.camera import Camera
 from pantry.sim.goal import GoalVerdict, judge_goal, signed_yaws
+from pantry.sim.loop_log import SimObservation, quaternion, segmentation_codes
 from pantry.sim.perception import perceive
 from pantry.sim.planner import clear_of_neighbours
 from pantry.sim.scene import SimScene

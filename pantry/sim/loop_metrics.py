@@ -7,15 +7,25 @@ that the metrics stay the same bytes for the same config and seed.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import pyarrow as pa
 
 from pantry import keys
 
-if TYPE_CHECKING:
-    from pantry.rollout.results import EpisodeResult
+if TYPE_CHECKING:  # loop imports pybullet; these functions only read what it made
+    from pantry.sim.loop import SimStats
+
+
+class EpisodeResult(Protocol):
+    """What these metrics read of an episode's result (pantry.rollout.results.EpisodeResult,
+    which the rollout above makes: named here by its fields, so that nothing imports upward)."""
+
+    success: bool  # the settled simulator's verdict
+    reason: str
+    sim: SimStats
+
 
 TIMING_FILE = "sim_timing.json"
 GOAL_QUANTILES = (("p50", 0.5), ("p99", 0.99), ("max", 1.0))  # of every object's final distance to its goal

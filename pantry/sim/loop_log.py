@@ -14,7 +14,7 @@ that step follow as `PoseInFrame` messages spread over the time up to the next s
 so Foxglove plays the gripper moving, and a `FrameTransform` from `world` to `camera`
 places the images in the 3-D scene. Only the first camera is logged. The images and the
 transform are foxglove-sdk's own typed messages (protobuf: pixels as bytes); the rest are
-JSON under the official JSON Schemas (pantry/rollout/schemas/, from foxglove-sdk).
+JSON under the official JSON Schemas (pantry/sim/schemas/, from foxglove-sdk).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from pantry import keys
-from pantry.rollout.records import _equal
+from pantry.records_equal import records_equal
 
 SCHEMA_DIR = Path(__file__).with_name("schemas")
 GRIPPER_EVERY = 4  # log every 4th waypoint of a move (4 cm apart): the path stays smooth, the log small
@@ -96,7 +96,7 @@ class SimObservation:
     gripper: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (m, 3) hand positions
     gripper_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (m, 4) xyzw
 
-    __eq__ = _equal
+    __eq__ = records_equal
 
 
 def quaternion(rotation: np.ndarray) -> np.ndarray:
