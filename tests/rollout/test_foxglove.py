@@ -47,22 +47,20 @@ def test_with_scene_text_each_object_carries_a_label_with_both_classes_and_proba
     assert [e["id"] for e in plain["entities"]] == ["objects", "move"]
 
 
-def test_the_saved_layout_shows_pantrys_topics() -> None:
+def test_the_saved_layout_places_every_panel_it_configures() -> None:
+    """Every configured panel sits in the layout tree once, and each is one of Foxglove's built-in
+    kinds (its id's prefix); which topics they name is checked against a logged simulated
+    rollout in tests/sim/test_sim_log.py."""
     layout = json.loads(LAYOUT.read_text())
     panels = layout["configById"]
-    assert panels["3D!scene"]["topics"] == {
-        keys.TOPIC_SCENE: {"visible": True},
-        keys.TOPIC_SCENE_GOALS: {"visible": True},
-    }
-    assert panels["3D!scene"]["followTf"] == keys.SCENE_FRAME_ID
-    shown = {p.get("topicPath") for p in panels.values()} - {None}
-    assert shown == {f"{keys.TOPIC_STATE}.probs", f"{keys.TOPIC_STATE}.move", keys.TOPIC_OUTCOME}
-    assert {"probs", "move"} <= set(STATE_SCHEMA["properties"])  # the fields those panels show
 
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
 
-    assert sorted(leaves(layout["layout"])) == sorted(panels)  # every configured panel is placed
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+    assert {name.split("!")[0] for name in panels} == {"3D", "Image", "Plot", "RawMessages"}
+    assert panels["3D!scene"]["followTf"] == keys.SCENE_FRAME_ID
+    assert {"probs", "move"} <= set(STATE_SCHEMA["properties"])  # what the raw panels show
 
 
 def test_rerun_mcap_info_summarises_a_log_with_nothing_to_download(tmp_path: Path) -> None:

@@ -3,6 +3,9 @@ gripper's path, read back in their own terms; `pantry replay` shows them in Reru
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -241,3 +244,84 @@ def test_camera_images_are_binary_foxglove_raw_images(arm_log):
     assert first[keys.TOPIC_CAMERA_SEGMENTATION].data == obs.segmentation.tobytes()
     depth_mm = np.frombuffer(first[keys.TOPIC_CAMERA_DEPTH].data, "<u2").reshape(cam.height, cam.width)
     np.testing.assert_allclose(depth_mm / 1000.0, obs.depth, atol=1e-6)
+
+
+LAYOUT = Path(__file__).parents[2] / "docs" / "foxglove" / "pantry-rollout.layout.json"
+
+
+def layout_references(layout: dict) -> tuple[set[str], set[tuple[str, tuple[str, ...]]], set[str]]:
+    """What the Foxglove layout names: (topics, (topic, field path) of plots and raw views, frames)."""
+    topics: set[str] = set()
+    paths: set[tuple[str, tuple[str, ...]]] = set()
+    frames: set[str] = set()
+    for panel, config in layout["configById"].items():
+        kind = panel.split("!")[0]
+        image = config.get("imageMode", {})
+        topics |= {image[k] for k in ("imageTopic", "calibrationTopic") if k in image}
+        topics |= set(config.get("topics", {}))
+        topics |= {v["cameraInfoTopic"] for v in config.get("topics", {}).values() if "cameraInfoTopic" in v}
+        frames |= {
+            name.removeprefix("frame:") for name in config.get("transforms", {}) if name.startswith("frame:")
+        }
+        frames |= {config["followTf"]} if "followTf" in config else set()
+        named = [p["value"] for p in config.get("paths", [])] if kind == "Plot" else []
+        named += [config["topicPath"]] if "topicPath" in config else []
+        for text in named:  # Foxglove's message path: the topic, then .field.field
+            topic, *fields = text.split(".")
+            topics.add(topic)
+            paths.add((topic, tuple(fields)))
+    return topics, paths, frames
+
+
+def schema_has(schema: dict, fields: tuple[str, ...]) -> bool:
+    """Whether a JSON Schema describes the field path (through nullable oneOf branches)."""
+    if not fields:
+        return True
+    for branch in schema.get("oneOf", [schema]):
+        properties = branch.get("properties", {})
+        if fields[0] in properties and schema_has(properties[fields[0]], fields[1:]):
+            return True
+    return False
+
+
+def test_the_foxglove_layout_names_only_topics_fields_and_frames_the_log_holds(arm_log):
+    """Every topic the shipped layout shows is one a simulated rollout writes, every plotted or
+    raw field is in that channel's schema as stored in the file, and the frames it follows are
+    the ones the log's messages and FrameTransform carry: renaming any of them breaks this."""
+    import json
+
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    _, path = arm_log
+    topics, paths, frames = layout_references(json.loads(LAYOUT.read_text()))
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        channels = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+        logged_frames: set[str] = set()
+        classes = {}
+        for schema, channel, message in reader.iter_messages():
+            if channel.message_encoding == "json":
+                text = message.data.decode()
+                logged_frames |= set(re.findall(r'"frame_id":"([^"]*)"', text))
+                continue
+            if schema.name not in classes:
+                pool = descriptor_pool.DescriptorPool()
+                for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+                    pool.Add(file)
+                classes[schema.name] = message_factory.GetMessageClass(
+                    pool.FindMessageTypeByName(schema.name)
+                )
+            decoded = classes[schema.name].FromString(message.data)
+            for field in ("frame_id", "parent_frame_id", "child_frame_id"):
+                if hasattr(decoded, field):
+                    logged_frames.add(getattr(decoded, field))
+    # the layout's image, calibration, gripper and scene topics, and the plain ones
+    assert {keys.TOPIC_CAMERA_RGB, keys.TOPIC_CAMERA_DEPTH, keys.TOPIC_GRIPPER, keys.TOPIC_SCENE} <= topics
+    assert topics <= set(channels), f"the layout names topics the log lacks: {topics - set(channels)}"
+    for topic, fields in paths:
+        schema = channels[topic]
+        assert schema.encoding == "jsonschema", topic  # plots and raw views read JSON fields here
+        assert schema_has(json.loads(schema.data), fields), f"{topic} has no field {'.'.join(fields)}"
+    assert frames == {keys.SCENE_FRAME_ID, keys.CAMERA_FRAME_ID}
+    assert frames <= logged_frames
