@@ -50,7 +50,7 @@ def test_with_scene_text_each_object_carries_a_label_with_both_classes_and_proba
 def test_the_saved_layout_places_every_panel_it_configures() -> None:
     """Every configured panel sits in the layout tree once, and each is one of Foxglove's built-in
     kinds (its id's prefix); which topics they name is checked against a logged simulated
-    rollout in tests/sim/test_sim_log.py."""
+    rollout in tests/sim/test_loop_log.py."""
     layout = json.loads(LAYOUT.read_text())
     panels = layout["configById"]
 
