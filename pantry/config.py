@@ -926,6 +926,16 @@ class ReproduceConfig:
     world_episodes: int = 20
     world_policy: str = "masked"
     world_seed: int = 4000
+    # Main runs of a model trained otherwise than the rest (profile=beyond: model=learned at
+    # issue 21's size): model option -> any of `train_graphs` (states per count, on datasets of
+    # its own), `epochs`, `seeds` (a count: the first that many of `seeds`), `train_options`
+    # (over the profile's) and `curve_graphs` (its learning curve's sizes, if curve_models has
+    # it). Its evaluations, worlds and learning curve follow its runs.
+    model_runs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # Closed-loop rollouts of other models' first seed besides rollout_model's, each entry
+    # {model: option, policies: [...], objects: [...], episodes: [one per objects entry]}; the
+    # expert solves each count's scenes once for every model and policy (scene k is the same).
+    model_rollouts: list[dict[str, Any]] = field(default_factory=list)
     world: WorldConfig = field(default_factory=WorldConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     sim_world: WorldConfig = field(default_factory=WorldConfig)
@@ -1068,6 +1078,92 @@ class ReproduceConfig:
         _require(
             len(self.world.objects) > 0, "world.objects is empty: pick a catalog, e.g. world/objects=ycb"
         )
+        self._check_model_runs()
+        self._check_model_rollouts()
+
+    def _check_model_runs(self) -> None:
+        known = {f.name for f in dataclasses.fields(TrainConfig)}
+        for name, runs in self.model_runs.items():
+            what = f"model_runs.{name}"
+            _require(name in self.models, f"{what}: {name!r} is not one of the trained models {self.models}")
+            _require(
+                isinstance(runs, dict) and set(runs) <= set(MODEL_RUN_KEYS),
+                f"{what} takes {', '.join(MODEL_RUN_KEYS)}, got {runs!r}",
+            )
+            graphs = runs.get("train_graphs", self.train_graphs)
+            _require(
+                isinstance(graphs, int) and graphs >= 10, f"{what}.train_graphs must be >= 10, got {graphs!r}"
+            )
+            _node_rows(graphs, max(self.train_objects), f"{what}.train_graphs")
+            epochs = runs.get("epochs", self.epochs)
+            _require(
+                isinstance(epochs, int) and 1 <= epochs <= MAX_EPOCHS,
+                f"{what}.epochs must be in 1..{MAX_EPOCHS}, got {epochs!r}",
+            )
+            seeds = runs.get("seeds", len(self.seeds))
+            _require(
+                isinstance(seeds, int) and not isinstance(seeds, bool) and 1 <= seeds <= len(self.seeds),
+                f"{what}.seeds must be a count in 1..{len(self.seeds)} (the first of `seeds`), got {seeds!r}",
+            )
+            for key in runs.get("train_options", {}):
+                _require(
+                    key in known and key not in ("data", "seed", "out", "model", "evaluate"),
+                    f"{what}.train_options.{key} is not a `pantry train` option this protocol lets a profile set",
+                )
+            curve = runs.get("curve_graphs", self.curve_graphs)
+            _require(
+                all(isinstance(g, int) and 10 <= g < graphs for g in curve),
+                f"{what}.curve_graphs must be counts in 10..{graphs - 1} (below its train_graphs), got {curve!r}",
+            )
+
+    def _check_model_rollouts(self) -> None:
+        # each (model, policy, count) once: they share one rollout folder
+        seen = {(self.rollout_model, p, n) for p in self.rollout_policies for n in self.rollout_objects}
+        for i, spec in enumerate(self.model_rollouts):
+            what = f"model_rollouts[{i}]"
+            _require(
+                isinstance(spec, dict) and set(spec) == {"model", "policies", "objects", "episodes"},
+                f"{what} takes model, policies, objects and episodes (one per objects entry), got {spec!r}",
+            )
+            name = spec["model"]
+            _require(name in self.models, f"{what}: {name!r} is not one of the trained models {self.models}")
+            for policy in spec["policies"]:
+                for n in spec["objects"]:
+                    _require((name, policy, n) not in seen, f"{what}: {name} {policy} at n={n} comes twice")
+                    seen.add((name, policy, n))
+            for policy in spec["policies"]:
+                PolicyConfig(name=policy)  # names the bad policy
+            objects, episodes = list(spec["objects"]), list(spec["episodes"])
+            _require(
+                all(isinstance(n, int) and 1 <= n <= MAX_OBJECTS for n in objects),
+                f"{what}.objects must be counts in 1..{MAX_OBJECTS}, got {objects!r}",
+            )
+            _require(
+                len(episodes) == len(objects)
+                and all(isinstance(e, int) and 1 <= e <= MAX_EPISODES for e in episodes),
+                f"{what}.episodes must be one count in 1..{MAX_EPISODES} per objects entry, got {episodes!r}",
+            )
+
+    def runs_of(self, name: str) -> dict[str, Any]:
+        """How model option `name`'s main runs train: train_graphs, epochs, seeds (a list) and
+        train_options, the profile's own where model_runs does not change them."""
+        runs = self.model_runs.get(name, {})
+        return {
+            "train_graphs": runs.get("train_graphs", self.train_graphs),
+            "epochs": runs.get("epochs", self.epochs),
+            "seeds": self.seeds[: runs.get("seeds", len(self.seeds))],
+            "train_options": {**self.train_options, **runs.get("train_options", {})},
+            "curve_graphs": list(runs.get("curve_graphs", self.curve_graphs)),
+        }
+
+
+MODEL_RUN_KEYS = (
+    "train_graphs",
+    "epochs",
+    "seeds",
+    "train_options",
+    "curve_graphs",
+)  # ReproduceConfig.model_runs
 
 
 def variant_world(world: WorldConfig, overrides: dict[str, Any], what: str = "world variant") -> WorldConfig:

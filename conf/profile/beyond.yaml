@@ -17,7 +17,7 @@ eval_graphs: 300
 # geometric is the best model (README: the per-model sweep); attention is left out here: 78 s
 # per epoch on 28k states, below relational_plus, it alone took most of the 30 minutes
 # learned: the network that finds the relations from raw geometry (pantry/model/learned.py),
-# on the same 20k states as the others (the goals of issue 21 are for 200k states)
+# trained as issue 21's goals say (model_runs below: 200k states, not the others' 20k)
 models: [gnn, relational_plus, geometric, learned]
 seeds: 3
 epochs: 10
@@ -30,6 +30,20 @@ train_options:
   # from epoch 1 or 2 on, and best_val keeps that tie's first epoch, which extrapolates worse
   # (99.0 against 99.5 % at n = 100 from 10k states)
   select: last
+# model=learned at issue 21's size (docs/models.md: the headline run): 20 000 states per count
+# (200k, 180k of them in the training split), 14 epochs, one seed; the same schedule as the rest
+model_runs:
+  learned:
+    train_graphs: 20000
+    epochs: 14
+    seeds: 1
+    train_options: {train_fraction: 0.9, test_fraction: 0.05}
+    curve_graphs: [100, 1000]  # 1k and 10k states (56 epochs each); with the main run: 200k
+# and in the closed loop at issue 21's episode counts (the expert solves each count's scenes once
+# for both models): masked is the issue's policy, ordered the same ranking in the expert's order
+model_rollouts:
+  - {model: learned, policies: [masked], objects: [15, 50, 100], episodes: [500, 200, 200]}
+  - {model: learned, policies: [ordered], objects: [15, 50, 100], episodes: [500, 200, 50]}
 rollout_model: geometric  # the best model (README: the per-model sweep); its sparse planning form runs 100 objects at ~30 ms a step
 rollout_policies: [model, masked, ordered, verified, lookahead]  # the expert's own steps are every rollout's yardstick
 rollout_objects: [5, 15, 30, 50, 100]

@@ -16,6 +16,16 @@ split: episode
 jobs: 1
 train_options:
   lr_schedule: cosine
+# model=learned trained otherwise than the rest, and rolled out too (profile=beyond: issue 21's sizes)
+model_runs:
+  learned:
+    train_graphs: 60
+    epochs: 3
+    train_options: {train_fraction: 0.9, test_fraction: 0.05}
+    curve_graphs: [10]
+model_rollouts:
+  - {model: learned, policies: [masked], objects: [5, 12], episodes: [3, 1]}
+  - {model: learned, policies: [ordered], objects: [5], episodes: [2]}
 rollout_model: geometric
 rollout_policies: [expert, masked, ordered, verified, lookahead]
 rollout_objects: [5, 12]
@@ -23,7 +33,7 @@ rollout_episodes: [2, 1]  # one number per rollout_objects entry
 optimal_objects: [3]
 strategy_objects: [5]
 optimal_scenes: 2
-curve_models: [gnn, geometric]
+curve_models: [gnn, geometric, learned]
 curve_graphs: [10, 20]
 curve_objects: [5]
 reference_depth: 8

@@ -185,7 +185,14 @@ def worlds_lines(sweep: Path, results: list[dict]) -> list[str]:
         "share of objects whose expert label changes when the same states are labelled under "
         "the other world's rules, the variant's states under the training world's / the training "
         "world's under the variant's (the rules read only the work area and the clearance); "
-        "*labels*: the variant's share of target / leave / intermediate.",
+        "*labels*: the variant's share of target / leave / intermediate. Each cell on its own: "
+        "`pantry generate world=table_large n_objects=N n_graphs=G seed=S OVERRIDES out=D`, "
+        "`pantry evaluate run=RUN data=[D]` and `pantry rollout run=RUN world_from_run=false "
+        "world=table_large OVERRIDES policy=P n_objects=N episodes=E seed=S` (OVERRIDES: the "
+        "row's changes as `world.KEY=VALUE`, `world/objects=cubes` for the catalog, each "
+        "`world.objects.NAME=[...]` times the factor for size_scale; N, G, E, P, S: the "
+        "profile's world_objects, world_graphs, world_episodes, world_policy, world_seed; "
+        "`pantry reproduce profile=beyond` runs them all).",
         "",
         *table(header, body),
     ]
@@ -372,9 +379,14 @@ def beyond_section(
     parts = [optimal_lines(sweep), strategy_lines(sweep), curve_lines(sweep, curve_figure)]
     if not any(parts) and not (sweep / "stage_seconds.json").is_file():
         return []
+    from pantry.report.goals import goals_lines, recall_lines, training_lines
+
     parts = [
         facts_lines(results, sweep),
+        training_lines(sweep),
         accuracy_lines(results, sweep),
+        recall_lines(results),
+        goals_lines(sweep, results),
         worlds_lines(sweep, results),
         rollout_lines(sweep, steps_figure),
         *parts,

@@ -208,7 +208,12 @@ def train_configs(
     root: str = "train",
     tag: str = "",
 ) -> list[TrainConfig]:
-    """One training run per model and seed, under OUT/<root>/<model><tag>_s<seed>."""
+    """One training run per model and seed, under OUT/<root>/<model><tag>_s<seed>.
+
+    The main runs (`epochs` not given) of a model that cfg.model_runs names train as it says:
+    on their own datasets (`main_data`) where it sets train_graphs, with its epochs, seeds and
+    options; a learning-curve run (epochs given) trains on `train_data` with the options of
+    its model's main runs."""
     runs = []
     for name in cfg.models if models is None else models:
         # conf/model/<name>.yaml, as `pantry train model=<name>` builds it; the mlp's input
@@ -217,46 +222,80 @@ def train_configs(
         if name == "geometric":
             extra = {"clearance": cfg.world.gripper_clearance}
         model = model_config(name, **extra)
-        for seed in cfg.seeds if seeds is None else seeds:
+        own = cfg.runs_of(name)
+        data = train_data
+        if epochs is None and name in cfg.model_runs and own["train_graphs"] != cfg.train_graphs:
+            data = main_data(cfg, own["train_graphs"])
+        for seed in (own["seeds"] if epochs is None else cfg.seeds) if seeds is None else seeds:
             runs.append(
                 TrainConfig(
-                    data=list(train_data),
+                    data=list(data),
                     seed=seed,
-                    epochs=cfg.epochs if epochs is None else epochs,
+                    epochs=own["epochs"] if epochs is None else epochs,
                     batch_size=cfg.batch_size,
                     lr=cfg.lr,
                     split=cfg.split,
                     out=f"{cfg.out}/{root}/{name}{tag}_s{seed}",
                     progress=False,
                     model=model,
-                    **{"overwrite": cfg.overwrite, **cfg.train_options},
+                    **{"overwrite": cfg.overwrite, **own["train_options"]},
                 )
             )
     return runs
 
 
+def main_data(cfg: ReproduceConfig, graphs: int | None = None) -> list[str]:
+    """The main runs' training datasets, one per count of train_objects: DATA_ROOT/n<N>_s<seed>
+    with train_graphs states each, DATA_ROOT/n<N>_g<graphs>_s<seed> for another size (a model
+    of cfg.model_runs)."""
+    size = "" if graphs in (None, cfg.train_graphs) else f"_g{graphs}"
+    return [f"{cfg.data_root}/n{n}{size}_s{cfg.train_seed}" for n in cfg.train_objects]
+
+
+def main_generators(cfg: ReproduceConfig) -> list[GenerateConfig]:
+    """`pantry generate` of every main run's training datasets: train_graphs per count, and
+    each other size that cfg.model_runs asks for."""
+    base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
+    sizes = [cfg.train_graphs] + sorted(
+        {cfg.runs_of(m)["train_graphs"] for m in cfg.model_runs} - {cfg.train_graphs}
+    )
+    return [
+        dataclasses.replace(
+            generator_config(base, n, graphs, cfg.train_seed, path, cfg.progress), overwrite=cfg.overwrite
+        )
+        for graphs in sizes
+        for n, path in zip(cfg.train_objects, main_data(cfg, graphs), strict=True)
+    ]
+
+
 def rollout_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
-    """Every policy at every object count, on the first seed's run of `rollout_model`."""
-    run = f"{cfg.out}/train/{cfg.rollout_model}_s{cfg.seeds[0]}"
+    """Every policy at every object count, on the first seed's run of `rollout_model`; then
+    those of cfg.model_rollouts, each on its model's first seed."""
     episodes = cfg.rollout_episodes
     if isinstance(episodes, int):
         episodes = [episodes] * len(cfg.rollout_objects)
-    per_count = dict(zip(cfg.rollout_objects, episodes, strict=True))
-    return [
-        RolloutConfig(
-            run=run,
-            policy=PolicyConfig(name=policy),
-            n_objects=n,
-            episodes=per_count[n],
-            seed=cfg.rollout_seed,
-            out=f"{run}/rollout_{policy}_n{n}",
-            progress=False,
-            world=cfg.world,
-            expert=cfg.expert,
-        )
-        for n in cfg.rollout_objects
-        for policy in cfg.rollout_policies
-    ]
+    plans = [(cfg.rollout_model, cfg.rollout_policies, cfg.rollout_objects, episodes)]
+    plans += [(s["model"], s["policies"], s["objects"], s["episodes"]) for s in cfg.model_rollouts]
+    jobs = []
+    for model, policies, objects, counts in plans:
+        run = f"{cfg.out}/train/{model}_s{cfg.seeds[0]}"
+        per_count = dict(zip(objects, counts, strict=True))
+        jobs += [
+            RolloutConfig(
+                run=run,
+                policy=PolicyConfig(name=policy),
+                n_objects=n,
+                episodes=per_count[n],
+                seed=cfg.rollout_seed,
+                out=f"{run}/rollout_{policy}_n{n}",
+                progress=False,
+                world=cfg.world,
+                expert=cfg.expert,
+            )
+            for n in objects
+            for policy in policies
+        ]
+    return jobs
 
 
 def _rollout_done(job: RolloutConfig) -> dict | None:
@@ -310,9 +349,12 @@ def _train_many(runs: list[TrainConfig]) -> list[dict]:
     from pantry.train.loop import train_many  # imported in the worker (the fork server preloads it)
 
     timing: dict[str, float] = {}
+    cpu = time.process_time()  # this worker's CPU time (one training thread): the issue's budget
     finals = train_many(runs, timing)
+    cpu = (time.process_time() - cpu) / len(runs)  # seeds stacked in one job share it
     return [
-        final | {"seconds_per_epoch": timing.get(run.out)} for run, final in zip(runs, finals, strict=True)
+        final | {"seconds_per_epoch": timing.get(run.out), "cpu_seconds": cpu if run.out in timing else None}
+        for run, final in zip(runs, finals, strict=True)
     ]
 
 
@@ -409,10 +451,11 @@ def _optimality(cfg: ReproduceConfig) -> None:
             write_bytes(out / name, sink.getvalue().to_pybytes())
 
 
-def curve_epochs(cfg: ReproduceConfig, graphs: int) -> int:
-    """Epochs of a learning-curve run on `graphs` states per count: about the main runs' number
-    of optimiser steps, at most `curve_epoch_factor` times their epochs."""
-    return min(cfg.curve_epoch_factor * cfg.epochs, -(-cfg.epochs * cfg.train_graphs // graphs))
+def curve_epochs(cfg: ReproduceConfig, graphs: int, model: str = "") -> int:
+    """Epochs of a learning-curve run of `model` on `graphs` states per count: about its main
+    runs' number of optimiser steps, at most `curve_epoch_factor` times their epochs."""
+    own = cfg.runs_of(model)
+    return min(cfg.curve_epoch_factor * own["epochs"], -(-own["epochs"] * own["train_graphs"] // graphs))
 
 
 def _learning_curve(
@@ -429,30 +472,26 @@ def _learning_curve(
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     chosen = [p for p in eval_data if _count_of(p) in cfg.curve_objects]
     runs: list[TrainConfig] = []
-    points: list[tuple[str, str, int]] = []  # (model, run folder, states per count)
-    for graphs in cfg.curve_graphs:
+    points: list[tuple[str, str, int, int]] = []  # (model, run folder, states per count, epochs)
+    sizes = {model: cfg.runs_of(model)["curve_graphs"] for model in cfg.curve_models}
+    for graphs in sorted({g for chosen in sizes.values() for g in chosen}):
         data = [f"{cfg.data_root}/curve/n{n}_g{graphs}_s{cfg.train_seed}" for n in cfg.train_objects]
         for n, path in zip(cfg.train_objects, data, strict=True):
             ensure_dataset(generator_config(base, n, graphs, cfg.train_seed, path, cfg.progress))
-        made = train_configs(
-            cfg,
-            data,
-            cfg.curve_models,
-            [seed],
-            curve_epochs(cfg, graphs),
-            root=keys.CURVE_DIR,
-            tag=f"_g{graphs}",
-        )
-        runs += made
-        points += [(_variant(r.out), r.out, graphs) for r in made]
+        for model in [m for m in cfg.curve_models if graphs in sizes[m]]:
+            epochs = curve_epochs(cfg, graphs, model)
+            made = train_configs(cfg, data, [model], [seed], epochs, root=keys.CURVE_DIR, tag=f"_g{graphs}")
+            runs += made
+            points += [(model, r.out, graphs, epochs) for r in made]
     for model in cfg.curve_models:  # the main run of seed 0 is the largest point
-        points.append((model, f"{cfg.out}/train/{model}_s{seed}", cfg.train_graphs))
+        own = cfg.runs_of(model)
+        points.append((model, f"{cfg.out}/train/{model}_s{seed}", own["train_graphs"], own["epochs"]))
     groups = [[run] for run in runs]  # mixed counts train alone: one job per run
     workers.map(_train_many, groups, _trained)
     jobs = [dataclasses.replace(evaluation, run=r.out, out=f"{r.out}/eval", data=chosen) for r in runs]
     workers.map(evaluate_run, jobs, previous_evaluation)
     rows = []
-    for model, run_out, graphs in points:
+    for model, run_out, graphs, epochs in points:
         path = Path(run_out) / "eval" / keys.EVALUATION_FILE
         if not path.is_file():
             continue
@@ -464,7 +503,7 @@ def _learning_curve(
                         "train_states": graphs * len(cfg.train_objects),
                         "n_objects": int(row["n_objects"]),
                         "accuracy": float(row["accuracy"]),
-                        "epochs": curve_epochs(cfg, graphs) if graphs != cfg.train_graphs else cfg.epochs,
+                        "epochs": epochs,
                     }
                 )
     if rows:
@@ -494,15 +533,8 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
     # OUT holds the runs, evaluations, rollouts and report, each a committed output of its own.
     claim_folder(cfg.out, "reproduce", files=protocol_files(cfg))
     log = _recording(log, stage_seconds := {})
-    base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
-    train_data = [f"{cfg.data_root}/n{n}_s{cfg.train_seed}" for n in cfg.train_objects]
-    gens = [
-        dataclasses.replace(
-            generator_config(base, n, cfg.train_graphs, cfg.train_seed, path, cfg.progress),
-            overwrite=cfg.overwrite,
-        )
-        for n, path in zip(cfg.train_objects, train_data, strict=True)
-    ]
+    train_data = main_data(cfg)
+    gens = main_generators(cfg)
     evaluation = EvaluateConfig(
         run="",
         n_objects=list(cfg.eval_objects),
@@ -618,7 +650,9 @@ class _Plan:
         solves: dict[int, Task] = {}
         # The expert solves each object count's scenes once (a job per count), for every
         # policy's rollout at that count; a count whose rollouts are all done needs none.
-        for job in sorted(rollouts, key=lambda j: -j.n_objects):
+        # Scene k is the same for every job of a count (default_rng([seed, k])): the job with
+        # the most episodes to do solves them for all.
+        for job in sorted(rollouts, key=lambda j: (-j.n_objects, -j.episodes)):
             if job.n_objects not in solves and _rollout_done(job) is None:
                 solves[job.n_objects] = Task(stage, _solve_scenes, _constant(job))
         order = sorted(rollouts, key=lambda j: (-j.n_objects, ROLLOUT_ORDER.get(j.policy.name, 2)))
@@ -780,12 +814,17 @@ def _run_stages(
     eval_data = plan.eval_data()
     trained = [task.result for task in plan.train]
     per_model: dict[str, list[float]] = {}  # s per epoch of the runs trained now
+    cpu: dict[str, list[float]] = {}  # and their CPU seconds per run
     for group, finals in zip(groups, trained, strict=True):
         for run, final in zip(group, finals, strict=True):
             if final.get("seconds_per_epoch") is not None:
                 per_model.setdefault(_variant(run.out), []).append(final["seconds_per_epoch"])
+            if final.get("cpu_seconds") is not None:
+                cpu.setdefault(_variant(run.out), []).append(final["cpu_seconds"])
     for model, seconds in per_model.items():
         log(f"[train {model}, per epoch] {sum(seconds) / len(seconds):.1f} s")
+    for model, seconds in cpu.items():
+        log(f"[train {model}, CPU per run] {sum(seconds) / len(seconds):.1f} s")
 
     if cfg.sim_objects:  # profile=sim: the loop with camera, perception and the arm in PyBullet
         from pantry.reproduce.sim import sim_configs, sim_done, sim_rollout

@@ -199,22 +199,47 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     assert {r["run"] for r in results} == {f"train/{m}_s0" for m in models}
     assert {r["n_objects"] for r in results if r["source"] == "eval"} == {1, 5, 12}
     rollouts = pq.read_table(out / "report" / keys.ROLLOUTS_FILE).to_pylist()
-    assert {(r["policy"], r["n_objects"]) for r in rollouts} == {
+    rolled = {(r["run"], r["policy"], r["n_objects"]): r for r in rollouts}
+    geometric = {(p, n) for (run, p, n) in rolled if run == "train/geometric_s0"}
+    assert geometric == {
         (p, n) for p in ("expert", "masked", "ordered", "verified", "lookahead") for n in (5, 12)
     }
-    # the 12-object scenes sampled on the grown table (world=table_large)
+    # model_rollouts: learned's first seed too, each entry its own policies, counts and episodes
+    assert {(p, n, r["episodes"]) for (run, p, n), r in rolled.items() if run == "train/learned_s0"} == {
+        ("masked", 5, 3),
+        ("masked", 12, 1),
+        ("ordered", 5, 2),
+    }
+    # the expert solved each count's scenes once for both models: scene k is the same scene
+    expert = [
+        pq.read_table(out / "train" / f"{m}_s0" / "rollout_masked_n5" / keys.EPISODES_FILE).to_pylist()
+        for m in ("geometric", "learned")
+    ]
+    assert [e["expert_steps"] for e in expert[0]] == [e["expert_steps"] for e in expert[1]][:2]
+    # model_runs: learned trains on datasets of its own size (60 states per count), 3 epochs,
+    # 90 % of them in the training split; the others on the profile's 40
+    import yaml
+
     from pantry.dataset import read_info
 
+    learned = yaml.safe_load((out / "train" / "learned_s0" / keys.CONFIG_YAML).read_text())
+    assert [Path(d).name for d in learned["data"]] == ["n1_g60_s0", "n3_g60_s0", "n5_g60_s0"]
+    assert (learned["epochs"], learned["train_fraction"], learned["test_fraction"]) == (3, 0.9, 0.05)
+    assert [read_info(d)["config"]["n_graphs"] for d in learned["data"]] == [60, 60, 60]
+    gnn = yaml.safe_load((out / "train" / "gnn_s0" / keys.CONFIG_YAML).read_text())
+    assert [Path(d).name for d in gnn["data"]] == ["n1_s0", "n3_s0", "n5_s0"] and gnn["epochs"] == 2
+    # the 12-object scenes sampled on the grown table (world=table_large)
     info = read_info(next((out / "datasets" / "eval").glob("n12_*")))
     assert info["config"]["world"]["grow_from"] == 10
-    episodes = {(r["policy"], r["n_objects"]): r["episodes"] for r in rollouts}
+    episodes = {(p, n): r["episodes"] for (run, p, n), r in rolled.items() if run == "train/geometric_s0"}
     assert episodes[("masked", 5)] == 2 and episodes[("masked", 12)] == 1  # one count per rollout count
-    # the learning curve: 10 and 20 states per count (3 counts) and the main runs' 40
+    # the learning curve: 10 and 20 states per count (3 counts) and the main runs' 40; learned:
+    # its own curve_graphs (10 per count) and its main run (60 per count)
     curve = pq.read_table(out / "curve" / "learning_curve.parquet").to_pylist()
-    assert sorted((r["model"], r["train_states"]) for r in curve) == sorted(
-        (m, k) for m in ("gnn", "geometric") for k in (30, 60, 120)
+    assert sorted((r["model"], r["train_states"], r["epochs"]) for r in curve) == sorted(
+        [(m, k, e) for m in ("gnn", "geometric") for k, e in ((30, 8), (60, 4), (120, 2))]
+        + [("learned", 30, 12), ("learned", 180, 3)]  # 40 / 10 = 4x, capped at 4; 60 / 10 capped at 4
     )
-    assert {r["epochs"] for r in curve if r["train_states"] == 30} == {2 * 4}  # 40 / 10 = 4x, capped at 4
     report = (out / "report" / keys.REPORT_FILE).read_text()
     assert "### Learning curve" in report and "figures/learning_curve.png" in report
     assert (
@@ -248,6 +273,7 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     assert f"{100 * gnn['accuracy']:.1f} %" in cubes
     labels = json.loads((out / "worlds" / "table_1.2x0.9" / "labels.json").read_text())
     assert labels["training_states"]["relabelled_share"] == 0.0  # the larger table holds every goal
+    _check_issue21_rows(report, results, rolled)
     tree_info = (out / "reference" / "tree.json").read_text()
     # a second run is up to date: no stage trains, scores or rolls out again
     again: list[str] = []
@@ -256,3 +282,90 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
         again.append,
     )
     assert (out / "reference" / "tree.json").read_text() == tree_info
+
+
+def _section(report: str, title: str) -> list[str]:
+    """The table lines of REPORT.md's section `title`."""
+    part = report.split(f"### {title}", 1)[1].split("\n### ", 1)[0]
+    return [line for line in part.splitlines() if line.startswith("| ")]
+
+
+def _row(lines: list[str], first: str) -> list[str]:
+    (found,) = [line for line in lines if line.startswith(f"| {first} |")]
+    return [cell.strip() for cell in found.strip().strip("|").split("|")]
+
+
+def _check_issue21_rows(report: str, results: list[dict], rolled: dict) -> None:
+    """profile=beyond_smoke's issue-21 rows, each against results.parquet, rollouts.parquet or
+    what the profile asked for: a missing or mislabelled row fails here."""
+    evals = [r for r in results if r["source"] == "eval"]
+    # training: learned's 60 states per count of 1, 3 and 5 objects, 3 epochs, one seed
+    training = _section(report, "Training runs")
+    assert _row(training, "learned")[1:6] == ["learns from geometry", "180", "5", "3", "1"]
+    assert _row(training, "geometric")[1:6] == ["given the world's predicates", "120", "5", "2", "1"]
+    assert "`pantry train model=learned 'data=[" in report and "n5_g60_s0]' seed=0 epochs=3" in report
+    # recall per class: each cell the results row's recalls, target / leave / intermediate
+    recall = _section(report, "Recall per class on fresh states")
+    header = [c.strip() for c in recall[0].strip("|").split("|")]
+    learned5 = next(r for r in evals if r["run"] == "train/learned_s0" and r["n_objects"] == 5)
+    cell = _row(recall, "5")[header.index("learned")]
+    shown = [learned5[f"recall_{k}"] for k in keys.LABEL_NAMES]
+    assert cell == " / ".join("–" if v is None else f"{100 * v:.1f}" for v in shown)
+    # issue 21's goals: one row per goal, learned's values, unmet or unmeasured where so
+    goals = _section(report, "Issue 21's goals: learned (learns from geometry)")
+    assert len(goals) == 1 + 11  # the header, 2 training rows, 4 accuracy, 3 closed loop, 2 steps
+    low = min((r for r in evals if r["run"] == "train/learned_s0"), key=lambda r: r["accuracy"])
+    accuracy = _row(goals, "fresh accuracy ≥ 99.5 % at n = 1–20")
+    assert accuracy[1].startswith(f"lowest {100 * low['accuracy']:.2f} % (n = {low['n_objects']}")
+    assert "not measured at n = 2, 3, 4, 6," in accuracy[1] and accuracy[2] == "**no**"
+    assert _row(goals, "fresh accuracy ≥ 98.0 % at n = 100")[1:] == ["not measured", "–"]
+    assert _row(goals, "closed loop masked ≥ 99.5 % of 500 episodes at n = 15")[1:] == ["not run", "–"]
+    assert _row(goals, "training states ≤ 200,000, scenes ≤ 10 objects")[1:] == [
+        "180 states, ≤ 5 objects",
+        "yes",
+    ]
+    steps = _row(goals, "mean steps ≤ 1.01x the expert's (masked)")
+    want = [rolled[("train/learned_s0", "masked", n)]["mean_steps_ratio"] for n in (5, 12)]
+    assert steps[1] == ", ".join("–" if v is None else f"{v:.3f} at n = {n}" for n, v in zip((5, 12), want))
+    assert steps[2] == ("yes" if None not in want and max(want) <= 1.01 else "**no**")
+
+
+def test_model_runs_and_rollouts_change_only_the_model_they_name(tmp_path) -> None:
+    from pantry.reproduce.protocol import main_generators, rollout_configs, train_configs
+
+    cfg = to_schema(compose_config("reproduce", ["profile=beyond_smoke", f"out={tmp_path}"]))
+    runs = {Path(r.out).name: r for r in train_configs(cfg, protocol.main_data(cfg))}
+    assert runs["learned_s0"].epochs == 3 and runs["learned_s0"].train_fraction == 0.9
+    assert runs["gnn_s0"].epochs == 2 and runs["gnn_s0"].train_fraction == 0.7  # TrainConfig's default
+    assert runs["gnn_s0"].lr_schedule == runs["learned_s0"].lr_schedule == "cosine"  # the profile's, kept
+    # one dataset per count for each size: the profile's 40 and learned's 60
+    sizes = sorted((Path(g.out).name, g.n_graphs) for g in main_generators(cfg))
+    assert sizes == sorted([(f"n{n}_s0", 40) for n in (1, 3, 5)] + [(f"n{n}_g60_s0", 60) for n in (1, 3, 5)])
+    learned = [
+        (j.policy.name, j.n_objects, j.episodes) for j in rollout_configs(cfg) if "learned_s0" in j.run
+    ]
+    assert sorted(learned) == [("masked", 5, 3), ("masked", 12, 1), ("ordered", 5, 2)]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("+model_runs.mlp={epochs: 2}", r"model_runs.mlp: 'mlp' is not one of the trained models"),
+        ("+model_runs.gnn={lr: 0.1}", r"model_runs.gnn takes train_graphs, epochs, seeds"),
+        ("+model_runs.gnn={seeds: 2}", r"model_runs.gnn.seeds must be a count in 1..1"),
+        ("+model_runs.gnn={train_graphs: 20}", r"model_runs.gnn.curve_graphs must be counts in 10..19"),
+        (
+            "model_rollouts=[{model: geometric, policies: [masked], objects: [5], episodes: [4]}]",
+            r"model_rollouts\[0\]: geometric masked at n=5 comes twice",
+        ),
+        (
+            "model_rollouts=[{model: learned, policies: [masked], objects: [5, 12], episodes: [4]}]",
+            r"model_rollouts\[0\].episodes must be one count",
+        ),
+    ],
+)
+def test_a_bad_model_run_or_rollout_is_one_line(override: str, message: str) -> None:
+    from pantry.errors import PantryError
+
+    with pytest.raises(PantryError, match=message):
+        to_schema(compose_config("reproduce", ["profile=beyond_smoke", override]))
