@@ -66,10 +66,11 @@ def train_command(run: Path, option: str) -> str:
 
 
 def rollout_command(inputs: dict, run: str) -> str:
-    """`pantry rollout run=RUN policy=P n_objects=N episodes=E seed=S` of a rollout's provenance."""
+    """`pantry rollout run=RUN policy=P n_objects=N episodes=E seed=S` of a rollout's provenance
+    (in the run's own world, as the rollout's default world_from_run=true takes it)."""
     words = ["pantry", "rollout", f"run={run}"]
     words += [f"{k}={inputs[k]}" for k in ("policy", "n_objects", "episodes", "seed") if k in inputs]
-    return shlex.join(words) + " world=table_large"
+    return shlex.join(words)
 
 
 def _main_runs(sweep: Path) -> list[Path]:
