@@ -158,33 +158,57 @@ class LookaheadPolicy(ModelPolicy):
         those that keep every rule, then those that lead to a new state against an expert
         rule, then one back to a visited state. Legality is `LegalMoves`' (a target move
         among the candidates is legal; an intermediate one is, with a qualifying pose).
+
+        A move against a rule is set aside unjudged: its pose scan (the costly part) runs
+        only when fewer than `width` moves keep every rule. At 50 objects most free objects
+        stand at their goals, so this spares dozens of scans a state and changes no answer
+        (the scans are pure functions of the state, and the revisit taken is still the
+        first of the order).
         """
         state = Scene(self.scene.object_types, self.scene.sizes, pos, self.scene.goal, self.scene.table)
         at_goal = np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL, axis=1)
         kept: list[Option] = []
-        against: list[Option] = []
-        revisit: Option | None = None
-        for flat in ordered_moves(probs, self.legal.candidates(pos)):
-            node, column = divmod(int(flat), len(KINDS))
-            kind = KINDS[column]
+        against: list[tuple[int, int, int]] = []  # (rank, node, kind) against a rule: judged if needed
+        revisit: tuple[int, Option] | None = None  # (rank in the order, option): the first one
+
+        def option_of(node: int, kind: int) -> Option | None:
             dest = self.scene.goal[node] if kind == TARGET else expert.intermediate(state, node)
             if dest is None:
-                continue
+                return None
             after = pos.copy()
             after[node] = dest
-            option = Option(node, kind, dest, after)
-            if state_key(after) in memory.visited:
-                revisit = revisit or option
-            elif at_goal[node] or (kind == INTERMEDIATE and memory.parked[node]):
-                against.append(option)
+            return Option(node, kind, dest, after)
+
+        for rank, flat in enumerate(ordered_moves(probs, self.legal.candidates(pos))):
+            node, column = divmod(int(flat), len(KINDS))
+            kind = KINDS[column]
+            if at_goal[node] or (kind == INTERMEDIATE and memory.parked[node]):
+                against.append((rank, node, kind))
+                continue
+            option = option_of(node, kind)
+            if option is None:
+                continue
+            if state_key(option.after) in memory.visited:
+                revisit = revisit or (rank, option)
             else:
                 kept.append(option)
                 if len(kept) == width:
-                    break
-        ordered = kept + against
+                    return kept
+        ordered = kept
+        for rank, node, kind in against:
+            option = option_of(node, kind)
+            if option is None:
+                continue
+            if state_key(option.after) in memory.visited:
+                if revisit is None or rank < revisit[0]:
+                    revisit = (rank, option)
+            else:
+                ordered.append(option)
+                if len(ordered) == width:
+                    return ordered
         if not ordered and revisit is not None:
-            ordered = [revisit]
-        return ordered[:width]
+            ordered = [revisit[1]]
+        return ordered
 
 
 def _same_move(a: Option, b: Option) -> bool:
