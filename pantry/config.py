@@ -489,6 +489,9 @@ class TrainConfig:
     # Training for generalisation (pantry/train/schedule.py)
     lr_schedule: str = "constant"  # constant (the paper) | cosine | onecycle
     class_weighted: bool = False  # inverse-frequency class weights in the loss
+    # > 0: an intermediate label's loss aims at p(intermediate) = 1 - this, the rest on leave, so
+    # that confident targets outrank parkings (the expert's order; pantry.train.loop.seed_losses)
+    intermediate_smoothing: float = 0.0
     patience: int = 0  # > 0: stop after this many epochs without a better val accuracy
     select: str = "last"  # last: the last epoch's weights | best_val: the best val accuracy's
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -538,6 +541,10 @@ class TrainConfig:
             self.lr_schedule in schedules, f"lr_schedule must be one of {schedules}, got {self.lr_schedule!r}"
         )
         _require(self.patience >= 0, f"patience must be >= 0 (0: off), got {self.patience!r}")
+        _require(
+            0 <= self.intermediate_smoothing < 0.5,
+            f"intermediate_smoothing must be in [0, 0.5) (argmax stays intermediate), got {self.intermediate_smoothing!r}",
+        )
         _require(self.select in ("last", "best_val"), f"select must be last or best_val, got {self.select!r}")
         _require(self.score_every >= 1, f"score_every must be >= 1, got {self.score_every!r}")
         _require(self.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {self.checkpoint_every!r}")

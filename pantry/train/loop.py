@@ -307,12 +307,31 @@ def build_cohort(members: list[Member]) -> Cohort:
     return Cohort(members, model, optimiser, batches, scored)
 
 
-def seed_losses(logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+def seed_losses(
+    logits: torch.Tensor, y: torch.Tensor, weights: torch.Tensor | None, smoothing: float = 0.0
+) -> torch.Tensor:
     """(S,) each seed's mean cross-entropy of logits (S, N, C) against labels (S, N); with
     class weights (S, C) the weighted mean, as `F.cross_entropy(weight=...)` takes it: the sum
-    of weighted losses over the sum of the labels' weights."""
-    n_seeds = logits.shape[0]
-    per_node = F.cross_entropy(logits.flatten(0, 1), y.flatten(), reduction="none").view(n_seeds, -1)
+    of weighted losses over the sum of the labels' weights.
+
+    `smoothing` > 0 (`intermediate_smoothing`) moves that share of an `intermediate` label's
+    mass to `leave`: its loss is -(1 - s) log p(intermediate) - s log p(leave), which is least
+    at p(intermediate) = 1 - s. The other labels keep theirs, so a confident `target` ends
+    above every `intermediate` in probability, the expert's order of moves (a move to a goal
+    before any parking), which the masked policy's ranking of all moves by one probability
+    follows; an argmax needs only p(intermediate) above the others.
+    """
+    n_seeds, n_classes = logits.shape[0], logits.shape[-1]
+    flat, labels = logits.flatten(0, 1), y.flatten()
+    if smoothing > 0:
+        soft = torch.eye(n_classes, dtype=flat.dtype, device=flat.device)
+        soft[keys.INTERMEDIATE, keys.INTERMEDIATE], soft[keys.INTERMEDIATE, keys.LEAVE] = (
+            1.0 - smoothing,
+            smoothing,
+        )
+        per_node = -(soft[labels] * flat.log_softmax(dim=1)).sum(dim=1).view(n_seeds, -1)
+    else:
+        per_node = F.cross_entropy(flat, labels, reduction="none").view(n_seeds, -1)
     if weights is None:
         return per_node.mean(dim=1)
     w = weights.gather(1, y)  # (S, N): each node's label weight
@@ -333,7 +352,7 @@ def train_epoch(cohort: Cohort) -> None:
     for graphs in batches.batches(orders, size):
         x, batch, n_graphs, y = batches.take(graphs)  # (S, N, F), (N,), G, (S, N)
         logits = model(x, batch, n_graphs)  # (S, N, C)
-        loss = seed_losses(logits, y, weights).sum()
+        loss = seed_losses(logits, y, weights, cohort.cfg.intermediate_smoothing).sum()
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()

@@ -53,6 +53,47 @@ def test_seed_losses_are_torchs_weighted_cross_entropy_per_seed() -> None:
         )
 
 
+def test_intermediate_smoothing_is_the_soft_label_cross_entropy() -> None:
+    """By hand: an intermediate label's loss is -(1 - s) log p(I) - s log p(L); others unchanged."""
+    gen = torch.Generator().manual_seed(1)
+    logits = torch.randn(2, 30, 3, generator=gen)
+    y = torch.randint(0, 3, (2, 30), generator=gen)
+    s = 0.2
+    logp = logits.log_softmax(dim=-1)
+    hand = torch.where(
+        y == keys.INTERMEDIATE,
+        -(1 - s) * logp[..., keys.INTERMEDIATE] - s * logp[..., keys.LEAVE],
+        -logp.gather(-1, y.unsqueeze(-1)).squeeze(-1),
+    )
+    assert torch.allclose(seed_losses(logits, y, None, s), hand.mean(dim=1))
+    weights = torch.rand(2, 3, generator=gen) + 0.1
+    w = weights.gather(1, y)
+    assert torch.allclose(seed_losses(logits, y, weights, s), (hand * w).sum(1) / w.sum(1))
+    assert torch.allclose(seed_losses(logits, y, None, 0.0), seed_losses(logits, y, None))
+
+
+def test_intermediate_smoothing_caps_the_intermediate_probability_at_one_minus_s() -> None:
+    """Minimising the loss of one intermediate and one target node by gradient descent: the
+    intermediate's probability goes to 1 - s (its minimiser), the target's towards 1."""
+    logits = torch.zeros(1, 2, 3, requires_grad=True)
+    y = torch.tensor([[keys.INTERMEDIATE, keys.TARGET]])
+    optimiser = torch.optim.Adam([logits], lr=0.05)
+    for _ in range(3000):
+        optimiser.zero_grad()
+        seed_losses(logits, y, None, 0.25).sum().backward()
+        optimiser.step()
+    p = logits.detach().softmax(dim=-1)[0]
+    assert float(p[0, keys.INTERMEDIATE]) == pytest.approx(0.75, abs=2e-3)
+    assert float(p[0, keys.LEAVE]) == pytest.approx(0.25, abs=2e-3)
+    assert float(p[1, keys.TARGET]) > 0.99
+
+
+def test_intermediate_smoothing_out_of_range_is_refused() -> None:
+    for bad in ("-0.1", "0.5"):
+        with pytest.raises((ValueError, PantryError), match="intermediate_smoothing"):
+            to_schema(compose_config("train", [f"intermediate_smoothing={bad}"]))
+
+
 def test_a_class_weighted_run_matches_a_plain_weighted_loop(data: Path, tmp_path) -> None:
     """The simplest form: torch's Adam, F.cross_entropy(weight=...) over the split's labels."""
     cfg = config(data, tmp_path / "run", 4, "epochs=2", "class_weighted=true")
