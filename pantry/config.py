@@ -936,8 +936,10 @@ class ReproduceConfig:
     # Main runs of a model trained otherwise than the rest (profile=beyond: model=learned at
     # issue 21's size): model option -> any of `train_graphs` (states per count, on datasets of
     # its own), `epochs`, `seeds` (a count: the first that many of `seeds`), `train_options`
-    # (over the profile's) and `curve_graphs` (its learning curve's sizes, if curve_models has
-    # it). Its evaluations, worlds and learning curve follow its runs.
+    # (over the profile's), `curve_graphs` (its learning curve's sizes, if curve_models has
+    # it), `worlds_per_count` (> 0: each count's states split over that many worlds drawn
+    # around `world`, pantry.dataset.varied; `base_share` of them `world` itself). Its
+    # evaluations, worlds and learning curve follow its runs.
     model_runs: dict[str, dict[str, Any]] = field(default_factory=dict)
     # Closed-loop rollouts of other models' first seed besides rollout_model's, each entry
     # {model: option, policies: [...], objects: [...], episodes: [one per objects entry]}; the
@@ -1117,6 +1119,11 @@ class ReproduceConfig:
                     key in known and key not in ("data", "seed", "out", "model", "evaluate"),
                     f"{what}.train_options.{key} is not a `pantry train` option this protocol lets a profile set",
                 )
+            worlds, share = runs.get("worlds_per_count", 0), runs.get("base_share", 0)
+            _require(
+                isinstance(worlds, int) and worlds >= 0 and isinstance(share, int) and 0 <= share <= worlds,
+                f"{what}: worlds_per_count must be >= 0 and base_share in 0..worlds_per_count, got {worlds!r}, {share!r}",
+            )
             curve = runs.get("curve_graphs", self.curve_graphs)
             _require(
                 all(isinstance(g, int) and 10 <= g < graphs for g in curve),
@@ -1161,6 +1168,8 @@ class ReproduceConfig:
             "seeds": self.seeds[: runs.get("seeds", len(self.seeds))],
             "train_options": {**self.train_options, **runs.get("train_options", {})},
             "curve_graphs": list(runs.get("curve_graphs", self.curve_graphs)),
+            "worlds_per_count": runs.get("worlds_per_count", 0),
+            "base_share": runs.get("base_share", 0),
         }
 
 
@@ -1170,6 +1179,8 @@ MODEL_RUN_KEYS = (
     "seeds",
     "train_options",
     "curve_graphs",
+    "worlds_per_count",
+    "base_share",
 )  # ReproduceConfig.model_runs
 
 

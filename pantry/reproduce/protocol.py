@@ -224,8 +224,8 @@ def train_configs(
         model = model_config(name, **extra)
         own = cfg.runs_of(name)
         data = train_data
-        if epochs is None and name in cfg.model_runs and own["train_graphs"] != cfg.train_graphs:
-            data = main_data(cfg, own["train_graphs"])
+        if epochs is None and _own_data(cfg, name):
+            data = [g.out for g in model_generators(cfg, name, own["train_graphs"], cfg.data_root)]
         for seed in (own["seeds"] if epochs is None else cfg.seeds) if seeds is None else seeds:
             runs.append(
                 TrainConfig(
@@ -252,20 +252,47 @@ def main_data(cfg: ReproduceConfig, graphs: int | None = None) -> list[str]:
     return [f"{cfg.data_root}/n{n}{size}_s{cfg.train_seed}" for n in cfg.train_objects]
 
 
-def main_generators(cfg: ReproduceConfig) -> list[GenerateConfig]:
-    """`pantry generate` of every main run's training datasets: train_graphs per count, and
-    each other size that cfg.model_runs asks for."""
+def model_generators(cfg: ReproduceConfig, name: str, graphs: int, root: str) -> list[GenerateConfig]:
+    """`pantry generate` of model option `name`'s training data of `graphs` states per count:
+    in the protocol's world (root/n<N>_g<graphs>_s<seed>), or, where cfg.model_runs gives it
+    worlds_per_count, split over that many worlds drawn around it (pantry.dataset.varied:
+    root/varied_g<graphs>_w<W>_b<B>_s<seed>/n<N>_w<i>)."""
+    own = cfg.runs_of(name)
+    if own["worlds_per_count"]:
+        from pantry.dataset.varied import varied_datasets  # only a profile that asks for it needs it
+
+        w, b = own["worlds_per_count"], own["base_share"]
+        folder = f"{root}/varied_g{graphs}_w{w}_b{b}_s{cfg.train_seed}"
+        made = varied_datasets(cfg.world, cfg.expert, cfg.train_objects, graphs, w, cfg.train_seed, folder, b)
+        return [dataclasses.replace(g, progress=cfg.progress, overwrite=cfg.overwrite) for g in made]
     base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
-    sizes = [cfg.train_graphs] + sorted(
-        {cfg.runs_of(m)["train_graphs"] for m in cfg.model_runs} - {cfg.train_graphs}
-    )
+    paths = [f"{root}/n{n}_g{graphs}_s{cfg.train_seed}" for n in cfg.train_objects]
+    if root == cfg.data_root:
+        paths = main_data(cfg, graphs)
     return [
         dataclasses.replace(
             generator_config(base, n, graphs, cfg.train_seed, path, cfg.progress), overwrite=cfg.overwrite
         )
-        for graphs in sizes
-        for n, path in zip(cfg.train_objects, main_data(cfg, graphs), strict=True)
+        for n, path in zip(cfg.train_objects, paths, strict=True)
     ]
+
+
+def _own_data(cfg: ReproduceConfig, name: str) -> bool:
+    """Whether model option `name`'s main runs train on data of their own (cfg.model_runs)."""
+    own = cfg.runs_of(name)
+    return name in cfg.model_runs and (
+        own["train_graphs"] != cfg.train_graphs or bool(own["worlds_per_count"])
+    )
+
+
+def main_generators(cfg: ReproduceConfig) -> list[GenerateConfig]:
+    """`pantry generate` of every main run's training datasets: train_graphs per count, and
+    each other size or set of worlds that cfg.model_runs asks for (each dataset once)."""
+    gens = model_generators(cfg, "", cfg.train_graphs, cfg.data_root)
+    for name in cfg.model_runs:
+        if _own_data(cfg, name):
+            gens += model_generators(cfg, name, cfg.runs_of(name)["train_graphs"], cfg.data_root)
+    return list({g.out: g for g in gens}.values())
 
 
 def rollout_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
@@ -469,16 +496,17 @@ def _learning_curve(
     from pantry.atomic import write_bytes
 
     seed = cfg.seeds[0]
-    base = {"world": dataclasses.asdict(cfg.world), "expert": dataclasses.asdict(cfg.expert)}
     chosen = [p for p in eval_data if _count_of(p) in cfg.curve_objects]
     runs: list[TrainConfig] = []
     points: list[tuple[str, str, int, int]] = []  # (model, run folder, states per count, epochs)
     sizes = {model: cfg.runs_of(model)["curve_graphs"] for model in cfg.curve_models}
     for graphs in sorted({g for chosen in sizes.values() for g in chosen}):
-        data = [f"{cfg.data_root}/curve/n{n}_g{graphs}_s{cfg.train_seed}" for n in cfg.train_objects]
-        for n, path in zip(cfg.train_objects, data, strict=True):
-            ensure_dataset(generator_config(base, n, graphs, cfg.train_seed, path, cfg.progress))
         for model in [m for m in cfg.curve_models if graphs in sizes[m]]:
+            # the main runs' kind of data (one world, or varied ones), smaller
+            gens = model_generators(cfg, model, graphs, f"{cfg.data_root}/{keys.CURVE_DIR}")
+            for gen in gens:
+                ensure_dataset(dataclasses.replace(gen, overwrite=False))
+            data = [g.out for g in gens]
             epochs = curve_epochs(cfg, graphs, model)
             made = train_configs(cfg, data, [model], [seed], epochs, root=keys.CURVE_DIR, tag=f"_g{graphs}")
             runs += made

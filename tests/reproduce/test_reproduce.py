@@ -369,3 +369,28 @@ def test_a_bad_model_run_or_rollout_is_one_line(override: str, message: str) -> 
 
     with pytest.raises(PantryError, match=message):
         to_schema(compose_config("reproduce", ["profile=beyond_smoke", override]))
+
+
+def test_model_runs_can_train_on_worlds_drawn_around_the_protocols(tmp_path) -> None:
+    """worlds_per_count: learned's datasets split over worlds of pantry.dataset.varied, the rest
+    of the models on the protocol's own world."""
+    varied = pytest.importorskip("pantry.dataset.varied")
+    from pantry.reproduce.protocol import main_generators, train_configs
+
+    overrides = ["profile=beyond_smoke", f"out={tmp_path}", "+model_runs.learned.worlds_per_count=2"]
+    overrides += ["+model_runs.learned.base_share=1"]
+    cfg = to_schema(compose_config("reproduce", overrides))
+    gens = main_generators(cfg)
+    own = [g for g in gens if "/varied_" in g.out]
+    want = varied.varied_datasets(cfg.world, cfg.expert, [1, 3, 5], 60, 2, 0, "x", 1)
+    assert [(g.n_objects, g.n_graphs, g.seed, g.world) for g in own] == [
+        (g.n_objects, g.n_graphs, g.seed, g.world) for g in want
+    ]
+    assert (
+        own[0].world == cfg.world and own[1].world != cfg.world
+    )  # base_share 1: the first is the protocol's
+    runs = {Path(r.out).name: r for r in train_configs(cfg, protocol.main_data(cfg))}
+    assert runs["learned_s0"].data == [g.out for g in own]
+    assert all(g.world == cfg.world for g in gens if g not in own) and runs[
+        "gnn_s0"
+    ].data == protocol.main_data(cfg)
