@@ -750,6 +750,7 @@ class SimConfig:
             _require(value > 0, f"sim.{name} must be > 0, got {value!r}")
 
 
+SIM_CONDITIONS = ("truth", "camera", "camera_noisy")  # profile=sim: perception, and the camera's depth noise
 PERCEPTIONS = ("truth", "camera")  # what the policy sees: the simulator's poses, or a depth camera's estimate
 EXECUTORS = ("teleport", "arm")  # how a move happens: the world's transition, or a simulated pick-and-place
 
@@ -915,9 +916,12 @@ class ReproduceConfig:
     # ([]: skipped), on `sim_world` (profile=sim: conf/world/sim.yaml).
     sim_objects: list[int] = field(default_factory=list)
     sim_policies: list[str] = field(default_factory=lambda: ["expert", "masked"])
-    sim_episodes: int = 10
+    sim_episodes: Any = 10  # per rollout, or a list: one number per sim_objects entry
     sim_depth_noise: float = 0.005  # the noisy camera: depth noise std, as a fraction of the depth
     sim_dropout: float = 0.05  # and the fraction of pixels without a reading
+    # Which of those rollouts run, by the folder names under OUT/sim/, `<policy>_<condition>_n<n>`
+    # (conditions SIM_CONDITIONS), e.g. expert_camera_noisy_n15; []: every combination.
+    sim_rows: list[str] = field(default_factory=list)
     # The rule-based reference (profile=beyond, pantry.evaluate.reference): a decision tree of
     # at most `reference_depth` levels over geometric's features, fitted on the first seed's
     # training split, scored on the evaluation data and the world variants. 0: skipped.
@@ -978,13 +982,32 @@ class ReproduceConfig:
             not any(p in MODEL_POLICIES for p in self.sim_policies) or self.rollout_model in self.models,
             f"rollout_model={self.rollout_model!r} must be one of the trained models {self.models}",
         )
+        episodes = self.sim_episodes
+        if isinstance(episodes, int) and not isinstance(episodes, bool):
+            episodes = [episodes] * len(self.sim_objects)
         _require(
-            1 <= self.sim_episodes <= MAX_EPISODES,
-            f"sim_episodes must be in 1..{MAX_EPISODES}, got {self.sim_episodes!r}",
+            isinstance(episodes, list)
+            and len(episodes) == len(self.sim_objects)
+            and all(
+                isinstance(e, int) and not isinstance(e, bool) and 1 <= e <= MAX_EPISODES for e in episodes
+            )
+            and (not isinstance(self.sim_episodes, int) or 1 <= self.sim_episodes <= MAX_EPISODES),
+            f"sim_episodes must be a count in 1..{MAX_EPISODES} or one per sim_objects "
+            f"({len(self.sim_objects)}), got {self.sim_episodes!r}",
         )
+        self.sim_episodes = list(episodes) if isinstance(self.sim_episodes, list) else self.sim_episodes
         _require(
             all(isinstance(n, int) and 1 <= n <= MAX_OBJECTS for n in self.sim_objects),
             f"sim_objects must be counts in 1..{MAX_OBJECTS}, got {self.sim_objects!r}",
+        )
+        combinations = [
+            f"{p}_{c}_n{n}" for n in self.sim_objects for p in self.sim_policies for c in SIM_CONDITIONS
+        ]
+        unknown = [row for row in self.sim_rows if row not in combinations] or [None]
+        _require(
+            unknown == [None],
+            f"sim_rows: {unknown[0]!r} is not one of sim_policies x {SIM_CONDITIONS} x sim_objects "
+            f"(<policy>_<condition>_n<n>: {combinations[:2]}, ...)",
         )
         _require(
             not self.sim_objects or bool(self.sim_world.objects),

@@ -1,10 +1,12 @@
 # @package _global_
-# The loop in the simulator (docs/sim.md): the project's best model, geometric (README: the
-# per-model sweep), trained on mixed counts 1..10 of the simulated world itself (world=sim: its
-# clearance and stacking rules are the arm's), scored on fresh states of 5 and 15 objects, then
-# the expert and geometric's masked policy on the rail-mounted Panda with truth, noise-free and
-# noisy camera perception at 5 and 15 objects. 7.4 min on 2 shared cores at load 0.3-4.4
-# (train 46 s, simulate 396 s), 12.5 min at load 4.6-7.6: docs/sim.md.
+# The loop in the simulator (docs/sim.md), issue 20's rows, each judged on the settled simulator:
+# the expert with the noise-free camera and with the noisy one (depth noise 0.5 %, 5 % dropout)
+# at 5 and 15 objects, and the masked policy of the project's best model for world=sim at 15,
+# every one on the physics arm (executor=arm, perception=camera), 100 episodes each. The model,
+# geometric (given the world's predicates, computed on the belief), is trained on mixed counts
+# 1..10 of the simulated world itself (world=sim: its clearance and stacking rules are the arm's)
+# and scored on fresh states of 5 and 15 objects. About 4 hours of CPU (n = 15: ~30 s an episode),
+# jobs=2 runs two rollouts at a time: docs/sim.md.
 #   pantry reproduce profile=sim out=runs/sim
 defaults:
   - /world@sim_world: sim
@@ -34,6 +36,12 @@ rollout_episodes: 1
 rollout_seed: 2000
 sim_objects: [5, 15]
 sim_policies: [expert, masked]
-sim_episodes: 10
+sim_episodes: 100
 sim_depth_noise: 0.005
 sim_dropout: 0.05
+sim_rows:  # <policy>_<condition>_n<n> (sim_rows=[] runs truth, camera and camera_noisy for both policies at both counts)
+  - expert_camera_n5
+  - expert_camera_noisy_n5
+  - expert_camera_n15
+  - expert_camera_noisy_n15
+  - masked_camera_n15

@@ -17,6 +17,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from pantry import keys
+from pantry.config import model_facts
 from pantry.dataset.reader import read_info
 from pantry.errors import PantryError
 from pantry.outputs import read_manifest
@@ -110,8 +111,13 @@ def _model_lines(root: Path, rows: list[dict]) -> list[str]:
             else "?"
         )
         clearance = (config.get("model") or {}).get("clearance")
+        try:
+            sees = f", {model_facts(model).sees}"  # what the network is handed
+        except PantryError:
+            sees = ""
         lines.append(
-            f"The model policies plan with `{model}` ({Path(run).name}), trained on {trained} "
+            f"The model policies plan with `{model}` ({Path(run).name}{sees}, computed on the robot's "
+            f"belief), trained on {trained} "
             f"of a world with gripper clearance {world.get('gripper_clearance', '?')} m "
             f"(the model's: {clearance} m); its label accuracy on fresh states: {accuracy or '–'}."
         )
@@ -169,7 +175,8 @@ def sim_section(root: Path) -> list[str]:
             parts = [
                 f"{t.get(k, 0.0):.3f}" for k in ("render_s", "perception_s", "planning_s", "arm_s", "step_s")
             ]
-            costs.append([*head, t.get("steps"), *parts])
+            cpu = t.get("cpu_step_s")  # older timing files lack it
+            costs.append([*head, t.get("steps"), *parts, "–" if cpu is None else f"{cpu:.3f}"])
     lines = [
         "## Simulation: camera, perception, planner and arm (profile=sim)",
         "",
@@ -184,6 +191,13 @@ def sim_section(root: Path) -> list[str]:
         "the simulator did not. Every row uses the arm "
         "(on 0.30 m finger rods, a stated hardware choice), `world=sim` with the simulator's "
         "stacking rules (no overhang) and the same scenes.",
+        "",
+        "What each row is handed: `camera` and `camera_noisy` rows start with no copy of the true "
+        "poses; per step the robot gets the renderer's depth and colour frames and its instance "
+        "masks (standing in for a learned segmenter: they group pixels, never name an object), the "
+        "catalog's sizes and the goals, and plans on its belief from those; `truth` rows plan on "
+        "the simulator's poses. Success, false successes and failures and the pose error are "
+        "against the settled simulator's truth, never the belief.",
         "",
         *_tolerance_lines(rows),
         *_model_lines(root, rows),
@@ -231,7 +245,9 @@ def sim_section(root: Path) -> list[str]:
             "### Seconds per step",
             "",
             "Mean wall time per step on the machine that ran it (render, perception, the policy's "
-            "planning, the arm's planning and motion with the settling physics).",
+            "planning, the arm's planning and motion with the settling physics; under other jobs' "
+            "load it grows), and the process's CPU seconds per step, look to end of move (the "
+            "step's own cost).",
             "",
             *table(
                 [
@@ -244,6 +260,7 @@ def sim_section(root: Path) -> list[str]:
                     "planning",
                     "arm",
                     "step",
+                    "CPU / step",
                 ],
                 costs,
             ),

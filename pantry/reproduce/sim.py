@@ -1,6 +1,6 @@
 """The simulated loop of `pantry reproduce` (profile=sim): the arm with truth and camera perception.
 
-    sim_configs(cfg)    # one RolloutConfig per object count x policy x condition
+    sim_configs(cfg)    # one RolloutConfig per object count x policy x condition (or those of cfg.sim_rows)
     sim_rollout(job)    # its metrics (reused when OUT/sim/<name> holds this very rollout)
 
 Conditions: `truth` (the simulator's poses), `camera` (noise-free depth) and
@@ -18,6 +18,7 @@ from pathlib import Path
 from pantry import keys
 from pantry.config import (
     MODEL_POLICIES,
+    SIM_CONDITIONS,
     CameraConfig,
     PolicyConfig,
     ReproduceConfig,
@@ -28,7 +29,7 @@ from pantry.errors import PantryError
 from pantry.outputs import check_out
 from pantry.provenance import read_provenance
 
-CONDITIONS = ("truth", "camera", "camera_noisy")  # perception, and the camera's depth noise
+CONDITIONS = SIM_CONDITIONS  # truth, camera, camera_noisy: perception, and the camera's depth noise
 LOG_START = (
     "1767225600000000000"  # 2026-01-01 UTC in ns: a fixed log clock, the same protocol writes the same logs
 )
@@ -37,10 +38,17 @@ TIMING_FILE = "sim_timing.json"  # pantry.sim.loop_metrics.TIMING_FILE (not impo
 
 def sim_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
     run = f"{cfg.out}/train/{cfg.rollout_model}_s{cfg.seeds[0]}"
+    episodes = cfg.sim_episodes
+    if isinstance(episodes, int):
+        episodes = [episodes] * len(cfg.sim_objects)
+    per_count = dict(zip(cfg.sim_objects, episodes, strict=True))
     jobs = []
     for n in cfg.sim_objects:
         for policy in cfg.sim_policies:
             for condition in CONDITIONS:
+                name = f"{policy}_{condition}_n{n}"
+                if cfg.sim_rows and name not in cfg.sim_rows:
+                    continue
                 noisy = condition == "camera_noisy"
                 camera = CameraConfig(
                     depth_noise=cfg.sim_depth_noise if noisy else 0.0,
@@ -51,9 +59,9 @@ def sim_configs(cfg: ReproduceConfig) -> list[RolloutConfig]:
                         run=run if policy in MODEL_POLICIES else "",
                         policy=PolicyConfig(name=policy),
                         n_objects=n,
-                        episodes=cfg.sim_episodes,
+                        episodes=per_count[n],
                         seed=cfg.rollout_seed,
-                        out=f"{cfg.out}/sim/{policy}_{condition}_n{n}",
+                        out=f"{cfg.out}/sim/{name}",
                         progress=False,
                         log_start=LOG_START,
                         world=cfg.sim_world,

@@ -49,12 +49,15 @@ STABLE_MARGIN = 0.003  # metres: scenes whose stacks' centres of mass come close
 
 @dataclass
 class StepCost:
-    """Seconds per part of one step."""
+    """Seconds per part of one step (wall), and the step's CPU time."""
 
     render: float = 0.0
     perception: float = 0.0
     planning: float = 0.0
     arm: float = 0.0
+    # The process's CPU seconds from the look to the end of the move (the policy's choice between
+    # them included): the step's own cost, which the wall times above are not under other load.
+    cpu: float = 0.0
 
 
 @dataclass
@@ -146,6 +149,7 @@ class SimWorld:
         """The robot's belief now (see the module docstring); records pose error and drift."""
         cost = StepCost()
         self.stats.cost.append(cost)
+        self._cpu_clock = time.process_time()
         truth = self.sim.poses()
         self.stats.drift = max(self.stats.drift, float(np.abs(truth - state.pos).max()))
         yaw = np.zeros(state.n)
@@ -171,6 +175,7 @@ class SimWorld:
         self.uncertainty[seen] = uncertainty[seen]
         self.lost = np.flatnonzero(np.isnan(self.belief).any(axis=1))
         self.prior = self.belief.copy()
+        cost.cpu = time.process_time() - self._cpu_clock  # a last look, with no move after it
         out = state.copy()
         if len(self.lost):
             if not self.stats.failure:
@@ -278,6 +283,7 @@ class SimWorld:
                 i, before, self.sim.poses(), self.sim.tilts(), np.asarray(dest, float), self.cfg.sim
             )
         cost.arm = time.perf_counter() - clock
+        cost.cpu = time.process_time() - self._cpu_clock
         self.stats.sim_time = (self.sim.steps - self.steps0) * self.cfg.sim.time_step
         if not reason:  # the next look measures where it is; the command only says where to look first
             self.prior[i] = self.placed

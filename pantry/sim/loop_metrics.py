@@ -110,10 +110,11 @@ def sim_metrics(results: list[EpisodeResult], unstable: int | None) -> dict:
 
 
 def timing(results: list[EpisodeResult]) -> dict:
-    """Mean seconds per step of render, perception, planning and arm (sim_timing.json)."""
+    """Mean wall seconds per step of render, perception, planning and arm, and CPU seconds (sim_timing.json)."""
     costs = [c for r in results for c in r.sim.cost]
     parts = ("render", "perception", "planning", "arm")
     means = {f"{p}_s": float(np.mean([getattr(c, p) for c in costs])) if costs else 0.0 for p in parts}
     means["step_s"] = sum(means.values())
+    means["cpu_step_s"] = float(np.mean([c.cpu for c in costs])) if costs else 0.0  # process CPU, not wall
     means["steps"] = len(costs)
     return means

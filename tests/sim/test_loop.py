@@ -32,7 +32,9 @@ def test_camera_loop_accounts_for_every_episode(tmp_path):
     assert sum(sim["failures"].values()) == len(failed)
     assert metrics["success_rate"] == sum(row["success"] for row in rows) / len(rows)
     assert sim["pose_error"]["p50"] <= 5e-3  # noise-free depth
-    assert (tmp_path / "camera" / TIMING_FILE).is_file()
+    timing = json.loads((tmp_path / "camera" / TIMING_FILE).read_text())
+    # every step renders and perceives: it costs the process CPU time
+    assert timing["steps"] >= len(rows) and timing["cpu_step_s"] > 0
 
 
 def test_arm_failures_end_the_episode_and_are_counted_by_reason(tmp_path):
