@@ -121,9 +121,35 @@ class LegalMoves:
         self._limits = np.array(limits)  # (42,)
         self._fixed = ON_FLOOR * self.on_floor + GOAL_INSIDE * self.goal_inside  # (n,) offsets into _ANSWERS
 
-    def _relations(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
-        """(m, n, 7) which other objects k meet each condition group of `_conditions` for the
-        subjects s in `rows` (None: every object)."""
+    def relations(self, pos: np.ndarray) -> np.ndarray:
+        """(n, n, 7) [s, k, g]: whether object k meets condition group g of `_conditions` for
+        subject s, with the objects at `pos` (what `candidates_of` answers from)."""
+        return self._relations(pos, None)
+
+    def moved(self, relations: np.ndarray, pos: np.ndarray, node: int) -> np.ndarray:
+        """`relations(pos)`, given the `relations` of a state that differs from `pos` in the
+        pose of object `node` only.
+
+        A pair's conditions depend on its two objects alone, so only the pairs of `node`
+        change: its row (it as the subject) and its column (it as the other object) are
+        worked out anew with the same comparisons, O(n) instead of O(n^2) (a lookahead
+        plays dozens of states a step, each one move from the last).
+        """
+        self._fill(pos)
+        lo, hi = self._numbers[:, _LO:_HI], self._numbers[:, _HI:_C]
+        if self._thin_goals or (hi - lo).min() <= TOL:  # rare thin boxes: the full form's mask
+            return self._relations(pos, None)
+        numbers = self._numbers
+        n = len(numbers)
+        row = np.subtract(numbers[:, self._k], numbers[node, self._s]) > self._limits  # (n k, 42)
+        col = np.subtract(numbers[node, self._k], numbers[:, self._s]) > self._limits  # (n s, 42)
+        out = relations.copy()
+        out[node] = row.reshape(n, 7, 6).all(axis=-1) & self._others[node]
+        out[:, node] = col.reshape(n, 7, 6).all(axis=-1) & self._others[:, node]
+        return out
+
+    def _fill(self, pos: np.ndarray) -> None:
+        """The state columns of `_numbers` for the objects at `pos`."""
         numbers = self._numbers
         lo, hi = numbers[:, _LO:_HI], numbers[:, _HI:_C]
         np.subtract(pos, self.below, out=lo)
@@ -133,6 +159,13 @@ class LegalMoves:
         np.subtract(lo[:, :2], TOL, out=numbers[:, _LT:_HT])
         np.add(hi[:, :2], TOL, out=numbers[:, _HT:_NEG])
         np.negative(numbers[:, :_NEG], out=numbers[:, _NEG:_STATE_COLUMNS])
+
+    def _relations(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
+        """(m, n, 7) which other objects k meet each condition group of `_conditions` for the
+        subjects s in `rows` (None: every object)."""
+        self._fill(pos)
+        numbers = self._numbers
+        lo, hi = numbers[:, _LO:_HI], numbers[:, _HI:_C]
         k = numbers[:, self._k]  # (n, 42)
         s = numbers[:, self._s] if rows is None else numbers[rows][:, self._s]  # (m, 42)
         holds = np.subtract(k, s[:, None]) > self._limits  # (m, n, 42)
@@ -163,15 +196,23 @@ class LegalMoves:
         object is free (whether a pose exists is decided for the chosen candidate
         only: the pose scan is the expensive part).
         """
-        code = self._code(pos, None)
+        return self.candidates_of(self._relations(pos, None), pos)
+
+    def candidates_of(self, relations: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """`candidates(pos)` from the state's `relations` (`relations` or `moved`)."""
+        code = self._code_of(relations, self._fixed)
         at_goal = np.abs(pos - self.goal).max(axis=1) <= GOAL_TOL
         return _ANSWERS[code + AT_GOAL * at_goal]
 
     def _code(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
         """(m,) the index into `_ANSWERS` of each subject in `rows` (None: all): its condition
         counts and its fixed facts."""
-        counts = np.minimum(np.count_nonzero(self._relations(pos, rows), axis=1), _CLIP)  # (m, 7)
-        return counts @ _WEIGHTS + (self._fixed if rows is None else self._fixed[rows])
+        return self._code_of(self._relations(pos, rows), self._fixed if rows is None else self._fixed[rows])
+
+    @staticmethod
+    def _code_of(relations: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+        counts = np.minimum(np.count_nonzero(relations, axis=1), _CLIP)  # (m, 7)
+        return counts @ _WEIGHTS + fixed
 
 
 # A subject's answers depend on the state only through how many other objects meet

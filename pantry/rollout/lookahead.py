@@ -23,6 +23,12 @@ verified rule's moves is that plan's next move, whose continuation is the rest o
 it is not played again, and a move is only taken instead when its continuation is strictly
 shorter. So the plan never gets longer, and an episode never takes more moves than the
 verified rule alone takes from its first state (tests check it).
+
+What makes it affordable (each exact: tests/rollout/test_lookahead_reference.py holds the
+planner to a plain form of this rule, move for move): a continuation's state is one move
+from the last, so its legality (`LegalMoves.moved`) works out only the moved object's pairs;
+a move against the expert's rules gets its pose scan only when it is needed; and a
+continuation stops once it can no longer beat the best one judged in that state.
 """
 
 from __future__ import annotations
@@ -67,6 +73,7 @@ class Option:
     kind: int
     dest: np.ndarray
     after: np.ndarray  # (n, 3) poses after the move
+    before: np.ndarray  # (n, n, 7) `LegalMoves.relations` of the state the move is made in
 
 
 class LookaheadPolicy(ModelPolicy):
@@ -93,7 +100,8 @@ class LookaheadPolicy(ModelPolicy):
 
     def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
         probs = self.scorer.probabilities(scene.pos)
-        options = self.options(scene.pos, probs, expert, self.memory, self.width)
+        relations = self.legal.relations(scene.pos)
+        options = self.options(scene.pos, relations, probs, expert, self.memory, self.width)
         if not options:
             return None
         # The plan held continues with the verified rule's first move here: its rest is known.
@@ -107,7 +115,8 @@ class LookaheadPolicy(ModelPolicy):
                 else:
                     memory = self.memory.copy()
                     memory.take(option.node, option.kind, option.after)
-                    judged = self.continue_from(option.after, expert, memory, self.steps + 1)
+                    bound = None if best is None else best[0]
+                    judged = self.continue_from(option, expert, memory, self.steps + 1, bound)
                 if judged is not None and (best is None or judged[0] < best[0]):
                     best = (judged[0], rank, judged[1], judged[2])
             if best is None:  # no continuation gets anywhere: the verified rule's choice
@@ -120,27 +129,36 @@ class LookaheadPolicy(ModelPolicy):
         return Decision(chosen.node, chosen.kind, chosen.dest, True, probs)
 
     def continue_from(
-        self, pos: np.ndarray, expert: ExpertCache, memory: Memory, steps: int
+        self, first: Option, expert: ExpertCache, memory: Memory, steps: int, bound: int | None = None
     ) -> tuple[int, list[Option], bool] | None:
-        """Play the verified rule from `pos` (after `steps` moves of the episode).
+        """Play the verified rule from the state `first` leads to (after `steps` moves of the
+        episode).
 
-        (moves to solve the scene from `pos`, the moves played, whether they solve it): exact
+        (moves to solve the scene from there, the moves played, whether they solve it): exact
         when they do; past `horizon` moves, those played plus one per object not at its goal
         then (each needs at least one more move). None when the rule gets stuck or runs out
-        of the step budget.
+        of the step budget, and as soon as the continuation cannot come out below `bound`:
+        whatever follows, its figure is at least the moves played plus the objects not at
+        their goals (each of those needs a move, and past the horizon each move played
+        beyond that count is one more), and only a strictly smaller figure is ever taken.
         """
         moves: list[Option] = []
         self.continuations += 1
+        pos, option = first.after, first
         while True:
             at_goal = np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL, axis=1)
             if at_goal.all():
                 return len(moves), moves, True
+            left = int(np.count_nonzero(~at_goal))
+            if bound is not None and len(moves) + left >= bound:
+                return None
             if steps >= self.budget:
                 return None
             if len(moves) >= self.horizon:
-                return len(moves) + int(np.count_nonzero(~at_goal)), moves, False
+                return len(moves) + left, moves, False
             probs = self.scorer.probabilities(pos)
-            options = self.options(pos, probs, expert, memory, 1)
+            relations = self.legal.moved(option.before, pos, option.node)
+            options = self.options(pos, relations, probs, expert, memory, 1)
             if not options:
                 return None
             option = options[0]
@@ -150,9 +168,16 @@ class LookaheadPolicy(ModelPolicy):
             steps += 1
 
     def options(
-        self, pos: np.ndarray, probs: np.ndarray, expert: ExpertCache, memory: Memory, width: int
+        self,
+        pos: np.ndarray,
+        relations: np.ndarray,
+        probs: np.ndarray,
+        expert: ExpertCache,
+        memory: Memory,
+        width: int,
     ) -> list[Option]:
-        """The first `width` moves of the verified rule's order at `pos`.
+        """The first `width` moves of the verified rule's order at `pos` (whose
+        `LegalMoves.relations` are `relations`).
 
         The order of `VerifiedPolicy`: down the model's ranking of the legal moves, first
         those that keep every rule, then those that lead to a new state against an expert
@@ -177,9 +202,9 @@ class LookaheadPolicy(ModelPolicy):
                 return None
             after = pos.copy()
             after[node] = dest
-            return Option(node, kind, dest, after)
+            return Option(node, kind, dest, after, relations)
 
-        for rank, flat in enumerate(ordered_moves(probs, self.legal.candidates(pos))):
+        for rank, flat in enumerate(ordered_moves(probs, self.legal.candidates_of(relations, pos))):
             node, column = divmod(int(flat), len(KINDS))
             kind = KINDS[column]
             if at_goal[node] or (kind == INTERMEDIATE and memory.parked[node]):

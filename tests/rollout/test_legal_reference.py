@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from pantry.rollout.legal import LegalMoves
 from pantry.world import Scene, Table, move_violation
@@ -63,3 +64,26 @@ def test_a_box_without_thickness_walls_nothing_in() -> None:
     assert free.tolist() == scene.free().tolist() == [True] * 5
     assert target.tolist() == [move_violation(scene, i, scene.goal[i]) is None for i in range(5)]
     assert target[0]
+
+
+@settings(max_examples=examples(40), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=edge_states(), pick=st.integers(0, 10_000), to_goal=st.booleans())
+def test_relations_after_a_move_are_those_of_the_state_it_leads_to(case, pick: int, to_goal: bool) -> None:
+    """`LegalMoves.moved` works out only the moved object's pairs: it must give what a state's
+    whole pairwise check gives, and the same answers as the reference, whether the move was
+    legal or not (to the goal, or onto the pose of another object: touching, stacked, inside)."""
+    types, state = case
+    scene = Scene(types, state.sizes, state.pos, state.goal, Table())
+    legal = LegalMoves(scene)
+    node, other = pick % scene.n, (pick // scene.n) % scene.n
+    after = scene.pos.copy()
+    after[node] = scene.goal[node] if to_goal else scene.pos[other] + [0.0, 0.0, scene.sizes[other, 2]]
+    relations = legal.moved(legal.relations(scene.pos), after, node)
+    assert np.array_equal(relations, legal.relations(after))
+    moved = Scene(types, state.sizes, after, state.goal, Table())
+    candidates = legal.candidates_of(relations, after)
+    assert candidates[:, 1].tolist() == moved.free().tolist()
+    want = [
+        move_violation(moved, i, moved.goal[i]) is None and not moved.at_goal()[i] for i in range(scene.n)
+    ]
+    assert candidates[:, 0].tolist() == want
