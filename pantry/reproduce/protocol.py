@@ -485,39 +485,48 @@ def curve_epochs(cfg: ReproduceConfig, graphs: int, model: str = "") -> int:
     return min(cfg.curve_epoch_factor * own["epochs"], -(-own["epochs"] * own["train_graphs"] // graphs))
 
 
-def _learning_curve(
-    cfg: ReproduceConfig, workers: Workers, evaluation: EvaluateConfig, eval_data: list[str]
-) -> None:
+@dataclass
+class CurvePlan:
+    """The learning curve's runs (seed 0 of each of curve_models on each of its curve_graphs),
+    each with the datasets it trains on, and every point of the curve: (model, run folder,
+    states per count, epochs), the main run of seed 0 the largest."""
+
+    runs: list[TrainConfig]
+    data: list[list[GenerateConfig]]
+    points: list[tuple[str, str, int, int]]
+
+
+def curve_plan(cfg: ReproduceConfig) -> CurvePlan:
+    seed = cfg.seeds[0]
+    plan = CurvePlan([], [], [])
+    sizes = {model: cfg.runs_of(model)["curve_graphs"] for model in cfg.curve_models}
+    for graphs in sorted({g for per_model in sizes.values() for g in per_model}):
+        for model in [m for m in cfg.curve_models if graphs in sizes[m]]:
+            # the main runs' kind of data (one world, or varied ones), smaller
+            gens = model_generators(cfg, model, graphs, f"{cfg.data_root}/{keys.CURVE_DIR}")
+            gens = [dataclasses.replace(gen, overwrite=False) for gen in gens]
+            epochs = curve_epochs(cfg, graphs, model)
+            data = [g.out for g in gens]
+            for run in train_configs(
+                cfg, data, [model], [seed], epochs, root=keys.CURVE_DIR, tag=f"_g{graphs}"
+            ):
+                plan.runs.append(run)
+                plan.data.append(gens)
+                plan.points.append((model, run.out, graphs, epochs))
+    for model in cfg.curve_models:
+        own = cfg.runs_of(model)
+        plan.points.append((model, f"{cfg.out}/train/{model}_s{seed}", own["train_graphs"], own["epochs"]))
+    return plan
+
+
+def write_curve(cfg: ReproduceConfig, points: list[tuple[str, str, int, int]]) -> None:
     """OUT/curve/learning_curve.parquet: fresh-state accuracy of `curve_models` against the
-    number of training states, seed 0; the main runs are the largest point."""
+    number of training states, from each point's evaluation (seed 0)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from pantry.atomic import write_bytes
 
-    seed = cfg.seeds[0]
-    chosen = [p for p in eval_data if _count_of(p) in cfg.curve_objects]
-    runs: list[TrainConfig] = []
-    points: list[tuple[str, str, int, int]] = []  # (model, run folder, states per count, epochs)
-    sizes = {model: cfg.runs_of(model)["curve_graphs"] for model in cfg.curve_models}
-    for graphs in sorted({g for chosen in sizes.values() for g in chosen}):
-        for model in [m for m in cfg.curve_models if graphs in sizes[m]]:
-            # the main runs' kind of data (one world, or varied ones), smaller
-            gens = model_generators(cfg, model, graphs, f"{cfg.data_root}/{keys.CURVE_DIR}")
-            for gen in gens:
-                ensure_dataset(dataclasses.replace(gen, overwrite=False))
-            data = [g.out for g in gens]
-            epochs = curve_epochs(cfg, graphs, model)
-            made = train_configs(cfg, data, [model], [seed], epochs, root=keys.CURVE_DIR, tag=f"_g{graphs}")
-            runs += made
-            points += [(model, r.out, graphs, epochs) for r in made]
-    for model in cfg.curve_models:  # the main run of seed 0 is the largest point
-        own = cfg.runs_of(model)
-        points.append((model, f"{cfg.out}/train/{model}_s{seed}", own["train_graphs"], own["epochs"]))
-    groups = [[run] for run in runs]  # mixed counts train alone: one job per run
-    workers.map(_train_many, groups, _trained)
-    jobs = [dataclasses.replace(evaluation, run=r.out, out=f"{r.out}/eval", data=chosen) for r in runs]
-    workers.map(evaluate_run, jobs, previous_evaluation)
     rows = []
     for model, run_out, graphs, epochs in points:
         path = Path(run_out) / "eval" / keys.EVALUATION_FILE
@@ -538,6 +547,15 @@ def _learning_curve(
         sink = pa.BufferOutputStream()
         pq.write_table(pa.Table.from_pylist(rows), sink, compression="zstd")
         write_bytes(Path(cfg.out) / keys.CURVE_DIR / keys.LEARNING_CURVE_FILE, sink.getvalue().to_pybytes())
+
+
+def _generated_all(gens: list[GenerateConfig]) -> list[str]:
+    return [_generated(gen) for gen in gens]
+
+
+def _generated_all_there(gens: list[GenerateConfig]) -> list[str] | None:
+    done = [_generated_there(gen) for gen in gens]
+    return None if None in done else done
 
 
 def _variant(run: str) -> str:
@@ -700,6 +718,20 @@ class _Plan:
         self.world_data_tasks: list[Task] = []  # the first of them: each world's data
         self.world_paths: dict[str, str] = {}  # world name -> its dataset
         self.reference: list[Task] = []  # the decision tree, once the data it reads is there
+        # Last in the order, so they fill the workers' idle time instead of a stage of their
+        # own after the rest: the learning curve's data, training and scoring, and the plans
+        # against the shortest (after the rolled-out run's training).
+        self.curve: list[Task] = []
+        self.curve_points: list[tuple[str, str, int, int]] = []
+        if cfg.curve_models and cfg.curve_graphs:
+            self._plan_curve(cfg)
+        self.optimal: list[Task] = []
+        if cfg.optimal_objects or cfg.strategy_objects:
+            run = f"{cfg.out}/train/{cfg.rollout_model}_s0"
+            trains = [t for t, g in zip(self.train, groups, strict=True) if any(r.out == run for r in g)]
+            self.optimal.append(
+                Task("plans against the shortest", _optimality, _constant(cfg), tuple(trains))
+            )
         if cfg.world_variants:
             self._plan_worlds(cfg, groups)
         if cfg.reference_depth:
@@ -755,6 +787,29 @@ class _Plan:
                                  (trained, *([solve] if solve else [])), current=_rollout_there))  # fmt: skip
         self.worlds = self.world_data_tasks + jobs
 
+    def _plan_curve(self, cfg: ReproduceConfig) -> None:
+        plan = curve_plan(cfg)
+        self.curve_points = plan.points
+        stage = "learning curve"
+        data: dict[tuple[str, ...], Task] = {}
+        jobs: list[Task] = []
+        for run, gens in zip(plan.runs, plan.data, strict=True):
+            key = tuple(g.out for g in gens)
+            if key not in data:
+                data[key] = Task(stage, _generated_all, _constant(gens), current=_generated_all_there)
+            train = Task(stage, _train_many, _constant([run]), (data[key],), current=_trained)
+            scored = Task(stage, evaluate_run, self._curve_evaluation(cfg, run), (train, *self.generate),
+                          current=previous_evaluation)  # fmt: skip
+            jobs += [train, scored]
+        self.curve = [*data.values(), *jobs]
+
+    def _curve_evaluation(self, cfg: ReproduceConfig, run: TrainConfig) -> Callable[[], EvaluateConfig]:
+        def job() -> EvaluateConfig:
+            chosen = [p for p in self.eval_data() if _count_of(p) in cfg.curve_objects]
+            return dataclasses.replace(self.evaluation, run=run.out, out=f"{run.out}/eval", data=chosen)
+
+        return job
+
     def world_data(self) -> dict[str, str]:
         """The world datasets' paths (by world name), once generated; {} without variants."""
         return dict(self.world_paths)
@@ -780,6 +835,8 @@ class _Plan:
             *self.evaluate,
             *self.worlds,
             *self.reference,
+            *self.optimal,
+            *self.curve,
         ]
 
 
@@ -860,11 +917,8 @@ def _run_stages(
         sims = sim_configs(cfg)
         _timed(f"simulate {len(sims)} configs", log, lambda: workers.map(sim_rollout, sims, sim_done))
 
-    if cfg.optimal_objects or cfg.strategy_objects:
-        _timed("plans against the shortest", log, lambda: _optimality(cfg))
-
-    if cfg.curve_models and cfg.curve_graphs:
-        _timed("learning curve", log, lambda: _learning_curve(cfg, workers, evaluation, eval_data))
+    if plan.curve_points:
+        write_curve(cfg, plan.curve_points)
 
     # wall time per stage, for the report's beyond-the-paper section (not a reproducible artifact)
     write_text(Path(cfg.out) / STAGE_SECONDS, json.dumps(stage_seconds, indent=2) + "\n")
