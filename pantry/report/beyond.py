@@ -365,10 +365,21 @@ def timing_lines(sweep: Path) -> list[str]:
     if not path.is_file():
         return []
     seconds = json.loads(path.read_text())
+    cpu = {k.removesuffix(", CPU"): v for k, v in seconds.items() if k.endswith(", CPU")}
+    body = [
+        [k, f"{v:.1f}", f"{cpu[k]:.1f}" if k in cpu else "–"]
+        for k, v in seconds.items()
+        if not k.endswith(", CPU")
+    ]
     return [
-        "### Wall time per stage",
+        "### Wall and CPU time per stage",
         "",
-        *table(["stage", "seconds"], [[k, f"{v:.1f}"] for k, v in seconds.items()]),
+        "Wall seconds of each stage (stages overlap on the workers; on a shared machine they "
+        "say how busy it was) and the CPU seconds its jobs took in the workers (or in the "
+        "protocol's own process for its serial stages); `train M, per epoch` and `train M, CPU "
+        "per run`: each model's training alone, wall per epoch and CPU per run.",
+        "",
+        *table(["stage", "wall s", "CPU s"], body),
     ]
 
 

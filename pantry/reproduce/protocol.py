@@ -123,17 +123,22 @@ class Workers:
         order of `tasks` (their priority), whatever its stage, so no core waits at a
         stage's end while another stage has work. A task whose `current` says it is
         done never goes to a worker. Each stage logs its `[stage] 12.3 s` line, from
-        its first task's start to its last task's end, when its last task is done.
+        its first task's start to its last task's end, when its last task is done, and
+        its `[stage, CPU] 4.5 s` line: the CPU seconds its tasks took in the workers (on a
+        shared machine the wall time says how busy it was, the CPU time what the work costs).
         """
         left = Counter(task.stage for task in tasks)
         began: dict[str, float] = {}
+        cpu: Counter = Counter()
         waiting, running = list(tasks), {}
 
-        def finish(task: Task, result: object) -> None:
+        def finish(task: Task, result: object, seconds: float = 0.0) -> None:
             task.result, task.done = result, True
             left[task.stage] -= 1
+            cpu[task.stage] += seconds
             if not left[task.stage]:
                 log(f"[{task.stage}] {time.perf_counter() - began[task.stage]:.1f} s")
+                log(f"[{task.stage}, CPU] {cpu[task.stage]:.1f} s")
 
         while waiting or running:
             ready = [task for task in waiting if all(before.done for before in task.after)]
@@ -149,13 +154,13 @@ class Workers:
                 if result is not None:
                     finish(task, result)
                 elif self.workers <= 1:
-                    finish(task, task.function(job))
+                    finish(task, *_cpu_timed(task.function, job))
                 else:
-                    running[self._executor().submit(task.function, job)] = task
+                    running[self._executor().submit(_cpu_timed, task.function, job)] = task
             if running:
                 finished, _ = futures.wait(running, return_when=futures.FIRST_COMPLETED)
                 for future in finished:
-                    finish(running.pop(future), future.result())
+                    finish(running.pop(future), *future.result())
 
     def _executor(self) -> futures.ProcessPoolExecutor:
         starting = self._starting
@@ -185,10 +190,18 @@ def _nothing(k: int) -> int:
     return k
 
 
+def _cpu_timed(function: Callable, job: object) -> tuple[object, float]:
+    """`function(job)` and the CPU seconds it took in this process (a worker runs one job at a time)."""
+    start = time.process_time()
+    result = function(job)
+    return result, time.process_time() - start
+
+
 def _timed(name: str, log: Log, work: Callable[[], object]) -> object:
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = work()
     log(f"[{name}] {time.perf_counter() - start:.1f} s")
+    log(f"[{name}, CPU] {time.process_time() - cpu:.1f} s")  # this process's (a child's not)
     return result
 
 

@@ -274,6 +274,21 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
     labels = json.loads((out / "worlds" / "table_1.2x0.9" / "labels.json").read_text())
     assert labels["training_states"]["relabelled_share"] == 0.0  # the larger table holds every goal
     _check_issue21_rows(report, results, rolled)
+    # every stage's wall and CPU seconds, the training's CPU per model, in stage_seconds.json and
+    # the report's table
+    seconds = json.loads((out / "stage_seconds.json").read_text())
+    stages = [k for k in seconds if not k.endswith(", CPU") and not k.startswith(("train ", "total"))]
+    assert {"rollout 13 configs", "evaluate 4 runs", "learning curve", "plans against the shortest"} <= set(
+        stages
+    )
+    assert all(seconds[f"{k}, CPU"] >= 0 for k in stages)
+    timing = _section(report, "Wall and CPU time per stage")
+    assert _row(timing, "rollout 13 configs")[1:] == [
+        f"{seconds['rollout 13 configs']:.1f}",
+        f"{seconds['rollout 13 configs, CPU']:.1f}",
+    ]
+    cpu = seconds["train learned, CPU per run"]
+    assert _row(_section(report, "Training runs"), "learned")[7] == f"{cpu:.1f}"
     tree_info = (out / "reference" / "tree.json").read_text()
     # a second run is up to date: no stage trains, scores or rolls out again
     again: list[str] = []
