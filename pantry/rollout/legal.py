@@ -39,6 +39,7 @@ _LO, _HI, _C, _LT, _HT, _NEG = 0, 3, 6, 8, 10, 12
 _GLO, _GHI, _GOAL, _GNEG = 24, 27, 30, 9
 _STATE_COLUMNS, _ALL_COLUMNS = 24, 42
 _X, _Y, _Z = 0, 1, 2
+_SIDE_GROUPS = slice(1, 5)  # the condition groups "k blocks side +x, -x, +y, -y of s"
 
 
 def _neg(column: int) -> int:
@@ -125,6 +126,12 @@ class LegalMoves:
         """(n, n, 7) [s, k, g]: whether object k meets condition group g of `_conditions` for
         subject s, with the objects at `pos` (what `candidates_of` answers from)."""
         return self._relations(pos, None)
+
+    @staticmethod
+    def side_cover(relations: np.ndarray) -> np.ndarray:
+        """(n, n, 4) [s, k, side] of `relations`: whether k blocks side +x, -x, +y, -y of s
+        (`geometry.side_cover`, False for k = s), as `intermediate_pose` takes it."""
+        return relations[:, :, _SIDE_GROUPS]
 
     def moved(self, relations: np.ndarray, pos: np.ndarray, node: int) -> np.ndarray:
         """`relations(pos)`, given the `relations` of a state that differs from `pos` in the

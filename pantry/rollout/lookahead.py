@@ -197,7 +197,10 @@ class LookaheadPolicy(ModelPolicy):
         revisit: tuple[int, Option] | None = None  # (rank in the order, option): the first one
 
         def option_of(node: int, kind: int) -> Option | None:
-            dest = self.scene.goal[node] if kind == TARGET else expert.intermediate(state, node)
+            if kind == TARGET:
+                dest = self.scene.goal[node]
+            else:  # the scan's side cover is the legality check's: not worked out again
+                dest = expert.intermediate(state, node, self.legal.side_cover(relations))
             if dest is None:
                 return None
             after = pos.copy()

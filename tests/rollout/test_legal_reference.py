@@ -10,6 +10,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from pantry.expert import NoIntermediatePose, intermediate_pose
+from pantry.expert.intermediate import scene_terms
 from pantry.rollout.legal import LegalMoves
 from pantry.world import Scene, Table, move_violation
 from tests import reference as ref
@@ -87,3 +89,29 @@ def test_relations_after_a_move_are_those_of_the_state_it_leads_to(case, pick: i
         move_violation(moved, i, moved.goal[i]) is None and not moved.at_goal()[i] for i in range(scene.n)
     ]
     assert candidates[:, 0].tolist() == want
+
+
+@settings(max_examples=examples(30), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=edge_states(max_n=12), strategy=st.sampled_from(["staging", "nearest_free"]))
+def test_a_pose_scan_given_the_legality_checks_side_cover_finds_the_same_pose(case, strategy: str) -> None:
+    """`intermediate_pose(..., cover=LegalMoves.side_cover(...))` skips working out the side
+    cover: the pose it finds (or that none qualifies) must be what the scan alone finds."""
+    types, state = case
+    scene = Scene(types, state.sizes, state.pos, state.goal, Table())
+    legal = LegalMoves(scene)
+    cover = legal.side_cover(legal.relations(scene.pos))
+    lo, hi = scene.corners()
+    for i in range(scene.n):  # what the scan needs of the cover: `scene_terms`, from geometry.side_cover
+        before, base = scene_terms(lo[None], hi[None], np.array([i]), scene.table.gripper_clearance)
+        assert np.array_equal(cover.any(axis=1).all(axis=1), before[0])
+        assert np.array_equal((cover & (np.arange(scene.n) != i)[None, :, None]).any(axis=1), base[0])
+    for i in np.flatnonzero(scene.free()):
+        try:
+            want = intermediate_pose(scene, int(i), strategy, 0.02)
+        except NoIntermediatePose:
+            want = None
+        try:
+            got = intermediate_pose(scene, int(i), strategy, 0.02, cover)
+        except NoIntermediatePose:
+            got = None
+        assert (got is None and want is None) or np.array_equal(got, want)
