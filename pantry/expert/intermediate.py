@@ -186,7 +186,7 @@ def _first_qualifying(
     start, width = 0, FIRST_CHUNK
     while start < len(centres):
         chunk = np.asarray(centres[start : start + width], dtype=np.float64)
-        ok = _qualifying_one(fixed, size, chunk, clearance)
+        ok = _qualifying_one(_near(fixed, chunk, size[:2] * 0.5, clearance), size, chunk, clearance)
         if ok.any():
             return np.array([*chunk[int(np.argmax(ok))], 0.0])
         start += width
@@ -206,6 +206,34 @@ class _ScanTerms:
     others: np.ndarray  # (n,) every object but the moved one
     before: np.ndarray  # (n,) surrounded now
     base: np.ndarray  # (n, 4) sides the others, less the moved object, block
+
+
+REACH_MARGIN = 1e-3  # m: objects and goals this far beyond the clearance are surely out of reach
+
+
+def _near(t: _ScanTerms, centres: np.ndarray, half: np.ndarray, clearance: float) -> _ScanTerms:
+    """`t` less the objects and goal footprints that no candidate box at `centres` (C, 2) can meet.
+
+    Every condition of `_qualifying_one` on an object or a goal footprint needs it within
+    `clearance` of a candidate box in both x and y (to intersect, to block a side, to come
+    closer than the clearance to a goal); one that lies farther than that (plus a margin
+    far above rounding) from all the candidates' footprints along x or y passes every
+    condition whatever the candidate, and it cannot become surrounded by the new box
+    (its sides the others block less the moved object are a subset of those blocked now).
+    So dropping them leaves the answers as they are, and a chunk in the staging strip is
+    checked against the few objects near it instead of all of them.
+    """
+    reach = clearance + REACH_MARGIN
+    low = centres.min(axis=0) - half - reach  # (2,) the chunk's footprints, widened by the reach
+    high = centres.max(axis=0) + half + reach
+    near = ((t.hi[:, :2] > low) & (t.lo[:, :2] < high)).all(axis=1)
+    goals = ((t.goal_hi > low) & (t.goal_lo < high)).all(axis=1) & t.still_open
+    if near.all() and goals.all():
+        return t
+    return _ScanTerms(
+        t.lo[near], t.hi[near], t.goal_lo[goals], t.goal_hi[goals], t.still_open[goals],
+        t.others[near], t.before[near], t.base[near],
+    )  # fmt: skip
 
 
 def _qualifying_one(t: _ScanTerms, size: np.ndarray, centres: np.ndarray, clearance: float) -> np.ndarray:
