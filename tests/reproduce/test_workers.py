@@ -23,7 +23,9 @@ def test_started_workers_are_forked_before_any_job_and_then_run_the_tasks() -> N
         lines: list[str] = []
         workers.run([second, first], lines.append)
         assert (first.result, second.result) == (3, 4)
-        assert started == [1] and [line.split("]")[0] for line in lines] == ["[s"]
+        # one wall line and one CPU line for the stage, once its last task is done
+        assert started == [1] and [line.split("]")[0] for line in lines] == ["[s", "[s, CPU"]
+        assert float(lines[1].split("] ")[1].removesuffix(" s")) >= 0
     finally:
         workers.close()
     assert workers._pool is None
