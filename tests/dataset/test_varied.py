@@ -68,3 +68,18 @@ def test_bad_ranges_are_refused() -> None:
         WorldRanges(clearance=(0.0, 0.1))
     with pytest.raises(ValueError, match="max_levels"):
         WorldRanges(max_levels=())
+
+
+def test_the_learned_worlds_experiment_names_the_datasets_the_script_writes() -> None:
+    """conf/experiment/learned_worlds.yaml lists what `scripts/varied_data.py datasets/learned_worlds
+    20000 8 2` generates, table_large's own dataset first (a run's world is its first dataset's)."""
+    from pantry.cli.app import compose_config, to_schema
+
+    train = to_schema(compose_config("train", ["experiment=learned_worlds"]))
+    cfg = generate_config("world=table_large")
+    configs = varied_datasets(
+        cfg.world, cfg.expert, list(range(1, 11)), 20000, 8, 0, "datasets/learned_worlds", 2
+    )
+    assert train.data == [c.out for c in configs]
+    assert configs[0].world == cfg.world and sum(c.n_graphs for c in configs) == 200_000
+    assert train.model.name == "learned" and train.intermediate_smoothing > 0
