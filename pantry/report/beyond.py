@@ -388,7 +388,10 @@ def beyond_section(
 ) -> list[str]:
     """The section's lines, or none when the sweep holds nothing beyond the paper's protocol."""
     parts = [optimal_lines(sweep), strategy_lines(sweep), curve_lines(sweep, curve_figure)]
-    if not any(parts) and not (sweep / "stage_seconds.json").is_file():
+    # profile=beyond's own files; the unseen worlds' come early, so that `pantry report` of a
+    # protocol still running shows what is done
+    beyond = ("stage_seconds.json", keys.WORLDS_DIR, keys.REFERENCE_DIR)
+    if not any(parts) and not any((sweep / name).exists() for name in beyond):
         return []
     from pantry.report.goals import goals_lines, recall_lines, training_lines
 
