@@ -21,7 +21,9 @@ model_runs:
   learned:
     train_graphs: 60
     epochs: 3
-    train_options: {train_fraction: 0.9, test_fraction: 0.05}
+    worlds_per_count: 2  # one of them the profile's world, one drawn around it
+    base_share: 1
+    train_options: {train_fraction: 0.9, test_fraction: 0.05, intermediate_smoothing: 0.1}
     curve_graphs: [10]
 model_rollouts:
   - {model: learned, policies: [masked], objects: [5, 12], episodes: [3, 1]}

@@ -9,6 +9,7 @@ A missing file leaves its row's cell as '–' (and the goal unmet), never a gues
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shlex
 from pathlib import Path
@@ -35,8 +36,10 @@ CLOSED_LOOP_GOALS = ((15, 500, 0.995), (50, 200, 0.99), (100, 200, 0.97))
 STEPS_GOAL = 1.01
 MAX_TRAIN_STATES, MAX_TRAIN_OBJECTS, MAX_TRAIN_SECONDS = 200_000, 10, 30 * 60
 TRAIN_DEFAULTS = TrainConfig(data=["-"])  # what `pantry train` takes when an option is not given
-COMMAND_KEYS = ("seed", "epochs", "batch_size", "lr", "split", "train_fraction", "test_fraction",
-                "lr_schedule", "select", "threads")  # fmt: skip
+# what decides the weights; where they go, how progress shows and the nested model (its
+# conf/model option) and evaluation are not `key=value` options of this command
+NOT_IN_COMMAND = {"data", "model", "evaluate", "out", "progress", "overwrite", "resume", "rerun", "rerun_url"}
+COMMAND_KEYS = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name not in NOT_IN_COMMAND)
 
 
 def variant(run: str) -> str:

@@ -216,16 +216,26 @@ def test_beyond_smoke_runs_every_stage(tmp_path) -> None:
         for m in ("geometric", "learned")
     ]
     assert [e["expert_steps"] for e in expert[0]] == [e["expert_steps"] for e in expert[1]][:2]
-    # model_runs: learned trains on datasets of its own size (60 states per count), 3 epochs,
-    # 90 % of them in the training split; the others on the profile's 40
+    # model_runs: learned trains on datasets of its own size (60 states per count, split over 2
+    # worlds: the protocol's and one drawn around it), 3 epochs, 90 % of them in the training
+    # split, intermediate labels smoothed; the others on the profile's 40 in its world
     import yaml
 
     from pantry.dataset import read_info
 
     learned = yaml.safe_load((out / "train" / "learned_s0" / keys.CONFIG_YAML).read_text())
-    assert [Path(d).name for d in learned["data"]] == ["n1_g60_s0", "n3_g60_s0", "n5_g60_s0"]
+    assert [str(Path(d).relative_to(out / "datasets")) for d in learned["data"]] == [
+        f"varied_g60_w2_b1_s0/n{n}_w{i}" for n in (1, 3, 5) for i in (0, 1)
+    ]
     assert (learned["epochs"], learned["train_fraction"], learned["test_fraction"]) == (3, 0.9, 0.05)
-    assert [read_info(d)["config"]["n_graphs"] for d in learned["data"]] == [60, 60, 60]
+    assert learned["intermediate_smoothing"] == 0.1
+    infos = [read_info(d)["config"] for d in learned["data"]]
+    assert [i["n_graphs"] for i in infos] == [30] * 6
+    gnn_world = read_info(
+        yaml.safe_load((out / "train" / "gnn_s0" / keys.CONFIG_YAML).read_text())["data"][0]
+    )
+    assert all(i["world"] == gnn_world["config"]["world"] for i in infos[0::2])  # w0: the protocol's world
+    assert all(i["world"] != gnn_world["config"]["world"] for i in infos[1::2])  # w1: drawn around it
     gnn = yaml.safe_load((out / "train" / "gnn_s0" / keys.CONFIG_YAML).read_text())
     assert [Path(d).name for d in gnn["data"]] == ["n1_s0", "n3_s0", "n5_s0"] and gnn["epochs"] == 2
     # the 12-object scenes sampled on the grown table (world=table_large)
@@ -318,7 +328,8 @@ def _check_issue21_rows(report: str, results: list[dict], rolled: dict) -> None:
     training = _section(report, "Training runs")
     assert _row(training, "learned")[1:6] == ["learns from geometry", "180", "5", "3", "1"]
     assert _row(training, "geometric")[1:6] == ["given the world's predicates", "120", "5", "2", "1"]
-    assert "`pantry train model=learned 'data=[" in report and "n5_g60_s0]' seed=0 epochs=3" in report
+    command = "n5_w1]' seed=0 epochs=3 train_fraction=0.9 test_fraction=0.05 lr_schedule=cosine intermediate_smoothing=0.1`"
+    assert "`pantry train model=learned 'data=[" in report and command in report
     # recall per class: each cell the results row's recalls, target / leave / intermediate
     recall = _section(report, "Recall per class on fresh states")
     header = [c.strip() for c in recall[0].strip("|").split("|")]
@@ -353,9 +364,24 @@ def test_model_runs_and_rollouts_change_only_the_model_they_name(tmp_path) -> No
     assert runs["learned_s0"].epochs == 3 and runs["learned_s0"].train_fraction == 0.9
     assert runs["gnn_s0"].epochs == 2 and runs["gnn_s0"].train_fraction == 0.7  # TrainConfig's default
     assert runs["gnn_s0"].lr_schedule == runs["learned_s0"].lr_schedule == "cosine"  # the profile's, kept
-    # one dataset per count for each size: the profile's 40 and learned's 60
-    sizes = sorted((Path(g.out).name, g.n_graphs) for g in main_generators(cfg))
+    # one dataset per count for each size: the profile's 40 and learned's 60 (in the
+    # protocol's world alone here: the profile's own worlds_per_count is checked below)
+    plain = to_schema(
+        compose_config(
+            "reproduce",
+            [
+                "profile=beyond_smoke",
+                f"out={tmp_path}",
+                "model_runs.learned.worlds_per_count=0",
+                "model_runs.learned.base_share=0",
+            ],
+        )
+    )
+    sizes = sorted((Path(g.out).name, g.n_graphs) for g in main_generators(plain))
     assert sizes == sorted([(f"n{n}_s0", 40) for n in (1, 3, 5)] + [(f"n{n}_g60_s0", 60) for n in (1, 3, 5)])
+    assert next(r for r in train_configs(plain, protocol.main_data(plain)) if "learned" in r.out).data == [
+        f"{plain.data_root}/n{n}_g60_s0" for n in (1, 3, 5)
+    ]
     learned = [
         (j.policy.name, j.n_objects, j.episodes) for j in rollout_configs(cfg) if "learned_s0" in j.run
     ]
@@ -392,8 +418,8 @@ def test_model_runs_can_train_on_worlds_drawn_around_the_protocols(tmp_path) -> 
     varied = pytest.importorskip("pantry.dataset.varied")
     from pantry.reproduce.protocol import main_generators, train_configs
 
-    overrides = ["profile=beyond_smoke", f"out={tmp_path}", "+model_runs.learned.worlds_per_count=2"]
-    overrides += ["+model_runs.learned.base_share=1"]
+    overrides = ["profile=beyond_smoke", f"out={tmp_path}", "model_runs.learned.worlds_per_count=2"]
+    overrides += ["model_runs.learned.base_share=1"]
     cfg = to_schema(compose_config("reproduce", overrides))
     gens = main_generators(cfg)
     own = [g for g in gens if "/varied_" in g.out]
