@@ -435,3 +435,29 @@ def test_model_runs_can_train_on_worlds_drawn_around_the_protocols(tmp_path) -> 
     assert all(g.world == cfg.world for g in gens if g not in own) and runs[
         "gnn_s0"
     ].data == protocol.main_data(cfg)
+
+
+def test_profile_beyond_trains_learned_as_experiment_learned_worlds(tmp_path) -> None:
+    """The profile's learned run and `pantry train experiment=learned_worlds`: the same options,
+    model and datasets (by name; scripts/varied_data.py's generator configs are the profile's)."""
+    from pantry.dataset.varied import varied_datasets
+    from pantry.reproduce.protocol import main_generators, train_configs
+
+    cfg = to_schema(compose_config("reproduce", ["profile=beyond", f"out={tmp_path}"]))
+    (mine,) = [
+        r for r in train_configs(cfg, protocol.main_data(cfg)) if Path(r.out).name.startswith("learned_")
+    ]
+    theirs = to_schema(compose_config("train", ["experiment=learned_worlds"]))
+    same = ("seed", "epochs", "batch_size", "lr", "split", "train_fraction", "test_fraction", "lr_schedule")
+    same += ("intermediate_smoothing", "select", "threads", "model")
+    assert {k: getattr(mine, k) for k in same} == {k: getattr(theirs, k) for k in same}
+    assert [Path(d).name for d in mine.data] == [Path(d).name for d in theirs.data]
+    script = varied_datasets(
+        cfg.world, cfg.expert, list(range(1, 11)), 20000, 8, 0, "x", 2
+    )  # varied_data.py's
+    made = {g.out: g for g in main_generators(cfg)}
+    for path, want in zip(mine.data, script, strict=True):
+        got = made[path]
+        assert (got.n_objects, got.n_graphs, got.seed, got.world, got.expert) == (
+            want.n_objects, want.n_graphs, want.seed, want.world, want.expert
+        )  # fmt: skip
