@@ -752,6 +752,7 @@ class SimConfig:
 
 SIM_CONDITIONS = ("truth", "camera", "camera_noisy")  # profile=sim: perception, and the camera's depth noise
 PERCEPTIONS = ("truth", "camera")  # what the policy sees: the simulator's poses, or a depth camera's estimate
+REPRODUCE_EXECUTORS = ("local", "ray")  # where `pantry reproduce` runs its jobs
 EXECUTORS = ("teleport", "arm")  # how a move happens: the world's transition, or a simulated pick-and-place
 
 
@@ -886,6 +887,13 @@ class ReproduceConfig:
     # further `pantry train` options for every run (e.g. lr_schedule: cosine, select: best_val)
     train_options: dict[str, Any] = field(default_factory=dict)
     jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
+    # Where the protocol's jobs run: `local`, `jobs` processes of this machine; `ray`, tasks
+    # of a Ray cluster (pantry.reproduce.on_ray), each retried up to `ray_retries` times
+    # when its node is lost. `ray_address`: "" starts a Ray cluster on this machine for the
+    # command, `auto` (or HOST:PORT) joins a running one, whose nodes share this file system.
+    executor: str = "local"
+    ray_address: str = ""
+    ray_retries: int = 3
     progress: str = "auto"  # auto: a bar on a terminal, plain lines in a log; true | false
     # Replace datasets under data_root and runs under OUT that were made with another config
     # (each stage's own overwrite=true); without it those are refused, as every stage does.
@@ -958,6 +966,11 @@ class ReproduceConfig:
         _require(
             0 <= self.reference_depth <= 64, f"reference_depth must be in 0..64, got {self.reference_depth!r}"
         )
+        _require(
+            self.executor in REPRODUCE_EXECUTORS,
+            f"executor must be one of {REPRODUCE_EXECUTORS}, got {self.executor!r}",
+        )
+        _require(self.ray_retries >= 0, f"ray_retries must be >= 0, got {self.ray_retries!r}")
         for name, overrides in self.world_variants.items():
             _require(
                 bool(name) and name.replace("_", "").replace(".", "").replace("-", "").isalnum(),

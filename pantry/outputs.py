@@ -52,7 +52,7 @@ from pathlib import Path
 
 from pantry import __version__, keys
 from pantry.atomic import PARTIAL_TAG, write_bytes
-from pantry.errors import PantryError
+from pantry.errors import OutputBusy, PantryError
 
 FORMAT = "pantry-output-1"
 STAGES = ("generate", "train", "evaluate", "rollout", "report", "reproduce")
@@ -538,7 +538,7 @@ def commit_output(
     staging = staging_path(out)
     other = _owner_alive(staging) if staging.exists() else None
     if other is not None:
-        raise PantryError(f"another pantry process (pid {other}) is writing {what}={str(out)!r} right now")
+        raise OutputBusy(f"another pantry process (pid {other}) is writing {what}={str(out)!r} right now")
     try:
         if staging.exists() and not resume:
             shutil.rmtree(staging)

@@ -42,3 +42,23 @@ def test_experiments_sweep_the_papers_grid() -> None:
     assert fig6.out == "runs/paper_fig6/gnn_s0" and fig6.lr == pytest.approx(3e-3)
     fig5 = compose_config("train", ["experiment=paper_fig5"])
     assert list(fig5.evaluate.n_objects) == list(range(1, 16)) and fig5.model.name == "gnn"
+
+
+def test_the_slurm_launcher_config_extends_submitit_slurm() -> None:
+    """conf/hydra/launcher/slurm.yaml composes onto the installed submitit plugin's launcher."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from pantry.cli.app import find_config_dir, register_configs
+
+    register_configs()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(str(find_config_dir()), version_base="1.3"):
+            cfg = compose("train", overrides=["hydra/launcher=slurm"], return_hydra_config=True)
+    finally:
+        GlobalHydra.instance().clear()
+    launcher = cfg.hydra.launcher
+    assert launcher._target_ == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
+    assert launcher.signal_delay_s == 120  # the plugin's own default, under pantry's sizes
+    assert launcher.max_num_timeout == 3 and launcher.partition is None

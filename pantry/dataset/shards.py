@@ -78,12 +78,23 @@ def _overlaps(a: Path, b: Path) -> bool:
     return a == b or a.is_relative_to(b) or b.is_relative_to(a)
 
 
-def merge_shards(shards: list[str | Path], out: str | Path, overwrite: bool = False) -> dict:
+def merge_shards(
+    shards: list[str | Path],
+    out: str | Path,
+    overwrite: bool = False,
+    expected: list[dict[str, str]] | None = None,
+) -> dict:
     """Merge the shard folders `shards` (all N of one dataset, any order) into folder `out`.
 
+    Every shard's files are checked against the sha256 in its info.json as they are
+    read; `expected`, one {file: sha256} per shard, is what the tasks that wrote
+    them reported, so a shard that some other writer replaced since (a lost node's
+    attempt finishing late, say) is refused rather than merged.
     One unsharded dataset in an older layout merges into the current one, in place
     with `out=` itself and `overwrite=true` (what its readers' error says to run).
     """
+    if expected is not None and len(expected) != len(shards):
+        raise PantryError(f"{len(expected)} digests given for {len(shards)} shards: one per shard")
     if not shards:
         raise PantryError("shards is empty: name the shard folders to merge, e.g. shards=[a,b]")
     check_out(out, "generate")  # a folder pantry did not write fails here, before any reading
@@ -96,8 +107,15 @@ def merge_shards(shards: list[str | Path], out: str | Path, overwrite: bool = Fa
         )
     found: dict[int, tuple] = {}
     reference: dict | None = None
-    for path in shards:
+    for k, path in enumerate(shards):
         nodes, graphs, info = read_tables(path, old_layout=True)  # merging one converts it
+        if expected is not None:
+            recorded = {name: info.get("sha256", {}).get(name) for name in expected[k]}
+            if recorded != expected[k]:
+                raise PantryError(
+                    f"shard {str(path)!r} is not the one its task wrote (its sha256 digests differ): "
+                    "something replaced it since; generate that shard again"
+                )
         cfg = _config_of(info, repr(str(path)))
         shard = info.get("shard") or {"index": 0, "count": 1}
         content = {k: v for k, v in content_config(cfg).items() if k not in SHARD_KEYS}

@@ -40,7 +40,7 @@ from pantry.outputs import claim_folder
 from pantry.processes import worker_context
 from pantry.provenance import read_provenance
 from pantry.reproduce.reference import fit_and_score, reference_done
-from pantry.train.state import checkpoint_sha256, finished, identity, untouched
+from pantry.train.state import checkpoint_sha256, finished, identity, resumable, untouched
 
 Log = Callable[[str], None]
 STAGE_SECONDS = "stage_seconds.json"  # wall time per stage, read by the report's beyond section
@@ -103,12 +103,21 @@ class Workers:
         except Exception:  # a broken pool: the first real job meets the same error and reports it
             pass
 
+    def inline(self, jobs: int | None = None) -> bool:
+        """Whether jobs run in this process rather than on the workers: with one worker, or
+        for a map of `jobs` <= 1 (a pool would only add its start-up)."""
+        return self.workers <= 1 or (jobs is not None and jobs <= 1)
+
+    def slots(self) -> int:
+        """How many jobs may be in flight at once."""
+        return self.workers
+
     def map(self, function: Callable, jobs: list, current: Callable | None = None) -> list:
         """`function(job)` for every job; `current(job)`, checked here first, gives the
         result of a job that is already done (or None), so only the rest go to workers."""
         results: list = [current(job) if current else None for job in jobs]
         todo = [i for i, r in enumerate(results) if r is None]
-        if self.workers <= 1 or len(todo) <= 1:
+        if self.inline(len(todo)):
             for i in todo:
                 results[i] = function(jobs[i])
             return results
@@ -145,7 +154,7 @@ class Workers:
             if not ready and not running:
                 raise RuntimeError("tasks wait for tasks that are not among them")
             for task in ready:
-                if len(running) >= self.workers:
+                if len(running) >= self.slots():
                     break  # the rest wait for a free worker, so a task ready later can go first
                 waiting.remove(task)
                 began.setdefault(task.stage, time.perf_counter())
@@ -153,7 +162,7 @@ class Workers:
                 result = task.current(job) if task.current else None
                 if result is not None:
                     finish(task, result)
-                elif self.workers <= 1:
+                elif self.inline():
                     finish(task, *_cpu_timed(task.function, job))
                 else:
                     running[self._executor().submit(_cpu_timed, task.function, job)] = task
@@ -184,6 +193,15 @@ class Workers:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+
+
+def make_workers(cfg: ReproduceConfig) -> Workers:
+    """The protocol's executor: `jobs` local processes, or tasks on a Ray cluster (executor=ray)."""
+    if cfg.executor == "ray":
+        from pantry.reproduce.on_ray import RayWorkers  # imports ray: only when asked for
+
+        return RayWorkers(cfg.ray_address, cfg.ray_retries, on_start=_warm_report)
+    return Workers(cfg.jobs, on_start=_warm_report)
 
 
 def _nothing(k: int) -> int:
@@ -390,7 +408,8 @@ def _train_many(runs: list[TrainConfig]) -> list[dict]:
 
     timing: dict[str, float] = {}
     cpu = time.process_time()  # this worker's CPU time (one training thread): the issue's budget
-    finals = train_many(runs, timing)
+    # a run this job's earlier attempt left interrupted (its process or node died) continues
+    finals = train_many([resumable(run) for run in runs], timing)
     cpu = (time.process_time() - cpu) / len(runs)  # seeds stacked in one job share it
     return [
         final | {"seconds_per_epoch": timing.get(run.out), "cpu_seconds": cpu if run.out in timing else None}
@@ -602,7 +621,7 @@ def reproduce(cfg: ReproduceConfig, log: Log = print) -> dict:
         data_root=f"{cfg.data_root}/eval",
         progress=False,
     )
-    workers = Workers(cfg.jobs, on_start=_warm_report)
+    workers = make_workers(cfg)
     # A run never started needs the workers for certain: they start now, in a thread, while
     # this process makes the data (a protocol whose work shows only later starts them then).
     early = any(untouched(run) for run in train_configs(cfg, train_data))

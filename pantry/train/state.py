@@ -83,3 +83,17 @@ def finished(cfg: TrainConfig) -> bool:
         return recorded == [fingerprint(d) for d in cfg.data] and (out / keys.METRICS_JSON).is_file()
     except (PantryError, OSError, ValueError, TypeError, AttributeError):
         return False
+
+
+def resumable(cfg: TrainConfig) -> TrainConfig:
+    """`cfg`, with resume=true when its out holds an interrupted run (a checkpoint in OUT's
+    staging folder): what a job run again after its process or node died finds there, and
+    continues, to the bytes an uninterrupted run writes. A writer still alive there is
+    refused by `pantry.outputs` (OutputBusy), as before. A staging folder that holds a
+    manifest is a whole run never swapped in, which the next writer clears: no resume."""
+    staging = staging_path(Path(cfg.out))
+    if cfg.resume or cfg.overwrite or (staging / keys.MANIFEST_FILE).is_file():
+        return cfg
+    if not (staging / keys.CHECKPOINT_FILE).is_file():
+        return cfg
+    return dataclasses.replace(cfg, resume=True)

@@ -112,6 +112,14 @@ def test_merge_refuses_incomplete_or_foreign_shards(tmp_path: Path) -> None:
         merge_shards([tmp_path / "s0", tmp_path / "other"], tmp_path / "m")
     with pytest.raises(PantryError, match="given twice"):
         merge_shards([tmp_path / "s0", tmp_path / "s0"], tmp_path / "m")
+    # the digests their tasks reported (pantry.reproduce.on_ray): a shard replaced since is refused
+    digests = [json.loads((tmp_path / f"s{k}" / keys.INFO_FILE).read_text())["sha256"] for k in range(2)]
+    other = json.loads((tmp_path / "other" / keys.INFO_FILE).read_text())["sha256"]
+    with pytest.raises(PantryError, match="not the one its task wrote"):
+        merge_shards([tmp_path / "s0", tmp_path / "s1"], tmp_path / "m", expected=[digests[0], other])
+    assert not (tmp_path / "m").exists()
+    with pytest.raises(PantryError, match="2 digests given for 1 shards"):
+        merge_shards([tmp_path / "s0"], tmp_path / "m", expected=digests)
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep me")
     with pytest.raises(PantryError, match="pantry did not write"):

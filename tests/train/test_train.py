@@ -21,6 +21,7 @@ from pantry.train import loop
 from pantry.train.checkpoint import load_checkpoint, model_from_checkpoint
 from pantry.train.loop import train
 from pantry.train.split import split_indices
+from pantry.train.state import resumable
 from tests.conftest import generate_config
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -129,7 +130,10 @@ def test_resume_after_interruption_matches_uninterrupted(data: Path, tmp_path, m
     assert load_checkpoint(staging_path(tmp_path / "cut"))["epoch"] == 4  # ... yet it kept checkpoints 2, 4
     with pytest.raises(PantryError, match="resume=true"):
         train(train_config(data, tmp_path / "cut", "epochs=5"))
-    resumed = train(train_config(data, tmp_path / "cut", "epochs=5", "resume=true"))
+    # what a job run again after its node died does (pantry.reproduce.on_ray): resume it
+    cut = resumable(train_config(data, tmp_path / "cut", "epochs=5"))
+    assert cut.resume and not resumable(train_config(data, tmp_path / "whole", "epochs=5")).resume
+    resumed = train(cut)
     assert resumed == whole
     whole_rows = pq.read_table(tmp_path / "whole" / keys.METRICS_PARQUET).to_pylist()
     assert pq.read_table(tmp_path / "cut" / keys.METRICS_PARQUET).to_pylist() == whole_rows
