@@ -1,6 +1,6 @@
 # @package _global_
 # Beyond the paper (issue 9): models trained on scenes of every count 1..10 on the growing table
-# (world=table_large), scored on fresh states of 1..15, 20, 30, 50 and 100 objects, run in the
+# (world=table_large), scored on fresh states of 1..20, 30, 50 and 100 objects, run in the
 # closed loop at 5..100 objects, a learning curve, plans against the shortest (n <= 6).
 # `pantry reproduce profile=beyond`; sized for 30 min on this 2-core machine (README: the wall
 # time per stage). Its accuracy part alone (no rollouts) took 33.7 min at a load average of 8-10
@@ -12,7 +12,7 @@ out: runs/beyond
 data_root: datasets/beyond
 train_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
 train_graphs: 2000  # per count: 20 000 states, 14 000 of them in each seed's training split
-eval_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 20, 30, 50, 100]
+eval_objects: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 30, 50, 100]  # every count issue 21 sets a goal at
 eval_graphs: 300
 # geometric is the best model (README: the per-model sweep); attention is left out here: 78 s
 # per epoch on 28k states, below relational_plus, it alone took most of the 30 minutes

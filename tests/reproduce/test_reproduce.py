@@ -461,3 +461,21 @@ def test_profile_beyond_trains_learned_as_experiment_learned_worlds(tmp_path) ->
         assert (got.n_objects, got.n_graphs, got.seed, got.world, got.expert) == (
             want.n_objects, want.n_graphs, want.seed, want.world, want.expert
         )  # fmt: skip
+
+
+def test_profile_beyond_measures_every_count_and_episode_count_issue_21_sets_a_goal_at(tmp_path) -> None:
+    """Every goal row of REPORT.md's issue-21 table has its measurement in profile=beyond."""
+    from pantry.report.goals import ACCURACY_GOALS, CLOSED_LOOP_GOALS, GOAL_MODEL
+    from pantry.reproduce.protocol import rollout_configs
+
+    cfg = to_schema(compose_config("reproduce", ["profile=beyond", f"out={tmp_path}"]))
+    assert GOAL_MODEL in cfg.models
+    assert {n for counts, _ in ACCURACY_GOALS for n in counts} <= set(cfg.eval_objects)
+    masked = {
+        (j.n_objects, j.episodes)
+        for j in rollout_configs(cfg)
+        if j.policy.name == "masked" and Path(j.run).name == f"{GOAL_MODEL}_s0"
+    }
+    assert {(n, episodes) for n, episodes, _ in CLOSED_LOOP_GOALS} <= masked
+    own = cfg.runs_of(GOAL_MODEL)
+    assert own["train_graphs"] * len(cfg.train_objects) <= 200_000 and max(cfg.train_objects) <= 10
