@@ -160,7 +160,7 @@ def qualifying_batch(
 
 
 def _first_qualifying(
-    scene: Scene, i: int, centres: np.ndarray, cover: np.ndarray | None = None
+    scene: Scene, i: int, centres: np.ndarray, terms: tuple[np.ndarray, np.ndarray] | None = None
 ) -> np.ndarray | None:
     """The first of `centres` (in their order) that qualifies, checked a chunk at a time.
 
@@ -170,14 +170,14 @@ def _first_qualifying(
     boxes, `scene_terms`) is worked out once, and each chunk is checked by
     `_qualifying_one`, `qualifying_batch`'s conditions for one scene in fewer array
     operations (a rollout scans for one scene at a time, where their count is the cost;
-    tests hold the two to the same answers). `cover`: see `intermediate_pose`.
+    tests hold the two to the same answers). `terms`: see `intermediate_pose`.
     """
     if not len(centres):
         return None
     lo, hi = scene.corners()
     goal_lo, goal_hi = scene.goal_corners()
     clearance = scene.table.gripper_clearance
-    before, base = _scan_terms(lo, hi, i, clearance) if cover is None else _cover_terms(cover, i)
+    before, base = _scan_terms(lo, hi, i, clearance) if terms is None else terms
     still_open = ~scene.at_goal()
     still_open[i] = True  # the moved object is open afterwards: its own goal footprint is kept clear
     others = np.arange(scene.n) != i
@@ -290,14 +290,6 @@ def _scan_terms(lo: np.ndarray, hi: np.ndarray, i: int, clearance: float) -> tup
     return before, base
 
 
-def _cover_terms(cover: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """`_scan_terms` from the scene's side cover (n, n, 4) [s, k, side], diagonal False."""
-    before = all_last(cover.any(axis=1))
-    keep = np.arange(len(cover)) != i
-    base = (cover & keep[None, :, None]).any(axis=1)
-    return before, base
-
-
 def staging_poses(
     lo: np.ndarray,
     hi: np.ndarray,
@@ -354,24 +346,24 @@ def staging_poses(
 
 
 def intermediate_pose(
-    scene: Scene, i: int, strategy: str, step: float, cover: np.ndarray | None = None
+    scene: Scene, i: int, strategy: str, step: float, terms: tuple[np.ndarray, np.ndarray] | None = None
 ) -> np.ndarray:
     """The pose the expert moves object i to; raises NoIntermediatePose if none qualifies.
 
-    `cover`, when the caller has it: the scene's side cover (n, n, 4), [s, k, side] whether
-    object k blocks side +x, -x, +y, -y of object s (`geometry.side_cover`, False for k = s),
-    so that the scan need not work it out (a rollout's legality check has it already).
+    `terms`, when the caller has them: `scene_terms` of this scene and object i, (which
+    objects are surrounded now (n,), which sides of each the others less i block (n, 4)),
+    so that the scan need not work them out (a rollout's legality check has them).
     """
     pose = None
     if strategy == "nearest_free":
         centres = table_grid(scene, i, step)
         # nearest first; a stable sort keeps scan order among equally near poses
         order = np.argsort(np.linalg.norm(centres - scene.pos[i, :2], axis=1), kind="stable")
-        pose = _first_qualifying(scene, i, centres[order], cover)
+        pose = _first_qualifying(scene, i, centres[order], terms)
     elif strategy != "staging":
         raise ValueError(f"unknown intermediate strategy {strategy!r}")
     if pose is None:
-        pose = _first_qualifying(scene, i, staging_grid(scene, i, step), cover)
+        pose = _first_qualifying(scene, i, staging_grid(scene, i, step), terms)
     if pose is None:
         raise NoIntermediatePose(f"no intermediate pose on the table for object {i}")
     return pose

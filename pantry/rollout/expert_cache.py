@@ -64,15 +64,18 @@ class ExpertCache:
                 self._labels[key] = labels
         return [self._labels[key] for key in keys]
 
-    def intermediate(self, scene: Scene, node: int, cover: np.ndarray | None = None) -> np.ndarray | None:
+    def intermediate(
+        self, scene: Scene, node: int, terms: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray | None:
         """The intermediate pose of `node` by the configured strategy, or None if none qualifies.
 
-        `cover`: the state's side cover, if the caller has it (see `intermediate_pose`).
+        `terms`: the scan's terms of this state and object, if the caller has them (see
+        `intermediate_pose`).
         """
         key = (scene.pos.tobytes(), node)
         if key not in self._poses:
             try:
-                self._poses[key] = intermediate_pose(scene, node, self.strategy, self.grid_step, cover)
+                self._poses[key] = intermediate_pose(scene, node, self.strategy, self.grid_step, terms)
             except NoIntermediatePose:
                 self._poses[key] = None
         return self._poses[key]

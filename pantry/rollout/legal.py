@@ -26,6 +26,8 @@ are the world's exactly, not within a tolerance.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from pantry.world import Scene
@@ -90,6 +92,16 @@ def _conditions(clearance: float) -> list[tuple[int, int, float]]:
     return rests + sides + goal + carry
 
 
+@dataclass(frozen=True)
+class Relations:
+    """A state's pairwise conditions: per object its numbers (n, 42: `_conditions`' columns),
+    per subject s and other object k whether k meets each condition group (n, n, 7)."""
+
+    numbers: np.ndarray
+    pairs: np.ndarray
+    counts: np.ndarray  # (n, 7) int: per subject, how many others meet each group
+
+
 class LegalMoves:
     """The legal target moves and graspable objects of states of one scene (fixed sizes and goals)."""
 
@@ -122,41 +134,60 @@ class LegalMoves:
         self._limits = np.array(limits)  # (42,)
         self._fixed = ON_FLOOR * self.on_floor + GOAL_INSIDE * self.goal_inside  # (n,) offsets into _ANSWERS
 
-    def relations(self, pos: np.ndarray) -> np.ndarray:
-        """(n, n, 7) [s, k, g]: whether object k meets condition group g of `_conditions` for
-        subject s, with the objects at `pos` (what `candidates_of` answers from)."""
-        return self._relations(pos, None)
+    def relations(self, pos: np.ndarray) -> Relations:
+        """The pairwise conditions of the state with the objects at `pos` (what `candidates_of`
+        answers from and `moved` carries on from)."""
+        pairs = np.ascontiguousarray(self._relations(pos, None))  # the reduction leaves it strided
+        return Relations(self._numbers.copy(), pairs, pairs.sum(axis=1))
 
     @staticmethod
-    def side_cover(relations: np.ndarray) -> np.ndarray:
-        """(n, n, 4) [s, k, side] of `relations`: whether k blocks side +x, -x, +y, -y of s
-        (`geometry.side_cover`, False for k = s), as `intermediate_pose` takes it."""
-        return relations[:, :, _SIDE_GROUPS]
+    def scan_terms(relations: Relations, node: int) -> tuple[np.ndarray, np.ndarray]:
+        """What an intermediate-pose scan for `node` needs of the state (`intermediate_pose`'s
+        `terms`): which objects are surrounded, (n,), and which sides of each the others less
+        `node` block, (n, 4); sides are the condition groups "k blocks side +x, -x, +y, -y of
+        s", geometry.side_cover's."""
+        blockers = relations.counts[:, _SIDE_GROUPS]  # (n, 4) objects blocking each side
+        before = (blockers > 0).all(axis=1)
+        base = blockers - relations.pairs[:, node, _SIDE_GROUPS] > 0
+        return before, base
 
-    def moved(self, relations: np.ndarray, pos: np.ndarray, node: int) -> np.ndarray:
+    def moved(self, relations: Relations, pos: np.ndarray, node: int) -> Relations:
         """`relations(pos)`, given the `relations` of a state that differs from `pos` in the
         pose of object `node` only.
 
         A pair's conditions depend on its two objects alone, so only the pairs of `node`
-        change: its row (it as the subject) and its column (it as the other object) are
-        worked out anew with the same comparisons, O(n) instead of O(n^2) (a lookahead
-        plays dozens of states a step, each one move from the last).
+        change: its numbers, its row (it as the subject) and its column (it as the other
+        object) are worked out anew with the same operations, O(n) instead of O(n^2) (a
+        lookahead plays dozens of states a step, each one move from the last).
         """
-        self._fill(pos)
-        lo, hi = self._numbers[:, _LO:_HI], self._numbers[:, _HI:_C]
-        if self._thin_goals or (hi - lo).min() <= TOL:  # rare thin boxes: the full form's mask
-            return self._relations(pos, None)
-        numbers = self._numbers
+        numbers = relations.numbers.copy()
+        row_numbers = numbers[node]
+        lo, hi = row_numbers[_LO:_HI], row_numbers[_HI:_C]
+        np.subtract(pos[node], self.below[node], out=lo)  # `_fill`'s operations on one row
+        np.add(pos[node], self.above[node], out=hi)
+        centre = np.add(lo[:2], hi[:2], out=row_numbers[_C:_LT])
+        centre /= 2
+        np.subtract(lo[:2], TOL, out=row_numbers[_LT:_HT])
+        np.add(hi[:2], TOL, out=row_numbers[_HT:_NEG])
+        np.negative(row_numbers[:_NEG], out=row_numbers[_NEG:_STATE_COLUMNS])
+        if self._thin_goals or (numbers[:, _HI:_C] - numbers[:, _LO:_HI]).min() <= TOL:
+            return self.relations(pos)  # rare thin boxes: the full form's extent mask
         n = len(numbers)
-        row = np.subtract(numbers[:, self._k], numbers[node, self._s]) > self._limits  # (n k, 42)
-        col = np.subtract(numbers[node, self._k], numbers[:, self._s]) > self._limits  # (n s, 42)
-        out = relations.copy()
-        out[node] = row.reshape(n, 7, 6).all(axis=-1) & self._others[node]
-        out[:, node] = col.reshape(n, 7, 6).all(axis=-1) & self._others[:, node]
-        return out
+        row = np.subtract(numbers[:, self._k], row_numbers[self._s]) > self._limits  # (n k, 42)
+        col = np.subtract(row_numbers[self._k], numbers[:, self._s]) > self._limits  # (n s, 42)
+        row = row.reshape(n, 7, 6).all(axis=-1) & self._others[node]  # (n k, 7)
+        col = col.reshape(n, 7, 6).all(axis=-1) & self._others[:, node]  # (n s, 7)
+        pairs = relations.pairs.copy()
+        counts = relations.counts + col  # a subject's count changes by its pair with `node`
+        counts -= pairs[:, node]
+        pairs[node] = row
+        pairs[:, node] = col
+        counts[node] = row.sum(axis=0)
+        return Relations(numbers, pairs, counts)
 
-    def _fill(self, pos: np.ndarray) -> None:
-        """The state columns of `_numbers` for the objects at `pos`."""
+    def _relations(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
+        """(m, n, 7) which other objects k meet each condition group of `_conditions` for the
+        subjects s in `rows` (None: every object)."""
         numbers = self._numbers
         lo, hi = numbers[:, _LO:_HI], numbers[:, _HI:_C]
         np.subtract(pos, self.below, out=lo)
@@ -166,13 +197,6 @@ class LegalMoves:
         np.subtract(lo[:, :2], TOL, out=numbers[:, _LT:_HT])
         np.add(hi[:, :2], TOL, out=numbers[:, _HT:_NEG])
         np.negative(numbers[:, :_NEG], out=numbers[:, _NEG:_STATE_COLUMNS])
-
-    def _relations(self, pos: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
-        """(m, n, 7) which other objects k meet each condition group of `_conditions` for the
-        subjects s in `rows` (None: every object)."""
-        self._fill(pos)
-        numbers = self._numbers
-        lo, hi = numbers[:, _LO:_HI], numbers[:, _HI:_C]
         k = numbers[:, self._k]  # (n, 42)
         s = numbers[:, self._s] if rows is None else numbers[rows][:, self._s]  # (m, 42)
         holds = np.subtract(k, s[:, None]) > self._limits  # (m, n, 42)
@@ -203,11 +227,14 @@ class LegalMoves:
         object is free (whether a pose exists is decided for the chosen candidate
         only: the pose scan is the expensive part).
         """
-        return self.candidates_of(self._relations(pos, None), pos)
+        return self._candidates(np.count_nonzero(self._relations(pos, None), axis=1), pos)
 
-    def candidates_of(self, relations: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def candidates_of(self, relations: Relations, pos: np.ndarray) -> np.ndarray:
         """`candidates(pos)` from the state's `relations` (`relations` or `moved`)."""
-        code = self._code_of(relations, self._fixed)
+        return self._candidates(relations.counts, pos)
+
+    def _candidates(self, counts: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        code = np.minimum(counts, _CLIP) @ _WEIGHTS + self._fixed
         at_goal = np.abs(pos - self.goal).max(axis=1) <= GOAL_TOL
         return _ANSWERS[code + AT_GOAL * at_goal]
 

@@ -39,6 +39,7 @@ import numpy as np
 
 from pantry.keys import INTERMEDIATE, TARGET
 from pantry.rollout.expert_cache import ExpertCache
+from pantry.rollout.legal import Relations
 from pantry.rollout.policies import KINDS, Decision, ModelPolicy, ModelScorer, ordered_moves
 from pantry.rollout.verified import state_key
 from pantry.world import Scene
@@ -73,7 +74,7 @@ class Option:
     kind: int
     dest: np.ndarray
     after: np.ndarray  # (n, 3) poses after the move
-    before: np.ndarray  # (n, n, 7) `LegalMoves.relations` of the state the move is made in
+    before: Relations  # `LegalMoves.relations` of the state the move is made in
 
 
 class LookaheadPolicy(ModelPolicy):
@@ -97,10 +98,15 @@ class LookaheadPolicy(ModelPolicy):
         self.plan: list[Option] = []  # the moves after the one just taken, as last judged
         self.plan_solves = False
         self.continuations = 0  # continuations played (a cost figure for benchmarks)
+        self.last: Option | None = None  # the move taken last
 
     def decide(self, scene: Scene, expert: ExpertCache) -> Decision | None:
         probs = self.scorer.probabilities(scene.pos)
-        relations = self.legal.relations(scene.pos)
+        last = self.last  # the state the last move led to, one move from the one before
+        if last is not None and np.array_equal(last.after, scene.pos):
+            relations = self.legal.moved(last.before, scene.pos, last.node)
+        else:  # the first state, or the world put the object elsewhere
+            relations = self.legal.relations(scene.pos)
         options = self.options(scene.pos, relations, probs, expert, self.memory, self.width)
         if not options:
             return None
@@ -124,6 +130,7 @@ class LookaheadPolicy(ModelPolicy):
             else:
                 chosen, plan, solves = options[best[1]], best[2], best[3]
         self.plan, self.plan_solves = plan, solves
+        self.last = chosen
         self.memory.take(chosen.node, chosen.kind, chosen.after)
         self.steps += 1
         return Decision(chosen.node, chosen.kind, chosen.dest, True, probs)
@@ -170,7 +177,7 @@ class LookaheadPolicy(ModelPolicy):
     def options(
         self,
         pos: np.ndarray,
-        relations: np.ndarray,
+        relations: Relations,
         probs: np.ndarray,
         expert: ExpertCache,
         memory: Memory,
@@ -200,7 +207,7 @@ class LookaheadPolicy(ModelPolicy):
             if kind == TARGET:
                 dest = self.scene.goal[node]
             else:  # the scan's side cover is the legality check's: not worked out again
-                dest = expert.intermediate(state, node, self.legal.side_cover(relations))
+                dest = expert.intermediate(state, node, self.legal.scan_terms(relations, node))
             if dest is None:
                 return None
             after = pos.copy()

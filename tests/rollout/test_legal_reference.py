@@ -81,7 +81,9 @@ def test_relations_after_a_move_are_those_of_the_state_it_leads_to(case, pick: i
     after = scene.pos.copy()
     after[node] = scene.goal[node] if to_goal else scene.pos[other] + [0.0, 0.0, scene.sizes[other, 2]]
     relations = legal.moved(legal.relations(scene.pos), after, node)
-    assert np.array_equal(relations, legal.relations(after))
+    full = legal.relations(after)
+    assert np.array_equal(relations.pairs, full.pairs) and np.array_equal(relations.numbers, full.numbers)
+    assert np.array_equal(relations.counts, full.pairs.sum(axis=1))
     moved = Scene(types, state.sizes, after, state.goal, Table())
     candidates = legal.candidates_of(relations, after)
     assert candidates[:, 1].tolist() == moved.free().tolist()
@@ -93,25 +95,26 @@ def test_relations_after_a_move_are_those_of_the_state_it_leads_to(case, pick: i
 
 @settings(max_examples=examples(30), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(case=edge_states(max_n=12), strategy=st.sampled_from(["staging", "nearest_free"]))
-def test_a_pose_scan_given_the_legality_checks_side_cover_finds_the_same_pose(case, strategy: str) -> None:
-    """`intermediate_pose(..., cover=LegalMoves.side_cover(...))` skips working out the side
-    cover: the pose it finds (or that none qualifies) must be what the scan alone finds."""
+def test_a_pose_scan_given_the_legality_checks_terms_finds_the_same_pose(case, strategy: str) -> None:
+    """`intermediate_pose(..., terms=LegalMoves.scan_terms(...))` skips working out the side
+    cover: the terms must be `scene_terms`, and the pose it finds (or that none qualifies)
+    what the scan alone finds."""
     types, state = case
     scene = Scene(types, state.sizes, state.pos, state.goal, Table())
     legal = LegalMoves(scene)
-    cover = legal.side_cover(legal.relations(scene.pos))
+    relations = legal.relations(scene.pos)
     lo, hi = scene.corners()
-    for i in range(scene.n):  # what the scan needs of the cover: `scene_terms`, from geometry.side_cover
+    for i in range(scene.n):  # the scan's terms: `scene_terms`, from geometry.side_cover
         before, base = scene_terms(lo[None], hi[None], np.array([i]), scene.table.gripper_clearance)
-        assert np.array_equal(cover.any(axis=1).all(axis=1), before[0])
-        assert np.array_equal((cover & (np.arange(scene.n) != i)[None, :, None]).any(axis=1), base[0])
+        got = legal.scan_terms(relations, i)
+        assert np.array_equal(got[0], before[0]) and np.array_equal(got[1], base[0])
     for i in np.flatnonzero(scene.free()):
         try:
             want = intermediate_pose(scene, int(i), strategy, 0.02)
         except NoIntermediatePose:
             want = None
         try:
-            got = intermediate_pose(scene, int(i), strategy, 0.02, cover)
+            got = intermediate_pose(scene, int(i), strategy, 0.02, legal.scan_terms(relations, int(i)))
         except NoIntermediatePose:
             got = None
         assert (got is None and want is None) or np.array_equal(got, want)
