@@ -1,12 +1,15 @@
 """CPU cost per step of the `lookahead` planner against `masked`, and of `masked` as n grows.
 
-    python benchmarks/planning.py [--counts 15 50 100] [--episodes 2]
+    python benchmarks/planning.py [--counts 15 50 100] [--episodes 2] [--repeats 3]
 
 A gnn trained for 2 epochs on 200 states of 5 objects (as benchmarks/rollout.py) plays
 `--episodes` episodes per object count (world=table_large, log=false) with each policy;
 the figure is the rollout's CPU seconds over the steps its episodes took (expert caches
-cold: the intermediate-pose scans a policy needs are its cost). Printed per count:
-masked and lookahead ms per step and their ratio; then masked at the largest count over
+cold: the intermediate-pose scans a policy needs are its cost). Each rollout runs
+`--repeats` times, the two policies alternating, and the least CPU time of each counts
+(on a loaded machine a run's CPU time is inflated by its neighbours, never deflated).
+Printed per count: masked and lookahead ms per step, their ratio and its range over the
+repeats (lookahead's i-th over masked's i-th); then masked at the largest count over
 masked at the smallest, with the load average.
 """
 
@@ -57,22 +60,31 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--counts", type=int, nargs="+", default=[15, 50, 100])
     parser.add_argument("--episodes", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3, help="rollouts per policy and count, alternating")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="pantry-planning-") as tmp:
         run = tiny_run(Path(tmp))
         cost: dict[tuple[str, int], float] = {}
         print(
             f"{'n':>4} {'masked ms/step':>15} {'lookahead ms/step':>18} {'steps':>12} {'lookahead/masked':>17}"
+            f" {'range':>12}"
         )
         for n in args.counts:
-            steps = []
+            runs: dict[str, list[float]] = {policy: [] for policy in POLICIES}
+            steps = {}
+            for rep in range(args.repeats):
+                for policy in POLICIES if rep % 2 == 0 else POLICIES[::-1]:
+                    out = Path(tmp) / f"{policy}_{n}_{rep}"
+                    ms, steps[policy] = per_step(run, out, policy, n, args.episodes)
+                    runs[policy].append(ms)
             for policy in POLICIES:
-                cost[policy, n], count = per_step(run, Path(tmp) / f"{policy}_{n}", policy, n, args.episodes)
-                steps.append(count)
+                cost[policy, n] = min(runs[policy])
             ratio = cost["lookahead", n] / cost["masked", n]
+            pairs = [a / b for a, b in zip(runs["lookahead"], runs["masked"], strict=True)]
             print(
                 f"{n:>4} {cost['masked', n]:>15.2f} {cost['lookahead', n]:>18.2f} "
-                f"{'/'.join(map(str, steps)):>12} {ratio:>16.1f}x"
+                f"{'/'.join(str(steps[p]) for p in POLICIES):>12} {ratio:>16.1f}x"
+                f" {min(pairs):>5.1f}-{max(pairs):.1f}x"
             )
     load = " / ".join(f"{x:.1f}" for x in os.getloadavg())
     shown = ", ".join(f"{cost['lookahead', n] / cost['masked', n]:.1f}x at n={n}" for n in args.counts)
