@@ -31,7 +31,7 @@ reasons (keys.SIM_FAILURES):
 - `missed_grasp`: the fingers closed on nothing;
 - `dropped`: the box left the grip on the way;
 - `slipped`: the box settled more than `place_tol` from its destination;
-- `unstable`: the placed box tipped over (tilt beyond `tilt_tol`);
+- `unstable`: the placed box tipped over (tilt beyond `tilt_tol` of upright or of upside down);
 - `disturbed k`: object k moved more than `disturb_tol` during the move.
 """
 
@@ -284,8 +284,14 @@ class Arm:
 
 
 def judge(i: int, before: np.ndarray, after: np.ndarray, tilts: np.ndarray, dest: np.ndarray, cfg) -> str:
-    """ "" for a placement that held, else the failure reason (see the module docstring)."""
-    if tilts[i] > cfg.tilt_tol:
+    """ "" for a placement that held, else the failure reason (see the module docstring).
+
+    A box upside down stands as steadily as upright (the bodies are uniform cuboids, and the
+    verdict, pantry.sim.goal, folds the half turn alike): a box the arm had dropped, landed
+    upside down and then put flat at its destination was judged `unstable` (tilt pi, n = 5,
+    scene 0) and its episode spent a retry on a placement that held.
+    """
+    if min(tilts[i], np.pi - tilts[i]) > cfg.tilt_tol:
         return keys.SIM_UNSTABLE
     moved = np.abs(after - before).max(axis=1)
     moved[i] = 0.0

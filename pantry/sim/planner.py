@@ -17,11 +17,14 @@ safe height clears everything standing, the carried box included, by `clearance`
 targets come from PyBullet's IK at waypoints `waypoint_spacing` apart, each one checked
 for penetration (`collision`) and for reach (`unreachable`). Grasp choices, in order:
 across the narrower side, at both wrist turns (the Franka's wrist is lopsided), each with
-the fingers at the middle of the faces, then slid to either end; then all of it with a
-shallow grasp (`SHALLOW_GRASP` below the top) that lifts the wrist over a tall neighbour.
-Where all are refused, all once more "tight": the fingers open only `TIGHT_MARGIN` wider
-than the box, and the descents to the grasp and the release are planned from the bottom
-up, so that a switch of IK branch happens above everything rather than beside a neighbour.
+the fingers at the middle of the faces, then slid to either end; all of it at the box's
+mid-height (its centre of mass: a tall box held near its top pivots in the grip), then
+`grasp_depth` below its top, then with a shallow grasp (`SHALLOW_GRASP` below the top)
+that lifts the wrist over a tall neighbour.
+Where all are refused, all once more "tight": the descents to the grasp and the release
+are planned from the bottom up, so that a switch of IK branch happens above everything
+rather than beside a neighbour, with the fingers opened `FINGER_MARGIN` wider than the box,
+then narrower (`FALLBACK_MARGINS`, down to `TIGHT_MARGIN`) while a finger is in the way.
 """
 
 from __future__ import annotations
@@ -44,6 +47,13 @@ FINGER_MARGIN = 0.008  # open each finger this much wider than the box's half-wi
 # at the pad, 28 mm at its root) plus FINGER_MARGIN, e.g. a goal beside a box that has not moved
 # yet: each finger opens only this much wider than the box, on the way down to it and to let go.
 TIGHT_MARGIN = 0.001
+# The fallback's openings, widest first: planned bottom up, a grasp is tried at FINGER_MARGIN
+# before anything narrower, and narrower only while a finger is what the path meets. A 1 mm
+# opening leaves nothing for perception's 1-2 mm: measured (n = 5, scene 0), a tuna can whose
+# usual plan was refused for an IK branch switch alone (nothing in the way) was taken tight,
+# the pad came down on its rim and flipped it onto its side.
+FALLBACK_MARGINS = (FINGER_MARGIN, 0.004, 0.002, TIGHT_MARGIN)
+FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")  # the links whose hit a narrower opening may avoid
 SHALLOW_GRASP = 0.008  # metres below the top: the fallback grasp (the finger pads are about 18 mm tall)
 FINGER_HALF_WIDTH = 0.012  # metres: half the finger pad's width along the box's face
 SHIFT_MIN = 0.01  # a face shorter than the pad plus twice this is gripped at its middle only
@@ -91,6 +101,7 @@ class MotionPlanner:
         self._ends = (np.zeros(3), np.zeros(3))  # the moved box's start and destination, in _check
         self._leg = 0  # the leg of the waypoint being planned, in _check
         self._floor = 0.0  # metres: no bridge between IK branches below this (_bridge), in _check
+        self.hit_finger = False  # whether a finger was among what the last refused check met
         self.world = SimScene(cfg)  # never stepped: the perceived scene, for kinematic checks
         self.panda = Panda(self.world.client, cfg)
         self.home_hand = np.array([PARK_X, cfg.rail_y, HOME_Z])
@@ -169,6 +180,9 @@ class MotionPlanner:
             for other in others:
                 for point in p.getClosestPoints(body, other, 0.0, physicsClientId=c):
                     if point[8] < -tol:
+                        self.hit_finger = self.hit_finger or (
+                            body == self.panda.body and point[3] in self.panda.finger_links
+                        )
                         return other
         return None
 
@@ -194,7 +208,14 @@ class MotionPlanner:
         tops = np.where(known, believed[:, 2] + world.sizes[:, 2], 0.0)
         others = [k for k in range(len(believed)) if k != i and known[k]]
         highest = max([0.0, *tops[others]])
-        depths = (cfg.grasp_depth, min(cfg.grasp_depth, SHALLOW_GRASP))
+        # At the box's middle first (its centre of mass), where the fingers fit beside what stands
+        # there: held near its top, a tall box pivots in the grip about the closing axis (the
+        # pads' friction creeps under the gravity and carry torques; measured, a 0.19 m box held
+        # 20 mm below its top tilted 0.06 rad on the way, landed on a corner and settled 10 mm
+        # off: `slipped`). Then `grasp_depth` below the top, then the shallow grasp.
+        height = world.sizes[i, 2]
+        depths = (height / 2, cfg.grasp_depth, min(cfg.grasp_depth, SHALLOW_GRASP))
+        depths = tuple(dict.fromkeys(min(d, height / 2) for d in depths))
         carried_below = world.sizes[i, 2] - min(min(depths), world.sizes[i, 2] / 2)  # the lowest it hangs
         safe = max(highest + carried_below, highest + FINGERTIP_BELOW_HAND) + cfg.clearance
         if safe > HOME_Z or not known[i]:
@@ -211,18 +232,22 @@ class MotionPlanner:
         reasons = []
         try:
             for tight in passes:
-                for depth in dict.fromkeys(depths):
+                for depth in depths:
                     for quarter in quarters:
                         width = size[int(quarter % 2 == 0)]
                         if width / 2 + FINGER_CLEARANCE > cfg.finger_stroke:
                             continue
                         for shift in self._shifts(size, quarter):
-                            plan, reason = self._check(
-                                i, start, dest, quarter, safe, others, depth, shift, tight
-                            )
-                            if not reason:
-                                return Plan(plan[0], plan[1], "", float(width))
-                            reasons.append(reason)
+                            for margin in FALLBACK_MARGINS if tight else (FINGER_MARGIN,):
+                                self.hit_finger = False
+                                plan, reason = self._check(
+                                    i, start, dest, quarter, safe, others, depth, shift, tight, margin
+                                )
+                                if not reason:
+                                    return Plan(plan[0], plan[1], "", float(width))
+                                reasons.append(reason)
+                                if not self.hit_finger:  # a narrower opening would meet the same
+                                    break
         finally:
             world.set_pose(i, start)  # checking a path carries the box along it
             self.panda.set_joints(self.home)
@@ -299,7 +324,15 @@ class MotionPlanner:
         return out
 
     def _descent(
-        self, leg: list[Waypoint], i, grip, obstacles, low, quarter, near: np.ndarray
+        self,
+        leg: list[Waypoint],
+        i,
+        grip,
+        obstacles,
+        low,
+        quarter,
+        near: np.ndarray,
+        after: list[Waypoint] = (),
     ) -> list[np.ndarray] | None:
         """Joints down a vertical leg, planned from its bottom up; None if no IK branch has a free one.
 
@@ -307,12 +340,17 @@ class MotionPlanner:
         (the joints at the top) first, is followed upward continuously (the rail stays
         put); the first whose every waypoint is free wins. A switch between branches then
         happens at the top, above everything, not beside a neighbour on the way down, where
-        the swinging hand or the held box meets it.
+        the swinging hand or the held box meets it. `after`: waypoints that must follow the
+        bottom on the same branch (the carried part of the move, `_carried`); their joints
+        are appended to the leg's.
         """
         bottom = leg[-1]
         branches = self.panda.branches(bottom.hand, bottom.fingers, quarter)
         for q in sorted(branches, key=lambda b: float(np.abs(b[:8] - near[:8]).max())):
             if self._config_collides(q, bottom, i, grip, obstacles, low):
+                continue
+            tail = self._carried(q, bottom.hand, after, i, grip, obstacles, low, quarter)
+            if tail is None:
                 continue
             chain = [q]
             for w in reversed(leg[:-1]):
@@ -321,8 +359,30 @@ class MotionPlanner:
                     break
                 chain.append(up)
             else:
-                return chain[::-1]
+                return chain[::-1] + tail
         return None
+
+    def _carried(self, q, hand, points: list[Waypoint], i, grip, obstacles, low, quarter):
+        """Joints along `points` from q (the hand at `hand`) without leaving q's IK branch, or None.
+
+        The rail follows the hand. No branch switch is allowed with a box in the grip (_bridge),
+        so the carried part of a move is planned from the grasp on, at every IK branch there:
+        measured (n = 5, scene 10), a box carried from the work area's front to the staging
+        strip's far corner left its branch on the way on the usual pass's grasp branch, and
+        every grasp choice was refused though nothing stood in the way.
+        """
+        out = []
+        for w in points:
+            seed = q.copy()
+            seed[0] = q[0] + w.hand[0] - hand[0]
+            nxt, miss = self.panda.solve(w.hand, seed, w.fingers, quarter, 6)
+            if miss > IK_MISS or np.abs(nxt[:8] - q[:8]).max() > BRANCH_JUMP:
+                return None
+            if self._config_collides(nxt, w, i, grip, obstacles, low):
+                return None
+            out.append(nxt)
+            q, hand = nxt, w.hand
+        return out
 
     def _continue(self, q, w: Waypoint, i, grip, obstacles, low, quarter) -> np.ndarray | None:
         """Joints for waypoint w on q's IK branch (the rail stays put), or None if off it or colliding."""
@@ -331,12 +391,12 @@ class MotionPlanner:
             return None
         return None if self._config_collides(nxt, w, i, grip, obstacles, low) else nxt
 
-    def _check(self, i, start, dest, quarter, safe, others, depth, shift, tight=False):
+    def _check(self, i, start, dest, quarter, safe, others, depth, shift, tight=False, margin=FINGER_MARGIN):
         """(joints, waypoints) of the move with this grasp, and "", or (None, the reason it is refused).
 
-        `tight`: the fallback. The fingers open only TIGHT_MARGIN wider than the box (for a
-        neighbour closer than the finger plus FINGER_MARGIN), and both descents are planned
-        from their bottom up (_descent).
+        `tight`: the fallback: both descents are planned from their bottom up (_descent).
+        `margin`: how much wider than the box each finger opens (narrower than FINGER_MARGIN
+        for a neighbour closer than the finger plus FINGER_MARGIN).
         """
         world = self.world
         self._ends = (np.asarray(start, float), np.asarray(dest, float))  # box i before and after
@@ -344,7 +404,6 @@ class MotionPlanner:
         pick = [*(start[:2] + shift).tolist(), self._grasp_height(i, start, depth)]
         inv_pos, inv_orn = p.invertTransform(pick, self.panda.down[quarter])
         grip = p.multiplyTransforms(inv_pos, inv_orn, world._centre(i, start).tolist(), [0, 0, 0, 1])
-        margin = TIGHT_MARGIN if tight else FINGER_MARGIN
         points = self._waypoints(i, start, dest, quarter, safe, depth, shift, margin)
         obstacles = [world.body_ids[k] for k in others] + world.table_ids
         low_tops = world.poses()[:, 2] + world.sizes[:, 2]  # the believed scene's, box i aside
@@ -363,13 +422,17 @@ class MotionPlanner:
         reason = ""
         for index, w in enumerate(points):
             self._leg = w.leg  # a bridge planned on the way to w belongs to w's leg
+            if tight and w.carrying:  # planned with the descent to the grasp, on its branch
+                continue
             if tight and w.leg in DESCENTS:  # planned bottom up: cross to its branch at the top, go down
                 if points[index - 1].leg == w.leg:
                     continue
                 leg = [v for v in points if v.leg == w.leg]
-                chain = self._descent(leg, i, grip, obstacles, low, quarter, q)
+                carried = [v for v in points if v.carrying]  # lift, carry, lower: one branch from the grasp
+                chain = self._descent(leg, i, grip, obstacles, low, quarter, q, carried)
                 if chain is None:
                     return None, keys.SIM_COLLISION
+                leg += carried
                 if np.abs(chain[0][:8] - q[:8]).max() > BRANCH_JUMP:
                     bridge = self._bridge(q, chain[0], w, i, grip, obstacles, low)
                     if bridge is None:

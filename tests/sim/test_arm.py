@@ -247,3 +247,37 @@ def test_the_arm_plans_on_the_belief_and_the_carried_box_knocks_what_the_belief_
     # a failure of the world, not a refusal of the plan.
     physical = (keys.SIM_DISTURBED, keys.SIM_DROPPED, keys.SIM_UNSTABLE, keys.SIM_SLIPPED)
     assert result.reason.split(" ")[0] in physical
+
+
+def test_the_fallback_opens_the_fingers_as_wide_as_usual_where_nothing_is_beside_the_box(sim):
+    # The fallback plans its descents from the bottom up; before, it also opened each finger
+    # only TIGHT_MARGIN (1 mm) wider than the box, whatever was beside it. A tuna can whose
+    # usual plan was refused for an IK branch switch alone (n = 5, scene 0) was taken with
+    # 1 mm to spare, a perception error of 1.7 mm put a pad on its rim and it flipped over.
+    # With nothing near the box, the fallback's opening is the usual one (FINGER_MARGIN).
+    from pantry.sim.planner import FINGER_MARGIN
+
+    can = [0.085, 0.085, 0.033]
+    sim.load(scene_of([can], [[0.3, 0.3, 0.0]]))
+    sim.arm.go_home()
+    sim.settle()
+    before = sim.poses()
+    plan = sim.arm.plan(0, before, np.array([0.5, 0.2, 0.0]), passes=(True,))
+    assert not plan.reason, plan.reason
+    assert plan.waypoints[0].fingers == pytest.approx(can[0] / 2 + FINGER_MARGIN)
+
+
+def test_a_box_upside_down_at_its_destination_is_a_placement_that_held(rollout_cfg):
+    # The bodies are uniform cuboids: upside down, a box stands as it does upright (the verdict
+    # folds the half turn too). Before, the per-move judge called it `unstable` from its tilt of
+    # pi alone. A box on its side (pi / 2) is still unstable.
+    from pantry.sim.arm import judge
+
+    cfg = rollout_cfg.sim
+    before = np.array([[0.2, 0.2, 0.0], [0.5, 0.5, 0.0]])
+    dest = np.array([0.3, 0.3, 0.0])
+    after = np.array([dest, before[1]])
+    assert judge(0, before, after, np.array([np.pi - 0.01, 0.0]), dest, cfg) == ""
+    assert judge(0, before, after, np.array([0.01, 0.0]), dest, cfg) == ""
+    assert judge(0, before, after, np.array([np.pi / 2, 0.0]), dest, cfg) == keys.SIM_UNSTABLE
+    assert judge(0, before, after, np.array([cfg.tilt_tol + 0.01, 0.0]), dest, cfg) == keys.SIM_UNSTABLE

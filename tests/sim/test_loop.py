@@ -58,22 +58,22 @@ def test_the_default_loop_writes_no_simulator_columns(tmp_path):
 
 def test_the_expert_with_noise_free_perception_and_the_arm_solves_every_episode(tmp_path):
     # world=sim (the arm's gaps and two-level stacks): 5 episodes of 4 objects, camera + arm.
-    # Episode 0 is refused: a pudding box's goal is 1.5 mm from the table's right edge, where the
-    # Franka takes it only across its 110 mm side, and then the 60 mm stroke per finger cannot open
-    # wide enough to let go (pantry.config.FINGER_CLEARANCE): `collision`, counted, nothing moved.
+    # Episode 0: a pudding box's goal is 1.5 mm from the table's right edge, where the Franka
+    # takes it only across its 35 mm side. Every grasp choice was refused there (`collision`,
+    # the episode over) until the fallback planned the carried part of a move from the grasp
+    # on, at every IK branch there; now its first try settles off the goal (`slipped`) and the
+    # retry puts it there: every episode solved on the simulator, none believed otherwise.
     overrides = ["perception=camera", "executor=arm", "world=sim", "n_objects=4", "episodes=5"]
     metrics, rows = run(tmp_path, "solve", *overrides)
-    assert [row["reason"] for row in rows] == [keys.OUTCOME_MOVE_FAILED] + ["solved"] * 4
-    assert rows[0][keys.SIM_FAILURE] == keys.SIM_COLLISION
-    assert metrics["success_rate"] == 0.8
+    assert [row["reason"] for row in rows] == ["solved"] * 5
+    assert metrics["success_rate"] == 1.0
     sim = metrics[keys.METRICS_SIM]
-    assert sum(sim["failures"].values()) == 1
+    assert sum(sim["failures"].values()) == 0
     assert sim["pose_error"]["p50"] <= 5e-3
     assert sim["max_drift"] < 0.01  # the settled world stays where the planner put it
-    assert all(row[keys.SIM_AT_GOAL] == 4 and row[keys.SIM_BELIEF_SOLVED] for row in rows[1:])
-    assert not rows[0][keys.SIM_BELIEF_SOLVED]
+    assert all(row[keys.SIM_AT_GOAL] == 4 and row[keys.SIM_BELIEF_SOLVED] for row in rows)
     assert sim["false_successes"] == sim["false_failures"] == 0
-    assert max(row[keys.SIM_GOAL_ERROR_MAX] for row in rows[1:]) <= 0.01
+    assert max(row[keys.SIM_GOAL_ERROR_MAX] for row in rows) <= 0.01
     assert sim["yaw_error"]["p50"] <= np.radians(2.0)  # read from each top face's outline
     assert all(row[keys.SIM_YAW_ERROR_MEDIAN] is not None for row in rows)
 
