@@ -119,6 +119,9 @@ class SimWorld:
         self.stats = SimStats()
         self.frames: list = []
         self.observations = 0  # observe() calls this episode: observation k is of step k
+        # Whether the latest move failed: the state the policy then goes on from is the one before
+        # it, so its gap to the settled world is the failure's (counted), not drift (SimStats.drift).
+        self.failed = False
         self.last: SimObservation | None = None  # the latest, for the log
         self.path = (np.zeros((0, 3)), np.zeros((0, 4)))  # the hand's path in the latest move
         self.placed: np.ndarray | None = None  # where the latest move put its object
@@ -144,6 +147,7 @@ class SimWorld:
         self.stats = SimStats()
         self.observations = 0
         self.last = None
+        self.failed = False
 
     def observe(self, state: Scene) -> Scene:
         """The robot's belief now (see the module docstring); records pose error and drift."""
@@ -151,7 +155,9 @@ class SimWorld:
         self.stats.cost.append(cost)
         self._cpu_clock = time.process_time()
         truth = self.sim.poses()
-        self.stats.drift = max(self.stats.drift, float(np.abs(truth - state.pos).max()))
+        if not self.failed:  # after a failed move the planner's state is not where anything was put
+            self.stats.drift = max(self.stats.drift, float(np.abs(truth - state.pos).max()))
+        self.failed = False
         yaw = np.zeros(state.n)
         if self.cfg.perception == "camera":
             estimate = self._look(state.sizes, cost)
@@ -289,6 +295,7 @@ class SimWorld:
             self.prior[i] = self.placed
         else:
             self.stats.move_failures.append(reason)
+            self.failed = True
         return reason
 
     def _clear(self, i: int, dest: np.ndarray) -> np.ndarray:
