@@ -8,6 +8,12 @@
 # (committed: the paper profile). Each stage lists the params it uses, and depends on the
 # pantry package as one folder. The table, catalog and expert come from conf/world and
 # conf/expert, as for every `pantry` stage.
+#
+# `dvc exp show` stays readable: the one metrics file is the report's reports/dvc/metrics.json
+# (per model its mean test accuracy and its accuracy at the largest object count, per policy
+# and count its success rate); each run's own metrics.json is a cached output, shown with
+# `dvc metrics show runs/dvc/train/gnn_s0/metrics.json` (any path). The evaluations depend on
+# the training folder as one dep, not on one checkpoint per model and seed.
 
 stages:
   generate:
@@ -68,7 +74,6 @@ stages:
       - runs/dvc/train/${item.model}_s${item.seed}/provenance.json
       - runs/dvc/train/${item.model}_s${item.seed}/split.parquet
       - runs/dvc/train/${item.model}_s${item.seed}/.pantry-output.json
-    metrics:
       - runs/dvc/train/${item.model}_s${item.seed}/metrics.json
     plots:
       - runs/dvc/train/${item.model}_s${item.seed}/accuracy_per_epoch.csv:
@@ -86,7 +91,7 @@ stages:
       pantry evaluate run=runs/dvc/train/${item.model}_s${item.seed} data=[datasets/dvc/eval]
       out=runs/dvc/eval/${item.model}_s${item.seed} progress=false
     deps:
-      - runs/dvc/train/${item.model}_s${item.seed}/checkpoint.pt
+      - runs/dvc/train
       - datasets/dvc/eval
       - pantry
       - conf/evaluate.yaml
@@ -94,7 +99,6 @@ stages:
       - runs/dvc/eval/${item.model}_s${item.seed}/evaluation.parquet
       - runs/dvc/eval/${item.model}_s${item.seed}/provenance.json
       - runs/dvc/eval/${item.model}_s${item.seed}/.pantry-output.json
-    metrics:
       - runs/dvc/eval/${item.model}_s${item.seed}/metrics.json
     plots:
       - runs/dvc/eval/${item.model}_s${item.seed}/accuracy_per_object_count.csv:
@@ -132,7 +136,6 @@ stages:
       - runs/dvc/rollout/${item.policy}_n${item.n}/episodes.parquet
       - runs/dvc/rollout/${item.policy}_n${item.n}/provenance.json
       - runs/dvc/rollout/${item.policy}_n${item.n}/.pantry-output.json
-    metrics:
       - runs/dvc/rollout/${item.policy}_n${item.n}/metrics.json
 
   report:
@@ -150,6 +153,8 @@ stages:
       - reports/dvc/.pantry-output.json
       - reports/dvc/accuracy_per_object_count.csv
       - reports/dvc/rollout_success_per_object_count.csv
+    metrics:
+      - reports/dvc/metrics.json
 
 # Across runs: one line per model (mean over seeds) and one per policy. Top-level, since a
 # stage's plot takes one y column and these take the profile's lists.

@@ -9,7 +9,9 @@ folder.
 from __future__ import annotations
 
 import ast
+import csv
 import hashlib
+import io
 import json
 import os
 import re
@@ -30,6 +32,9 @@ BIN = Path(sys.executable).parent
 DVC = str(BIN / "dvc")
 PROFILE = "params.yaml"  # composed from conf/dvc_params.yaml (the paper profile) by DVC
 WORLD = "conf/world/table.yaml"
+OFFLINE_PAGE = ".dvc/plots/offline.html"
+REPORT_METRICS = "reports/dvc/metrics.json"  # dvc.yaml's one metrics file
+OWN = ["train/gnn_s0", "eval/gnn_s0", "rollout/masked_n3"]  # TINY's runs, each with its own metrics.json
 # Small enough for CI, and every stage kind still runs: generate, generate_eval, train, evaluate,
 # rollout, report.
 TINY = {
@@ -92,6 +97,10 @@ def scratch_repo(path: Path, profile: dict | None = None) -> dict:
         (path / PROFILE).write_text(yaml.safe_dump(values, sort_keys=False))
     git(path, env, "init", "-q")
     run([DVC, "init", "-q"], path, env)
+    # the checkout's offline plots page (scripts/dvc_plots_template.py), as its .dvc/config names it
+    (path / OFFLINE_PAGE).parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(ROOT / OFFLINE_PAGE, path / OFFLINE_PAGE)
+    run([DVC, "config", "plots.html_template", "plots/offline.html"], path, env)
     run([DVC, "config", "core.site_cache_dir", str(path.parent / "dvc-site")], path, env)
     run([DVC, "config", "core.analytics", "false"], path, env)
     git(path, env, "add", "-A")
@@ -267,8 +276,24 @@ def test_metrics_hold_numbers_and_show_in_history(pipeline) -> None:
         assert numbers_only(json.loads(file.read_text())), file
     shown = json.loads(run([DVC, "exp", "show", "--json"], path, env).stdout)
     head = next(row for row in shown if row.get("rev") != "workspace")
-    train = head["data"]["metrics"]["runs/dvc/train/gnn_s0/metrics.json"]["data"]
-    assert 0 <= train["test_accuracy"] <= 1  # from the cache: the metrics are DVC outputs
+    # one metrics file, the report's headline numbers, read from the cache (a DVC output)
+    assert set(head["data"]["metrics"]) == {REPORT_METRICS}
+    headline = head["data"]["metrics"][REPORT_METRICS]["data"]
+    own = {stage: json.loads((path / f"runs/dvc/{stage}/metrics.json").read_text()) for stage in OWN}
+    assert headline == {  # one model, seed and count in TINY: the runs' own figures
+        "test_accuracy": {"gnn": own["train/gnn_s0"]["test_accuracy"]},
+        "accuracy_at_largest_n": {"gnn": pytest.approx(own["eval/gnn_s0"]["accuracy_by_n_objects"]["3"])},
+        "rollout_success": {"masked_n3": own["rollout/masked_n3"]["success_rate"]},
+    }
+    # exp show's columns: the headline numbers, the params and one per dep, no per-run metric
+    (columns, *_) = csv.reader(io.StringIO(run([DVC, "exp", "show", "--csv"], path, env).stdout))
+    assert not [c for c in columns if c.startswith("runs/") and "metrics" in c]
+    assert {"test_accuracy.gnn", "rollout_success.masked_n3", "pantry", "runs/dvc/train"} <= set(columns)
+    # a run's own metrics.json is still a DVC output that `dvc metrics show` reads by path
+    listed = json.loads(
+        run([DVC, "metrics", "show", "--json", f"runs/dvc/{OWN[0]}/metrics.json"], path, env).stdout
+    )
+    assert listed[""]["data"][f"runs/dvc/{OWN[0]}/metrics.json"]["data"] == own[OWN[0]]
     plots = json.loads(run([DVC, "plots", "show", "--json"], path, env).stdout)["data"]
     for name in (
         "runs/dvc/train/gnn_s0/accuracy_per_epoch.csv",
@@ -293,7 +318,7 @@ def test_a_world_value_makes_a_new_dataset_version_and_the_old_one_comes_back(pi
     assert ran(changed) == TINY_STAGES
     assert digests(path / "datasets") != old
     diff = json.loads(run([DVC, "metrics", "diff", "--json"], path, env).stdout)
-    train = diff["runs/dvc/train/gnn_s0/metrics.json"]["test_accuracy"]
+    train = diff[REPORT_METRICS]["test_accuracy.gnn"]
     assert isinstance(train["old"], float) and isinstance(train["new"], float)
     # the committed version, listed and fetched beside the workspace without touching it
     listed = run([DVC, "ls", ".", "datasets/dvc/train", "--rev", "HEAD", "--dvc-only", "-R"], path, env)
@@ -341,10 +366,77 @@ def test_an_experiment_on_the_evaluation_sets_reruns_no_training(pipeline) -> No
     (revision,) = experiment["revs"]
     data = revision["data"]
     assert data["params"][PROFILE]["data"]["eval_graphs"] == 10
-    evaluation = data["metrics"]["runs/dvc/eval/gnn_s0/metrics.json"]["data"]
-    assert 0 <= evaluation["mean_accuracy"] <= 1
+    evaluation = json.loads((path / "runs/dvc/eval/gnn_s0/metrics.json").read_text())
+    headline = data["metrics"][REPORT_METRICS]["data"]
+    assert headline["accuracy_at_largest_n"]["gnn"] == pytest.approx(evaluation["accuracy_by_n_objects"]["3"])
     made = json.loads((path / "runs/dvc/eval/gnn_s0/provenance.json").read_text())
     assert made["experiment"] == "eval10"
     run([DVC, "exp", "remove", "eval10"], path, env)
     git(path, env, "checkout", "HEAD", "--", PROFILE)
     run([DVC, "checkout"], path, env)
+
+
+# Runs the scripts of a `dvc plots show` page in node, in order, with the few DOM stand-ins
+# vega-embed touches; each plot's vegaEmbed call renders its spec with vega's headless SVG
+# renderer. Prints one SVG per plot as JSON.
+RENDER_JS = r"""
+const fs = require('fs'), vm = require('vm');
+const stub = () => new Proxy({style: {}, classList: {add() {}, remove() {}, contains() { return false; }}},
+  {get(t, k) { return k in t ? t[k] : k === 'then' ? undefined : () => stub(); }});
+globalThis.window = globalThis;
+Object.assign(globalThis, {ShadowRoot: class {}, HTMLElement: class {}, Element: class {}, Node: class {}});
+globalThis.document = new Proxy({getElementById: () => null, head: stub(), body: stub()},
+  {get(t, k) { return k in t ? t[k] : () => stub(); }});
+globalThis.addEventListener = globalThis.removeEventListener = () => {};
+const scripts = JSON.parse(fs.readFileSync(process.argv[2], 'utf8'));
+const rendered = [];
+vm.runInThisContext(scripts[0]);  // the page's own vega, vega-lite and vega-embed
+const embed = window.vegaEmbed;
+window.vegaEmbed = (el, spec) => rendered.push(
+  embed(stub(), spec, {actions: false, renderer: 'none'}).then(r => r.view.toSVG()));
+for (const code of scripts.slice(1)) vm.runInThisContext(code);
+Promise.all(rendered).then(svgs => console.log(JSON.stringify(svgs)));
+"""
+
+
+def test_the_plots_page_needs_no_network(pipeline, tmp_path) -> None:
+    """`dvc plots show` writes a page whose scripts are all inline (no CDN), and those scripts
+    alone draw every plot: run in node, each plot's vegaEmbed call renders an SVG with its line."""
+    path, env, _ = pipeline
+    run([DVC, "checkout"], path, env)
+    run([DVC, "plots", "show", "-o", str(tmp_path / "page")], path, env)
+    page = (tmp_path / "page" / "index.html").read_text()
+    tags = re.findall(r"<script\b([^>]*)>(.*?)</script>", page, flags=re.S)
+    assert tags and not any("src" in attributes for attributes, _ in tags)
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", page)  # nothing fetched from anywhere
+    assert "cdn.jsdelivr" not in page and "window.vegaEmbed=" in tags[0][1]
+    plots = re.findall(r"vegaEmbed\('#([^']+)'", page)
+    assert len(plots) == len(tags) - 1 == 4  # accuracy per epoch, per object count, the report's two
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed: the page's scripts were checked, not run")
+    (tmp_path / "scripts.json").write_text(json.dumps([code for _, code in tags]))
+    (tmp_path / "render.js").write_text(RENDER_JS)
+    result = run([node, str(tmp_path / "render.js"), str(tmp_path / "scripts.json")], tmp_path, env)
+    svgs = json.loads(result.stdout)
+    assert len(svgs) == 4
+    for svg in svgs:  # each draws a line mark and its points
+        assert svg.startswith("<svg") and 'aria-roledescription="line mark" d="M' in svg
+        assert 'aria-roledescription="circle"' in svg
+    titles = " ".join(svgs)
+    for label in ("epoch", "objects in the scene", "success rate"):
+        assert label in titles, label
+    # accuracy per epoch is drawn from the run's own test accuracy: one vertex per epoch, the
+    # height an affine function of the value (falling as it rises), and the last point labelled
+    (curve,) = [svg for svg in svgs if "epoch: " in svg]
+    with open(path / "runs/dvc/train/gnn_s0/accuracy_per_epoch.csv") as handle:
+        values = [float(r["test_accuracy"]) for r in csv.DictReader(handle)]
+    (*_, line) = re.findall(r'aria-roledescription="line mark" d="M([^"]+)"', curve)
+    xs, ys = zip(*(map(float, vertex.split(",")) for vertex in line.split("L")))
+    assert len(values) == len(xs) == 3 and xs[0] < xs[1] < xs[2]
+    scale = (ys[0] - ys[1]) / (values[1] - values[0])
+    assert scale > 0 and ys[1] - ys[2] == pytest.approx(scale * (values[2] - values[1]))
+    (last,) = re.findall(
+        r'aria-label="epoch: 2; accuracy: ([\d.]+);[^"]*"[^>]*aria-roledescription="circle"', curve
+    )
+    assert float(last) == pytest.approx(values[2], abs=1e-9)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 import statistics
@@ -64,6 +65,39 @@ def rollout_success_csv(rollouts: list[dict]) -> str:
     for row in rollouts:
         points.setdefault((row["policy"], int(row["n_objects"])), []).append(row["success_rate"])
     return _wide_csv(points)
+
+
+def headline_metrics(results: list[dict], rollouts: list[dict]) -> dict:
+    """The report's metrics.json: a few numbers per stage, the columns `dvc exp show` compares.
+
+    Per model, the mean over its runs of the final test accuracy (train) and of the accuracy
+    at the largest object count it was evaluated on (evaluate, zero-shot); per policy and
+    object count, the mean success rate (rollout). Every other figure stays in the run's own
+    metrics.json and in results.parquet: one column per seed and per count would bury these.
+    """
+    test: dict[str, dict[str, float]] = {}
+    largest: dict[str, dict[int, list[float]]] = {}
+    for row in results:
+        if row["test_accuracy"] is not None:
+            test.setdefault(row["model"], {})[row["run"]] = row["test_accuracy"]
+        if row["source"] == "eval" and row["applicable"] and row["accuracy"] is not None:
+            largest.setdefault(row["model"], {}).setdefault(int(row["n_objects"]), []).append(row["accuracy"])
+    success: dict[tuple[str, int], list[float]] = {}
+    for row in rollouts:
+        if row["success_rate"] is not None:
+            success.setdefault((row["policy"], int(row["n_objects"])), []).append(row["success_rate"])
+    metrics: dict[str, dict[str, float]] = {}
+    if test:
+        metrics["test_accuracy"] = {m: statistics.fmean(test[m].values()) for m in ordered_models(test)}
+    if largest:
+        metrics["accuracy_at_largest_n"] = {
+            m: statistics.fmean(largest[m][max(largest[m])]) for m in ordered_models(largest)
+        }
+    if success:
+        metrics["rollout_success"] = {
+            f"{p}_n{n}": statistics.fmean(v) for (p, n), v in sorted(success.items())
+        }
+    return metrics
 
 
 def _rendered(drawn: dict) -> tuple[dict, dict]:
@@ -171,6 +205,7 @@ def write_report(sweep: str | Path, out: str | Path, overwrite: bool = False) ->
             files[path.rsplit(".", 1)[0] + ".svg"] = svgs[key]
     files[keys.OBJECT_COUNT_CSV] = object_count_csv(results).encode()
     files[keys.ROLLOUT_SUCCESS_CSV] = rollout_success_csv(rollouts).encode()
+    files[keys.METRICS_JSON] = (json.dumps(headline_metrics(results, rollouts), indent=2) + "\n").encode()
     files[keys.PROVENANCE_FILE] = provenance_json({"sweep": str(sweep)}).encode()
     files[keys.REPORT_FILE] = report.encode()
     # A fresh folder each time: files an older report had (a figure now skipped) go with it.

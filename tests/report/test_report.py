@@ -218,6 +218,28 @@ def test_rollouts_table_and_section(sweep: Path, report) -> None:
     assert line in (report[0] / keys.REPORT_FILE).read_text()
 
 
+def test_metrics_json_holds_a_few_headline_numbers_per_stage(sweep: Path, report) -> None:
+    """The report's metrics.json (DVC's one metrics file): recomputed here from each run's own
+    metrics.json, the evaluations' parquet files and the fake rollout's episodes."""
+    metrics = json.loads((report[0] / keys.METRICS_JSON).read_text())
+    assert list(metrics) == ["test_accuracy", "accuracy_at_largest_n", "rollout_success"]
+    for model in MODELS:
+        finals = [
+            json.loads((sweep / "train" / f"{model}_s{s}" / keys.METRICS_JSON).read_text()) for s in SEEDS
+        ]
+        assert metrics["test_accuracy"][model] == pytest.approx(np.mean([f["test_accuracy"] for f in finals]))
+
+    def at(run: str, n: int) -> float:
+        rows = pq.read_table(sweep / "train" / run / "eval" / keys.EVALUATION_FILE).to_pylist()
+        return next(r["accuracy"] for r in rows if r["n_objects"] == n)
+
+    # gnn: evaluated at 1 and 5, so 5; mlp_s0 at 3 (not applicable) and 5; the baseline never
+    assert metrics["accuracy_at_largest_n"] == pytest.approx(
+        {"gnn": np.mean([at("gnn_s0", 5), at("gnn_s1", 5)]), "mlp": at("mlp_s0", 5)}
+    )
+    assert metrics["rollout_success"] == pytest.approx({"masked_n5": 4 / 6, "masked_n8": 4 / 6})
+
+
 def test_sweep_without_evaluations_skips_their_figures_and_says_so(sweep: Path, tmp_path) -> None:
     small = tmp_path / "sweep"
     shutil.copytree(sweep / "train" / "baseline_s0", small / "baseline_s0")
