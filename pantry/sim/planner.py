@@ -36,7 +36,7 @@ import numpy as np
 from pantry import keys
 from pantry.config import FINGER_CLEARANCE, SimConfig
 from pantry.sim.bullet import p
-from pantry.sim.panda import PARK_X, Panda
+from pantry.sim.panda import PARK_X, RAIL_LIMITS, Panda
 from pantry.sim.scene import SimScene
 from pantry.world import Table
 
@@ -68,6 +68,7 @@ PLACE_GAP = (
 FINGERTIP_BELOW_HAND = 0.012  # the fingertips reach this far below the hand's grasp point
 IK_MISS = 0.003  # metres: a waypoint missed by more is unreachable
 BRANCH_JUMP = 0.5  # radians in one waypoint: the IK switched to another branch
+RAIL_DRIFT = 0.003  # metres per waypoint the rail may drift under a carried box (MotionPlanner._carried)
 BRIDGE_STEP = 0.1  # radians per step of the joint-space move across a branch switch
 DESCENTS = (2, 5)  # the legs of a move (_waypoints) that go down to the grasp and to the release
 GRASP_LEG, RELEASE_LEG = 2, 5  # the legs that end at the grasp pose and at the release pose
@@ -349,7 +350,10 @@ class MotionPlanner:
         for q in sorted(branches, key=lambda b: float(np.abs(b[:8] - near[:8]).max())):
             if self._config_collides(q, bottom, i, grip, obstacles, low):
                 continue
-            tail = self._carried(q, bottom.hand, after, i, grip, obstacles, low, quarter)
+            for drift in (0.0, RAIL_DRIFT, -RAIL_DRIFT) if after else (0.0,):
+                tail = self._carried(q, bottom.hand, after, i, grip, obstacles, low, quarter, drift)
+                if tail is not None:
+                    break
             if tail is None:
                 continue
             chain = [q]
@@ -362,19 +366,23 @@ class MotionPlanner:
                 return chain[::-1] + tail
         return None
 
-    def _carried(self, q, hand, points: list[Waypoint], i, grip, obstacles, low, quarter):
+    def _carried(self, q, hand, points: list[Waypoint], i, grip, obstacles, low, quarter, drift=0.0):
         """Joints along `points` from q (the hand at `hand`) without leaving q's IK branch, or None.
 
         The rail follows the hand. No branch switch is allowed with a box in the grip (_bridge),
         so the carried part of a move is planned from the grasp on, at every IK branch there:
         measured (n = 5, scene 10), a box carried from the work area's front to the staging
         strip's far corner left its branch on the way on the usual pass's grasp branch, and
-        every grasp choice was refused though nothing stood in the way.
+        every grasp choice was refused though nothing stood in the way. Those refusals were
+        joints 2 and 5 reaching their limits on the way (the solver's answer wrapped a turn):
+        `drift` (metres per waypoint) moves the rail under the hand as it goes, so that the arm
+        meets the far end of the carry in another posture.
         """
         out = []
+        lo, hi = RAIL_LIMITS
         for w in points:
             seed = q.copy()
-            seed[0] = q[0] + w.hand[0] - hand[0]
+            seed[0] = float(np.clip(q[0] + w.hand[0] - hand[0] + drift, lo, hi))
             nxt, miss = self.panda.solve(w.hand, seed, w.fingers, quarter, 6)
             if miss > IK_MISS or np.abs(nxt[:8] - q[:8]).max() > BRANCH_JUMP:
                 return None

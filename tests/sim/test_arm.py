@@ -281,3 +281,30 @@ def test_a_box_upside_down_at_its_destination_is_a_placement_that_held(rollout_c
     assert judge(0, before, after, np.array([0.01, 0.0]), dest, cfg) == ""
     assert judge(0, before, after, np.array([np.pi / 2, 0.0]), dest, cfg) == keys.SIM_UNSTABLE
     assert judge(0, before, after, np.array([cfg.tilt_tol + 0.01, 0.0]), dest, cfg) == keys.SIM_UNSTABLE
+
+
+def test_a_box_carried_to_the_strips_far_corner_is_planned_where_the_usual_search_is_refused(sim):
+    # Rollout scene 10 at n = 5 (world=sim, seed 2000, its fourth move), the believed scene as
+    # perception had it: a 66 mm cube parked from the work area's front right to the staging
+    # strip's far left corner. Every grasp of the usual search was refused with nothing in the
+    # way: carrying it (no IK branch switch with a box in the grip) ran joint 2 or 5 into its
+    # limit. The fallback plans the carried part from each IK branch at the grasp, the rail
+    # drifting under the hand if need be (MotionPlanner._carried), and the move is made.
+    sizes = [[0.05, 0.097, 0.082], [0.035, 0.11, 0.089], [0.066, 0.066, 0.101], [0.058, 0.095, 0.19]]
+    sizes.append([0.038, 0.089, 0.175])
+    pos = [[0.3886, 0.104, 0.0], [0.293, 0.1431, 0.0], [0.6014, 0.2152, 0.0], [0.2854, 0.3288, 0.0]]
+    pos.append([0.7391, 0.1899, 0.0])
+    joints = np.array([0.15, 2.2429, 1.5142, 0.7005, -1.7865, 1.4043, 0.711, 1.4182, 0.027, 0.027])
+    dest = np.array([0.033, 0.863, 0.0])
+    sim.load(scene_of(sizes, pos))
+    arm = sim.arm
+    arm.panda.set_joints(joints)  # where the arm's last move left it
+    sim.settle()
+    before = sim.poses()
+    assert arm.plan(2, before, dest, passes=(False,)).reason == keys.SIM_COLLISION
+    arm.panda.set_joints(joints)
+    result = arm.move(2, before, dest)
+    assert result.ok, result.reason
+    after = sim.poses()
+    assert np.abs(after[2] - dest).max() < 3e-3
+    assert np.delete(np.abs(after - before).max(axis=1), 2).max() < sim.cfg.disturb_tol
