@@ -889,8 +889,9 @@ class ReproduceConfig:
     jobs: int = 2  # worker processes for training and generation (the machine has 2 cores)
     # Where the protocol's jobs run: `local`, `jobs` processes of this machine; `ray`, tasks
     # of a Ray cluster (pantry.reproduce.on_ray), each retried up to `ray_retries` times
-    # when its node is lost. `ray_address`: "" starts a Ray cluster on this machine for the
-    # command, `auto` (or HOST:PORT) joins a running one, whose nodes share this file system.
+    # when its node is lost. `ray_address`: "" starts a Ray cluster of `jobs` CPUs on this
+    # machine for the command, `auto` (or HOST:PORT) joins a running one, whose nodes share
+    # this file system.
     executor: str = "local"
     ray_address: str = ""
     ray_retries: int = 3

@@ -62,3 +62,18 @@ def test_the_slurm_launcher_config_extends_submitit_slurm() -> None:
     assert launcher._target_ == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
     assert launcher.signal_delay_s == 120  # the plugin's own default, under pantry's sizes
     assert launcher.max_num_timeout == 3 and launcher.partition is None
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("executor=slurm", r"executor must be one of \('local', 'ray'\), got 'slurm'"),
+        ("ray_retries=-1", "ray_retries must be >= 0"),
+    ],
+)
+def test_a_bad_reproduce_executor_is_one_line(override: str, message: str) -> None:
+    from pantry.errors import PantryError
+
+    with pytest.raises(PantryError, match=message) as err:
+        to_schema(compose_config("reproduce", ["profile=smoke", override]))
+    assert "\n" not in str(err.value)

@@ -117,12 +117,10 @@ def _arm_hold() -> None:
     outputs.kill_hook = stop
 
 
-def remote(ray, retries: int, spread: bool = True):
+def remote(ray, retries: int):
     """`_on_node` as a Ray task of one CPU, retried `retries` times when its node or worker
     dies; spread over the nodes, so that the shards of one job do not queue on one."""
-    return ray.remote(_on_node).options(
-        num_cpus=1, max_retries=retries, scheduling_strategy="SPREAD" if spread else "DEFAULT"
-    )
+    return ray.remote(_on_node).options(num_cpus=1, max_retries=retries, scheduling_strategy="SPREAD")
 
 
 def _shard(cfg: GenerateConfig) -> dict[str, str]:
@@ -178,16 +176,20 @@ def train_on_ray(runs: list[TrainConfig], retries: int = 3, address: str = "") -
 class RayWorkers(Workers):
     """`Workers` whose jobs are Ray tasks: `pantry reproduce executor=ray`.
 
-    Connects (or starts a cluster of this machine) when the first job comes, so an
-    up-to-date protocol never touches Ray; as many jobs in flight as the cluster
-    has CPUs, in the same priority order as the local pool.
+    Connects (or starts a cluster of this machine with `num_cpus` CPUs) when the first
+    job comes, so an up-to-date protocol never touches Ray; as many jobs in flight as
+    the cluster has CPUs, in the same priority order as the local pool.
     """
 
     def __init__(
-        self, address: str = "", retries: int = 3, on_start: Callable[[], None] | None = None
+        self,
+        address: str = "",
+        retries: int = 3,
+        on_start: Callable[[], None] | None = None,
+        num_cpus: int | None = None,
     ) -> None:
         super().__init__(1, on_start)
-        self.address, self.retries = address, retries
+        self.address, self.retries, self.num_cpus = address, retries, num_cpus
         self._ray = None
         self._started = False
         self._task = None
@@ -196,7 +198,7 @@ class RayWorkers(Workers):
         if self._ray is None:
             ray = import_ray()
             if not ray.is_initialized():
-                init_ray(ray, self.address)
+                init_ray(ray, self.address, self.num_cpus)
                 self._started = True
             self._ray, self._task = ray, remote(ray, self.retries)
             if self.on_start is not None:

@@ -200,7 +200,8 @@ def make_workers(cfg: ReproduceConfig) -> Workers:
     if cfg.executor == "ray":
         from pantry.reproduce.on_ray import RayWorkers  # imports ray: only when asked for
 
-        return RayWorkers(cfg.ray_address, cfg.ray_retries, on_start=_warm_report)
+        # a cluster of this machine (no ray_address) gets `jobs` CPUs, as the local pool would
+        return RayWorkers(cfg.ray_address, cfg.ray_retries, on_start=_warm_report, num_cpus=cfg.jobs)
     return Workers(cfg.jobs, on_start=_warm_report)
 
 
