@@ -44,12 +44,14 @@ from pantry.config import (  # noqa: E402
 from pantry.dataset import write_dataset  # noqa: E402
 from pantry.expert import NoIntermediatePose, analyse, intermediate_pose, solve  # noqa: E402
 from pantry.rollout.expert_cache import ExpertCache  # noqa: E402
-from pantry.rollout.log import RolloutLogWriter, read_rollout_log  # noqa: E402
 
-try:  # an older pantry (the "before" column) has one writer, mcap's pure-Python one
-    from pantry.rollout.log import MCAP_WRITERS
+try:  # the "before" column's pantry may predate the logs/ sub-package
+    from pantry.rollout.logs import rollout_log as _log
 except ImportError:  # pragma: no cover
-    MCAP_WRITERS = {"python": None}
+    from pantry.rollout import log as _log
+RolloutLogWriter, read_rollout_log = _log.RolloutLogWriter, _log.read_rollout_log
+# an older pantry (the "before" column) has one writer, mcap's pure-Python one
+MCAP_WRITERS = getattr(_log, "MCAP_WRITERS", {"python": None})
 from pantry.rollout.runner import build_policy, resolve_config, rollout  # noqa: E402
 from pantry.rollout.trained_run import TrainedRun  # noqa: E402
 from pantry.train.loop import train  # noqa: E402

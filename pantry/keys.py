@@ -103,7 +103,7 @@ TIMELINE_EPOCH = "epoch"
 ENTITY_METRICS = "metrics"
 
 # --- rollout log (MCAP) and replay (Rerun); DESIGN.md section 6 ---------------
-# (appended by the rollout-log / replay work: pantry/rollout/log.py, pantry/replay/)
+# (appended by the rollout-log / replay work: pantry/rollout/logs/rollout_log.py, pantry/replay/)
 # no_move: no legal move exists; loop: the step budget ran out after a state came back
 OUTCOME_REASONS = ("solved", "illegal_move", "step_budget", "no_move", "loop")
 

@@ -274,7 +274,7 @@ def bad_mcaps(work: Path, good: Path) -> list[bool]:
         lambda p: p.unlink(),
     ]
     from pantry.errors import PantryError
-    from pantry.rollout.log import read_rollout_log
+    from pantry.rollout.logs.rollout_log import read_rollout_log
 
     whole = len(read_rollout_log(good).episodes)
     results = []

@@ -10,7 +10,7 @@ import pytest
 from pantry import outputs
 from pantry.cli.app import compose_config, to_schema
 from pantry.errors import PantryError
-from pantry.rollout.log import read_rollout_log
+from pantry.rollout.logs.rollout_log import read_rollout_log
 
 
 @pytest.mark.parametrize(

@@ -204,7 +204,7 @@ def test_bad_values_are_refused_before_any_work(stage, overrides, message) -> No
 
 
 def test_log_start_beyond_what_mcap_times_hold_is_refused() -> None:
-    from pantry.rollout.log import LOG_START_MAX, resolve_log_start
+    from pantry.rollout.logs.rollout_log import LOG_START_MAX, resolve_log_start
 
     assert LOG_START_MAX < 2**64 // 2  # room for the steps' offsets in a uint64
     assert resolve_log_start(str(LOG_START_MAX)) == LOG_START_MAX

@@ -108,7 +108,7 @@ def _rollout(base: Path, out: Path, v: int) -> None:
 
 
 def _read_rollout(base: Path, out: Path) -> int:
-    from pantry.rollout.log import read_rollout_log
+    from pantry.rollout.logs.rollout_log import read_rollout_log
 
     where, _ = outputs.read_output(out, "rollout")
     summary = json.loads((where / keys.PROVENANCE_FILE).read_text())["inputs"]  # metrics.json: numbers

@@ -16,7 +16,7 @@ import pytest
 
 from pantry import keys, provenance
 from pantry.cli.main import main
-from pantry.rollout.log import read_rollout_log
+from pantry.rollout.logs.rollout_log import read_rollout_log
 
 ROOT = Path(__file__).resolve().parents[1]
 VERSION = re.search(r'^version = "([^"]+)"', (ROOT / "pyproject.toml").read_text(), re.M).group(1)

@@ -24,7 +24,7 @@ from pantry.replay.blueprint import replay_blueprint
 from pantry.replay.from_dataset import episodes_from_dataset
 from pantry.replay.to_rerun import log_episodes, save_rrd
 from pantry.replay.training import find_runs, save_training_rrd
-from pantry.rollout.log import read_rollout_log
+from pantry.rollout.logs.rollout_log import read_rollout_log
 from pantry.rollout.records import Episode
 
 FLUSH_TIMEOUT_S = 30.0  # ample for a local viewer; a missing one fails in bounded time

@@ -7,7 +7,7 @@
 
 Each episode is a header (the scene), one step per state (its poses, the expert's labels,
 the action taken, legal or not), the final state and the outcome: what a rollout's log
-holds, read by `pantry.rollout.log.read_rollout_log`, `pantry replay` and Foxglove.
+holds, read by `pantry.rollout.logs.rollout_log.read_rollout_log`, `pantry replay` and Foxglove.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import gymnasium as gym
 
 from pantry import __version__
 from pantry.rollout import records
-from pantry.rollout.log import RolloutLogWriter
+from pantry.rollout.logs.rollout_log import RolloutLogWriter
 
 
 class RecordMcap(gym.Wrapper):

@@ -19,7 +19,7 @@ import numpy as np
 import rerun as rr
 
 from pantry import keys
-from pantry.rollout.foxglove_scene import box_center
+from pantry.rollout.logs.foxglove_scene import box_center
 from pantry.rollout.records import EpisodeHeader
 from pantry.sim.loop_log import SimObservation
 from pantry.sim.scene import object_colour

@@ -26,7 +26,7 @@ from pantry.atomic import temporary_path
 from pantry.expert.planner import choose_from
 from pantry.replay.blueprint import replay_blueprint
 from pantry.replay.columns import Rows
-from pantry.rollout.foxglove_scene import (
+from pantry.rollout.logs.foxglove_scene import (
     GOAL_COLOR,
     ILLEGAL_COLOR,
     LABEL_COLORS,

@@ -1,6 +1,6 @@
 """What a rollout leaves in OUT: the episodes table and the headline metrics (DESIGN.md section 7).
 
-`rollouts.mcap` is written by `pantry.rollout.log` while the episodes run; this
+`rollouts.mcap` is written by `pantry.rollout.logs.rollout_log` while the episodes run; this
 module checks OUT before any work and writes `episodes.parquet` and `metrics.json`.
 All three go into OUT's staging folder and are committed together (pantry.outputs).
 """

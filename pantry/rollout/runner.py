@@ -36,7 +36,7 @@ from pantry.progress import Progress
 from pantry.provenance import provenance as process_provenance
 from pantry.rollout import records
 from pantry.rollout.expert_cache import ExpertCache
-from pantry.rollout.log import RolloutLogWriter, resolve_log_start
+from pantry.rollout.logs.rollout_log import RolloutLogWriter, resolve_log_start
 from pantry.rollout.outputs import RolloutSummary, content_config, prepare_out, write_outputs
 from pantry.rollout.policies import Decision, ModelScorer, Policy
 from pantry.rollout.policy_choice import make_policy

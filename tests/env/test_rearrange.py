@@ -17,7 +17,7 @@ from pantry import keys  # noqa: E402
 from pantry.cli.main import main  # noqa: E402
 from pantry.env import RecordMcap  # noqa: E402
 from pantry.expert.planner import choose_from  # noqa: E402
-from pantry.rollout.log import read_rollout_log  # noqa: E402
+from pantry.rollout.logs.rollout_log import read_rollout_log  # noqa: E402
 
 
 def expert_action(env, info) -> np.ndarray:

@@ -23,7 +23,7 @@ from pantry import keys
 from pantry.cli.replay import main
 from pantry.errors import PantryError
 from pantry.replay.from_dataset import episodes_from_dataset
-from pantry.rollout.log import RolloutLogWriter
+from pantry.rollout.logs.rollout_log import RolloutLogWriter
 from pantry.rollout.records import Episode, EpisodeHeader, Move, Outcome, StepRecord, Table
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -139,7 +139,7 @@ def assert_every_step_shown(rrd: Path, episodes: list[Episode]) -> None:
     """At every step's tick each object shows at its pose, with its size, in its colour: the
     state reads whole though only what changed was logged."""
     from pantry.replay.to_rerun import CORRECT_COLOR, WRONG_COLOR
-    from pantry.rollout.foxglove_scene import box_center, class_color
+    from pantry.rollout.logs.foxglove_scene import box_center, class_color
 
     def rgba(color) -> int:
         r, g, b, a = (round(255 * c) for c in color)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pantry import keys
-from pantry.rollout.foxglove_scene import SCENE_SCHEMA, object_text, scene_update
-from pantry.rollout.log_messages import STATE_SCHEMA
+from pantry.rollout.logs.foxglove_scene import SCENE_SCHEMA, object_text, scene_update
+from pantry.rollout.logs.messages import STATE_SCHEMA
 from pantry.rollout.records import EpisodeHeader, Move, StepRecord, Table
 
 LAYOUT = Path(__file__).parents[2] / "docs" / "foxglove" / "pantry-rollout.layout.json"
@@ -69,7 +69,7 @@ def test_rerun_mcap_info_summarises_a_log_with_nothing_to_download(tmp_path: Pat
     import subprocess
     import sys
 
-    from pantry.rollout.log import RolloutLogWriter
+    from pantry.rollout.logs.rollout_log import RolloutLogWriter
     from pantry.rollout.records import Outcome
 
     header, step = _step()

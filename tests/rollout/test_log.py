@@ -18,7 +18,7 @@ from mcap.writer import Writer
 
 from pantry import keys
 from pantry.errors import PantryError
-from pantry.rollout.log import (
+from pantry.rollout.logs.rollout_log import (
     SCHEMAS,
     JsonDecoderFactory,
     RolloutLogWriter,
@@ -167,7 +167,7 @@ def test_every_message_is_valid_against_its_json_schema(log_path: Path, episodes
 def test_the_outcome_schema_admits_every_reason_an_episode_can_end_with() -> None:
     """A simulated episode ends off_goal, not_found, move_failed or time_budget: its outcome
     message must still validate, and a reason no loop gives must not."""
-    from pantry.rollout.log_messages import OUTCOME_SCHEMA
+    from pantry.rollout.logs.messages import OUTCOME_SCHEMA
 
     validator = jsonschema.Draft202012Validator(OUTCOME_SCHEMA)
     outcome = {"episode": 0, "success": False, "steps": 3, "expert_steps": 2, "illegal_moves": 0}
@@ -303,7 +303,7 @@ KILLED_WRITER = """
 import os, sys
 sys.path.insert(0, {tests!r})
 from test_log import synthetic_episode, CONFIG, PROVENANCE
-from pantry.rollout.log import RolloutLogWriter
+from pantry.rollout.logs.rollout_log import RolloutLogWriter
 log = RolloutLogWriter({path!r}, config_yaml=CONFIG, provenance=PROVENANCE).__enter__()
 for e in (synthetic_episode(0), synthetic_episode(1)):
     log.write_header(e.header)

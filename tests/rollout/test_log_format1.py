@@ -15,8 +15,8 @@ from mcap.writer import Writer
 
 from pantry import keys
 from pantry.errors import PantryError
-from pantry.rollout import log_messages as msgs
-from pantry.rollout.log import read_rollout_log
+from pantry.rollout.logs import messages as msgs
+from pantry.rollout.logs.rollout_log import read_rollout_log
 from pantry.rollout.records import Episode
 from tests.rollout.test_log import synthetic_episode
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from pantry import keys
-from pantry.rollout.foxglove_scene import json_bytes
-from pantry.rollout.log_messages import state_texts, step_from, to_state
+from pantry.rollout.logs.foxglove_scene import json_bytes
+from pantry.rollout.logs.messages import state_texts, step_from, to_state
 from pantry.rollout.records import Move, StepArrays
 from tests.rollout.test_log import synthetic_episode
 

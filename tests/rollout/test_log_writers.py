@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from pantry.rollout.log import MCAP_WRITERS, RolloutLogWriter, read_rollout_log
+from pantry.rollout.logs.rollout_log import MCAP_WRITERS, RolloutLogWriter, read_rollout_log
 from tests.rollout.test_log import CONFIG, PROVENANCE, synthetic_episode
 
 

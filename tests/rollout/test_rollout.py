@@ -19,7 +19,7 @@ from pantry import keys
 from pantry.config import ModelConfig
 from pantry.errors import PantryError
 from pantry.expert import solve
-from pantry.rollout.log import read_rollout_log
+from pantry.rollout.logs.rollout_log import read_rollout_log
 from pantry.rollout.policies import ModelScorer
 from pantry.rollout.runner import build_policy, rollout
 from pantry.rollout.trained_run import TrainedRun

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pantry import keys
-from pantry.rollout.foxglove_scene import SceneEncoder, _arrow, _arrow_row, goals_update, scene_update
-from pantry.rollout.log import _json_bytes
+from pantry.rollout.logs.foxglove_scene import SceneEncoder, _arrow, _arrow_row, goals_update, scene_update
+from pantry.rollout.logs.rollout_log import _json_bytes
 from pantry.rollout.records import Move
 from tests.rollout.test_log import synthetic_episode
 

@@ -50,7 +50,7 @@ def run(code: str) -> subprocess.CompletedProcess:
 def test_plain_rollout_modules_load_no_pybullet():
     code = (
         "import sys\n"
-        "import pantry.rollout.log, pantry.rollout.outputs, pantry.rollout.runner\n"
+        "import pantry.rollout.logs.rollout_log, pantry.rollout.outputs, pantry.rollout.runner\n"
         "import pantry.sim.loop_log, pantry.sim.loop_metrics\n"
         "print('pybullet' in sys.modules)\n"
     )

@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 from pantry import keys
 from pantry.cli.app import compose_config, to_schema
 from pantry.replay.to_rerun import save_rrd
-from pantry.rollout.log import read_rollout_log
+from pantry.rollout.logs.rollout_log import read_rollout_log
 from pantry.rollout.runner import rollout
 from pantry.sim.planner import HOME_Z
 

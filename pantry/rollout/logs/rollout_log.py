@@ -39,8 +39,8 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 from pantry import __version__, keys
 from pantry.atomic import PARTIAL_TAG
 from pantry.errors import PantryError
-from pantry.rollout import log_messages as msgs
-from pantry.rollout.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_bytes
+from pantry.rollout.logs import messages as msgs
+from pantry.rollout.logs.foxglove_scene import SCENE_SCHEMA, SceneEncoder, json_bytes
 from pantry.rollout.records import Episode, EpisodeHeader, Outcome, StepArrays, StepRecord
 from pantry.sim import loop_log
 

@@ -1,7 +1,7 @@
 """The 3D scene of a step as a `foxglove.SceneUpdate`, so a log opens in Foxglove's 3D panel.
 
 The channel's schema is Foxglove's own JSON Schema of SceneUpdate (vendored from
-foxglove-sdk in pantry/rollout/schemas/); we send cubes and arrows, and every other
+foxglove-sdk in pantry/rollout/logs/schemas/); we send cubes and arrows, and every other
 primitive list empty. Colours per label code are shared with the Rerun replay.
 """
 
