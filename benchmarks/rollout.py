@@ -13,7 +13,8 @@ a temporary folder. Prints
 - the wall time of the same masked rollout with log=true and log=false, in
   interleaved repetitions, and their ratio (the logging overhead).
 
-Goals (issue 13): <= 200 us per masked step, MCAP writing <= 5 % of a logged rollout.
+Goals: <= 200 us per masked step (issue 13), MCAP writing <= 3 % of a logged rollout in every
+repeat (issue 24; each repeat's share is printed).
 """
 
 from __future__ import annotations
@@ -298,7 +299,13 @@ def main() -> None:
         print(
             f"  MCAP writing share of a logged rollout {100 * writer / logged:.1f} % as timed, "
             f"{100 * (writer - calls * inside) / (logged - calls * per_call):.1f} % without the clock's "
-            f"own {inside * 1e6:.2f} us in each of {calls:.0f} timed calls   goal <= 5 %"
+            f"own {inside * 1e6:.2f} us in each of {calls:.0f} timed calls   goal <= 3 % in every repeat"
+        )
+        shares = [100 * w / t for w, t in zip(times["writer"], times["log"], strict=True)]
+        print(
+            f"  MCAP writing share in each of the {len(shares)} logged rollouts: "
+            + ", ".join(f"{share:.1f} %" for share in shares)
+            + f" (max {max(shares):.1f} %; load average {' / '.join(f'{x:.1f}' for x in os.getloadavg())})"
         )
         per_step, n_steps = writer_cost(root / "log_True" / keys.ROLLOUT_MCAP, root)
         print(

@@ -33,7 +33,14 @@ BENCHMARKS = {  # name -> arguments at make-bench size
     "generate": ["generate.py", "--scale", "1", "--repeat", "3", "--large", "20000"],
     "train": ["train.py", "--epochs", "100", "--repeats", "1"],
     "graph_conv": ["graph_conv.py", "--objects", "5", "15", "50", "--repeats", "5"],
-    "rollout": ["rollout.py", "--episodes", "20", "--repeats", "3"],  # fewer: writer start-up dominates
+    "rollout": [
+        "rollout.py",
+        "--episodes",
+        "20",
+        "--repeats",
+        "5",
+    ],  # issue 24: the writer's share in each of 5
+    "planning": ["planning.py", "--counts", "15", "50", "100", "--episodes", "2", "--repeats", "2"],
     "sim_step": ["sim_step.py", "5", "2"],
     "cli_start": ["cli_start.py", "--calls", "3"],
     "pairwise": ["pairwise.py", "--counts", "5", "15", "30", "50", "--graphs", "200", "--repeats", "1"],
