@@ -45,7 +45,7 @@ BENCHMARKS = {  # name -> arguments at make-bench size
     "cli_start": ["cli_start.py", "--calls", "3"],
     "pairwise": ["pairwise.py", "--counts", "5", "15", "30", "50", "--graphs", "200", "--repeats", "1"],
 }
-HEADLINE = re.compile(r"goal|/ floor|seeds /|/ pantry|/ python|overhead")
+HEADLINE = re.compile(r"goal|/ floor|seeds /|/ pantry|/ python|overhead|logged rollouts:")
 
 
 def run(name: str, pythonpath: str | None) -> tuple[str, float, str, list[str]]:

@@ -97,6 +97,7 @@ class LookaheadPolicy(ModelPolicy):
         self.steps = 0
         self.plan: list[Option] = []  # the moves after the one just taken, as last judged
         self.plan_solves = False
+        self.plan_end: _End | None = None  # where the plan's continuation stopped at the horizon
         self.continuations = 0  # continuations played (a cost figure for benchmarks)
         self.last: Option | None = None  # the move taken last
 
@@ -113,56 +114,71 @@ class LookaheadPolicy(ModelPolicy):
         # The plan held continues with the verified rule's first move here: its rest is known.
         held = self.plan[1:] if self.plan and _same_move(self.plan[0], options[0]) else None
         chosen, plan, solves = options[0], held or [], held is not None and self.plan_solves
+        end = self.plan_end if held is not None else None
         if len(options) > 1 and options[0].kind == INTERMEDIATE:
-            best: tuple[int, int, list[Option], bool] | None = None  # (moves to solve, rank, plan, solves)
+            best: tuple[int, int, list[Option], bool, _End | None] | None = None  # (figure, rank, plan, ...)
             for rank, option in enumerate(options):
                 if rank == 0 and held is not None and self.plan_solves:
-                    judged: tuple[int, list[Option], bool] | None = (len(held), held, True)
+                    judged: _Judged | None = (len(held), held, True, None)
+                elif rank == 0 and held is not None and self.plan_end is not None:
+                    # Played again, its continuation would make the held moves (the same states
+                    # and memory): it goes on from where it stopped instead, one move short.
+                    memory, last, steps = self.plan_end
+                    judged = self.continue_from(last, expert, memory.copy(), steps, None, held)
                 else:
                     memory = self.memory.copy()
                     memory.take(option.node, option.kind, option.after)
                     bound = None if best is None else best[0]
                     judged = self.continue_from(option, expert, memory, self.steps + 1, bound)
                 if judged is not None and (best is None or judged[0] < best[0]):
-                    best = (judged[0], rank, judged[1], judged[2])
+                    best = (judged[0], rank, judged[1], judged[2], judged[3])
             if best is None:  # no continuation gets anywhere: the verified rule's choice
-                plan, solves = [], False
+                plan, solves, end = [], False, None
             else:
-                chosen, plan, solves = options[best[1]], best[2], best[3]
+                chosen, plan, solves, end = options[best[1]], best[2], best[3], best[4]
         self.plan, self.plan_solves = plan, solves
+        self.plan_end = end
         self.last = chosen
         self.memory.take(chosen.node, chosen.kind, chosen.after)
         self.steps += 1
         return Decision(chosen.node, chosen.kind, chosen.dest, True, probs)
 
     def continue_from(
-        self, first: Option, expert: ExpertCache, memory: Memory, steps: int, bound: int | None = None
-    ) -> tuple[int, list[Option], bool] | None:
+        self,
+        first: Option,
+        expert: ExpertCache,
+        memory: Memory,
+        steps: int,
+        bound: int | None = None,
+        played: list[Option] | None = None,
+    ) -> _Judged | None:
         """Play the verified rule from the state `first` leads to (after `steps` moves of the
-        episode).
+        episode), after the moves `played` (none: a new continuation; else `first` is the
+        last of them and `memory` what it left).
 
-        (moves to solve the scene from there, the moves played, whether they solve it): exact
-        when they do; past `horizon` moves, those played plus one per object not at its goal
-        then (each needs at least one more move). None when the rule gets stuck or runs out
-        of the step budget, and as soon as the continuation cannot come out below `bound`:
-        whatever follows, its figure is at least the moves played plus the objects not at
-        their goals (each of those needs a move, and past the horizon each move played
-        beyond that count is one more), and only a strictly smaller figure is ever taken.
+        (moves to solve the scene from there, the moves played, whether they solve it, and
+        where it stopped at the horizon): exact when they do; past `horizon` moves, those
+        played plus one per object not at its goal then (each needs at least one more move).
+        None when the rule gets stuck or runs out of the step budget, and as soon as the
+        continuation cannot come out below `bound`: whatever follows, its figure is at least
+        the moves played plus the objects not at their goals (each of those needs a move, and
+        past the horizon each move played beyond that count is one more), and only a
+        strictly smaller figure is ever taken.
         """
-        moves: list[Option] = []
+        moves: list[Option] = list(played or [])
         self.continuations += 1
         pos, option = first.after, first
         while True:
             at_goal = np.all(np.abs(pos - self.scene.goal) <= GOAL_TOL, axis=1)
             if at_goal.all():
-                return len(moves), moves, True
+                return len(moves), moves, True, None
             left = int(np.count_nonzero(~at_goal))
             if bound is not None and len(moves) + left >= bound:
                 return None
             if steps >= self.budget:
                 return None
             if len(moves) >= self.horizon:
-                return len(moves) + left, moves, False
+                return len(moves) + left, moves, False, (memory, option, steps)
             probs = self.scorer.probabilities(pos)
             relations = self.legal.moved(option.before, pos, option.node)
             options = self.options(pos, relations, probs, expert, memory, 1)
@@ -244,6 +260,10 @@ class LookaheadPolicy(ModelPolicy):
         if not ordered and revisit is not None:
             ordered = [revisit[1]]
         return ordered
+
+
+_End = tuple[Memory, Option, int]  # a continuation stopped at the horizon: its memory, last move, steps
+_Judged = tuple[int, list[Option], bool, _End | None]  # continue_from's answer
 
 
 def _same_move(a: Option, b: Option) -> bool:

@@ -203,6 +203,8 @@ CASES = [  # (objects, width, horizon, levels, parking): ties from levels; a sho
     (8, 2, 15, 2, 2.0),
     (12, 3, 15, 4, 3.0),
     (12, 3, 15, None, 1.0),
+    (12, 3, 3, 3, 2.0),
+    (10, 2, 5, None, 3.0),
 ]
 
 
