@@ -1,6 +1,6 @@
 """CPU cost per step of the `lookahead` planner against `masked`, and of `masked` as n grows.
 
-    python benchmarks/planning.py [--counts 15 50 100] [--episodes 2] [--repeats 3]
+    python benchmarks/planning.py [--counts 15 50 100] [--episodes 2] [--repeats 3] [--breakdown]
 
 A gnn trained for 2 epochs on 200 states of 5 objects (as benchmarks/rollout.py) plays
 `--episodes` episodes per object count (world=table_large, log=false) with each policy;
@@ -10,7 +10,9 @@ cold: the intermediate-pose scans a policy needs are its cost). Each rollout run
 (on a loaded machine a run's CPU time is inflated by its neighbours, never deflated).
 Printed per count: masked and lookahead ms per step, their ratio and its range over the
 repeats (lookahead's i-th over masked's i-th); then masked at the largest count over
-masked at the smallest, with the load average.
+masked at the smallest, with the load average. `--breakdown` also prints, per lookahead
+rollout, the CPU ms per step inside the rollout's main calls (the clock adds about a
+microsecond to each, so its ratios are a little above those of a plain run).
 """
 
 from __future__ import annotations
@@ -32,6 +34,35 @@ from pantry.rollout.runner import rollout  # noqa: E402
 from pantry.train.loop import train  # noqa: E402
 
 POLICIES = ("masked", "lookahead")
+# --breakdown: CPU seconds inside these calls (nested ones counted in both), per step
+PARTS = {
+    "solve": ("pantry.rollout.runner", None, "solve_scene"),
+    "labels": ("pantry.rollout.expert_cache", "ExpertCache", "labels_of"),
+    "decide": ("pantry.rollout.lookahead", "LookaheadPolicy", "decide"),
+    "pose scans": ("pantry.rollout.expert_cache", "ExpertCache", "intermediate"),
+    "model": ("pantry.rollout.policies", "ModelScorer", "probabilities"),
+    "legality": ("pantry.rollout.legal", "LegalMoves", "moved"),
+    "candidates": ("pantry.rollout.legal", "LegalMoves", "candidates_of"),
+}
+
+
+def clocked(parts: dict[str, float]) -> None:
+    """Wrap the PARTS' functions so that their CPU time adds up in `parts` (for --breakdown)."""
+    import importlib
+
+    for name, (module, owner, attr) in PARTS.items():
+        target = importlib.import_module(module)
+        target = getattr(target, owner) if owner else target
+        method = getattr(target, attr)
+
+        def timed(*args, _method=method, _name=name, **kwargs):
+            start = time.process_time()
+            try:
+                return _method(*args, **kwargs)
+            finally:
+                parts[_name] = parts.get(_name, 0.0) + time.process_time() - start
+
+        setattr(target, attr, timed)
 
 
 def tiny_run(root: Path) -> Path:
@@ -61,7 +92,13 @@ def main() -> None:
     parser.add_argument("--counts", type=int, nargs="+", default=[15, 50, 100])
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=3, help="rollouts per policy and count, alternating")
+    parser.add_argument(
+        "--breakdown", action="store_true", help="also print lookahead's CPU ms per step by part"
+    )
     args = parser.parse_args()
+    parts: dict[str, float] = {}
+    if args.breakdown:
+        clocked(parts)
     with tempfile.TemporaryDirectory(prefix="pantry-planning-") as tmp:
         run = tiny_run(Path(tmp))
         cost: dict[tuple[str, int], float] = {}
@@ -75,8 +112,12 @@ def main() -> None:
             for rep in range(args.repeats):
                 for policy in POLICIES if rep % 2 == 0 else POLICIES[::-1]:
                     out = Path(tmp) / f"{policy}_{n}_{rep}"
+                    parts.clear()
                     ms, steps[policy] = per_step(run, out, policy, n, args.episodes)
                     runs[policy].append(ms)
+                    if args.breakdown and policy == "lookahead":
+                        shown = ", ".join(f"{k} {1000 * v / steps[policy]:.2f}" for k, v in parts.items())
+                        print(f"  n={n} repeat {rep}: lookahead {ms:.2f} ms/step; inside: {shown}")
             for policy in POLICIES:
                 cost[policy, n] = min(runs[policy])
             ratio = cost["lookahead", n] / cost["masked", n]
