@@ -17,7 +17,7 @@ safe height clears everything standing, the carried box included, by `clearance`
 targets come from PyBullet's IK at waypoints `waypoint_spacing` apart, each one checked
 for penetration (`collision`) and for reach (`unreachable`). Grasp choices, in order:
 across the narrower side, at both wrist turns (the Franka's wrist is lopsided), each with
-the fingers at the middle of the faces, then slid to either end; all of it at the box's
+the fingers at the middle of the faces, then slid to either end; all of it at a tall box's
 mid-height (its centre of mass: a tall box held near its top pivots in the grip), then
 `grasp_depth` below its top, then with a shallow grasp (`SHALLOW_GRASP` below the top)
 that lifts the wrist over a tall neighbour.
@@ -54,6 +54,9 @@ TIGHT_MARGIN = 0.001
 # the pad came down on its rim and flipped it onto its side.
 FALLBACK_MARGINS = (FINGER_MARGIN, 0.004, 0.002, TIGHT_MARGIN)
 FINGER_LINKS = ("panda_leftfinger", "panda_rightfinger")  # the links whose hit a narrower opening may avoid
+DEEP_GRASP_HEIGHT = (
+    0.12  # metres: a box taller than this is gripped at its mid-height first (MotionPlanner.plan)
+)
 SHALLOW_GRASP = 0.008  # metres below the top: the fallback grasp (the finger pads are about 18 mm tall)
 FINGER_HALF_WIDTH = 0.012  # metres: half the finger pad's width along the box's face
 SHIFT_MIN = 0.01  # a face shorter than the pad plus twice this is gripped at its middle only
@@ -214,8 +217,11 @@ class MotionPlanner:
         # pads' friction creeps under the gravity and carry torques; measured, a 0.19 m box held
         # 20 mm below its top tilted 0.06 rad on the way, landed on a corner and settled 10 mm
         # off: `slipped`). Then `grasp_depth` below the top, then the shallow grasp.
+        # Only for a tall box: a short one pivots little, and a refused grasp choice costs planning.
         height = world.sizes[i, 2]
-        depths = (height / 2, cfg.grasp_depth, min(cfg.grasp_depth, SHALLOW_GRASP))
+        depths = (cfg.grasp_depth, min(cfg.grasp_depth, SHALLOW_GRASP))
+        if height > DEEP_GRASP_HEIGHT:
+            depths = (height / 2, *depths)
         depths = tuple(dict.fromkeys(min(d, height / 2) for d in depths))
         carried_below = world.sizes[i, 2] - min(min(depths), world.sizes[i, 2] / 2)  # the lowest it hangs
         safe = max(highest + carried_below, highest + FINGERTIP_BELOW_HAND) + cfg.clearance
