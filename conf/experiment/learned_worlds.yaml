@@ -10,7 +10,9 @@
 # The first dataset is table_large's own (n1_w0): a run's world, for rollouts, is its first's.
 defaults:
   - override /model: learned
-epochs: 14
+# 6 epochs: what was measured (297 s CPU at load 12-18; docs/models.md); the base-world
+# headline's 14 epochs were not run on these data (the machine's load left no time for it)
+epochs: 6
 batch_size: 128
 lr: 0.003
 lr_schedule: cosine
