@@ -132,6 +132,9 @@ class Panda:
 
     def __init__(self, client: int, cfg: SimConfig) -> None:
         self.client, self.cfg = client, cfg
+        self.branch_cache: dict[
+            tuple, list[np.ndarray]
+        ] = {}  # branches(): (target, fingers, quarter) -> joints
         flip = p.getQuaternionFromEuler([np.pi, 0.0, 0.0])
         # Raised by the finger extension: the reach about the grasp point stays the stock arm's.
         base = [0.0, cfg.rail_y, cfg.mount_height + cfg.finger_extension]
@@ -277,7 +280,14 @@ class Panda:
         return q
 
     def branches(self, target: np.ndarray, fingers: float, quarter: int = 0) -> list[np.ndarray]:
-        """Every distinct solution for `target` that HANGING_SEEDS lead to (for planning around)."""
+        """Every distinct solution for `target` that HANGING_SEEDS lead to (for planning around).
+
+        Kept in `branch_cache` (emptied by the planner per move): a plan asks for the same grasp
+        and release poses again in each pass and in the fallback's descents, seven solves each.
+        """
+        key = (*np.asarray(target, float).round(9).tolist(), round(float(fingers), 9), quarter)
+        if key in self.branch_cache:
+            return [q.copy() for q in self.branch_cache[key]]
         out: list[np.ndarray] = []
         for offset, joints in HANGING_SEEDS:
             rail_x = target[0] - offset
@@ -288,6 +298,7 @@ class Panda:
             q, miss = self.solve(target, seed, fingers, quarter, 6)
             if miss <= 1e-3 and all(np.abs(q - other).max() > 0.05 for other in out):
                 out.append(q)
+        self.branch_cache[key] = [q.copy() for q in out]
         return out
 
     def limit_margin(self, q: np.ndarray) -> float:

@@ -206,6 +206,7 @@ class MotionPlanner:
         so that it continues from the branch the last move ended on.
         """
         world, cfg = self.world, self.cfg
+        self.panda.branch_cache.clear()
         self.start = self.home.copy() if joints is None else np.asarray(joints, float).copy()
         believed = np.asarray(believed, float)
         known = np.isfinite(believed).all(axis=1)
