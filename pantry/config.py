@@ -648,8 +648,13 @@ class SimConfig:
     # no base pose beside the table reaches the whole 0.8 x 0.9 m top gripper-down.
     rail_y: float = 0.45  # over the middle of work area + strip
     mount_height: float = 1.1  # base above the table top: reaches z = 0.02 .. 0.9 everywhere
-    finger_stroke: float = 0.06  # per finger; the URDF's 0.04 cannot straddle the 85 mm tuna can, and a wider
-    # stroke lets more boxes be taken across either side, away from a tall neighbour
+    finger_stroke: float = (
+        0.065  # per finger; the URDF's 0.04 cannot straddle the 85 mm tuna can, and a wider
+    )
+    # stroke lets more boxes be taken across either side, away from a tall neighbour. 65 mm, not 60:
+    # the pudding box (110 mm) across its long side needs 55 + FINGER_CLEARANCE = 61 mm; with one
+    # closing axis only, a goal with a neighbour within a finger's thickness on it was refused
+    # (2 of 3 episodes at n = 15, world=sim, seed 2000; both solved at 65 mm).
     # A hardware choice (docs/sim.md): each finger on a slim rod this long, so the palm and the
     # wrist ride this much higher above what the fingertips hold; the rail is raised by as much.
     finger_extension: float = 0.3

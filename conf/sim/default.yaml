@@ -10,7 +10,7 @@ density: 400.0
 settle_steps: 240
 rail_y: 0.45
 mount_height: 1.1
-finger_stroke: 0.06
+finger_stroke: 0.065  # per finger (pantry.config.SimConfig: the pudding box across its 110 mm side)
 finger_extension: 0.3  # a hardware choice: slim rods between hand and fingers (docs/sim.md)
 grasp_depth: 0.02
 clearance: 0.04

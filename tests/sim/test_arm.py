@@ -308,3 +308,25 @@ def test_a_box_carried_to_the_strips_far_corner_is_planned_where_the_usual_searc
     after = sim.poses()
     assert np.abs(after[2] - dest).max() < 3e-3
     assert np.delete(np.abs(after - before).max(axis=1), 2).max() < sim.cfg.disturb_tol
+
+
+def test_a_pudding_box_goes_between_two_tall_boxes_across_its_long_side(sim):
+    # The pudding box (35 x 110 mm) put 10 mm from a tall box on each side along x: no finger
+    # (18 mm thick at the pad) fits on the x axis, so the fingers must close along y, across its
+    # 110 mm side. That takes 55 mm + FINGER_CLEARANCE (6) a finger: with the 60 mm stroke of
+    # before it was never tried and the move was refused (`collision`: n = 15, scenes 0 and 2);
+    # with 65 mm it is made and nothing else moves.
+    pudding, tall = [0.035, 0.11, 0.089], [0.038, 0.089, 0.175]
+    dest = np.array([0.4, 0.3, 0.0])
+    off = pudding[0] / 2 + 0.010 + tall[0] / 2
+    pos = [[0.2, 0.6, 0.0], [dest[0] - off, dest[1], 0.0], [dest[0] + off, dest[1], 0.0]]
+    sim.load(scene_of([pudding, tall, tall], pos))
+    arm = sim.arm
+    arm.go_home()
+    sim.settle()
+    before = sim.poses()
+    result = arm.move(0, before, dest)
+    assert result.ok, result.reason
+    after = sim.poses()
+    assert np.abs(after[0] - dest).max() < 3e-3
+    assert np.abs(after[1:] - before[1:]).max() < sim.cfg.disturb_tol
