@@ -33,7 +33,7 @@ def main(argv: list[str]) -> None:
     world, expert = load_run(run).world()
     cfg = RolloutConfig(
         run=run, policy=PolicyConfig(name=policy_name), n_objects=n, episodes=episodes,
-        out=f"/tmp/masked_choices_{policy_name}_n{n}", progress=False, overwrite=True, log=False,
+        out=f"/tmp/masked_choices_{policy_name}_n{n}_e{episodes}", progress=False, overwrite=True, log=False,
         log_start="0", world=world, expert=expert,
     )  # fmt: skip
     moves: Counter[str] = Counter()
