@@ -40,6 +40,7 @@ from pantry.outputs import claim_folder
 from pantry.processes import worker_context
 from pantry.provenance import read_provenance
 from pantry.reproduce.reference import fit_and_score, reference_done
+from pantry.reproduce.sim import TIMING_FILE as SIM_TIMING_FILE
 from pantry.train.state import checkpoint_sha256, finished, identity, resumable, untouched
 
 Log = Callable[[str], None]
@@ -469,6 +470,9 @@ def _report_inputs(out: Path) -> str:
     # the rule-based reference and the unseen worlds (their labels, evaluations and rollouts)
     found += [*(out / keys.REFERENCE_DIR).glob("*"), *(out / keys.WORLDS_DIR).glob("*/" + keys.WORLD_LABELS)]
     found += [p for name in names for p in (out / keys.WORLDS_DIR).rglob(name)]
+    # profile=sim's rollouts (OUT/sim/<row>/) and their timing files: a run that adds or reruns a
+    # row must rewrite the report's simulation section (without them a stale report was kept)
+    found += [p for name in (*names, SIM_TIMING_FILE) for p in (out / "sim").glob("*/" + name)]
     for path in sorted(p for p in found if p.is_file()):
         digest.update(str(path.relative_to(out)).encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()

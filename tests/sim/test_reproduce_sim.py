@@ -80,3 +80,21 @@ def test_sim_episodes_one_per_object_count(tmp_path):
     for bad in ("sim_episodes=[30]", "sim_episodes=0", "sim_episodes=[30,0]"):
         with pytest.raises((ValueError, PantryError), match="sim_episodes must be a count in 1.."):
             to_schema(compose_config("reproduce", ["profile=sim", bad]))
+
+
+def test_the_report_is_rewritten_when_a_simulated_row_changes(tmp_path):
+    # the report's freshness stamp covers OUT/sim/<row>/: a run that adds a row (or its timing)
+    # must not keep a report written before it
+    from pantry.reproduce.protocol import _report_inputs
+
+    (tmp_path / "train" / "geometric_s0").mkdir(parents=True)
+    (tmp_path / "train" / "geometric_s0" / keys.METRICS_JSON).write_text("{}")
+    before = _report_inputs(tmp_path)
+    row = tmp_path / "sim" / "expert_camera_n5"
+    row.mkdir(parents=True)
+    (row / keys.METRICS_JSON).write_text('{"success_rate": 1.0}')
+    added = _report_inputs(tmp_path)
+    (row / "sim_timing.json").write_text('{"cpu_step_s": 1.0}')
+    timed = _report_inputs(tmp_path)
+    (row / keys.METRICS_JSON).write_text('{"success_rate": 0.5}')
+    assert len({before, added, timed, _report_inputs(tmp_path)}) == 4
