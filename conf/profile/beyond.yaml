@@ -33,16 +33,16 @@ train_options:
 # model=learned at issue 21's size, as conf/experiment/learned_worlds.yaml trains it (docs/models.md):
 # 20 000 states per count (200k, 180k of them in the training split), each count's split over 8
 # worlds, 2 of them table_large itself and 6 drawn around it (pantry.dataset.varied: none of the
-# unseen worlds below), an intermediate label's loss aimed at p = 0.9; 14 epochs, one seed
+# unseen worlds below), an intermediate label's loss aimed at p = 0.9; 6 epochs, one seed
 model_runs:
   learned:
     train_graphs: 20000
-    epochs: 14
+    epochs: 6
     seeds: 1
     worlds_per_count: 8
     base_share: 2
     train_options: {train_fraction: 0.9, test_fraction: 0.05, intermediate_smoothing: 0.1}
-    curve_graphs: [100, 1000]  # 1k and 10k states (56 epochs each); with the main run: 200k
+    curve_graphs: [100, 1000]  # 1k and 10k states (24 epochs each); with the main run: 200k
 # and in the closed loop at issue 21's episode counts (the expert solves each count's scenes once
 # for both models): masked is the issue's policy, ordered the same ranking in the expert's order
 model_rollouts:
