@@ -111,12 +111,17 @@ def render_table(tables: dict[str, list[Table]], spec: Spec, source: str) -> str
         raise PantryError(f"{source} has no table {spec.table} under the heading {spec.heading!r}")
     table = found[spec.table]
     columns = spec.columns or table.header
-    missing = [c for c in [*columns, *(spec.where or {})] if c not in table.header]
+    named = [*(spec.columns or []), *(spec.where or {})]
+    missing = [c for c in named if c not in table.header]
     if missing:
         raise PantryError(
             f"{source}, {spec.heading!r}: no column {missing[0]!r} (it has {', '.join(table.header)})"
         )
-    index = [table.header.index(c) for c in columns]
+    twice = [c for c in named if table.header.count(c) > 1]
+    if twice:  # header.index would pick the first of them, silently
+        raise PantryError(f"{source}, {spec.heading!r}: column {twice[0]!r} is ambiguous (the table has two)")
+    # the whole table by position: a header may repeat a name (the sim's perception and its seconds)
+    index = [table.header.index(c) for c in columns] if spec.columns else list(range(len(table.header)))
     where = [(table.header.index(k), v) for k, v in (spec.where or {}).items()]
     rows = [row for row in table.rows if all(row[i] == v for i, v in where)]
     if not rows:

@@ -160,3 +160,31 @@ def test_the_committed_docs_hold_what_the_paper_profile_reports(tmp_path: Path) 
     )
     docs = [str(root / "docs" / "results.md"), str(root / "README.md")]
     assert main([*docs, "--report", f"paper={out / 'report' / 'REPORT.md'}", "--check"]) == 0
+
+
+SIM_REPORT = """# Report: `sim`
+
+### Seconds per step
+
+| objects | perception | steps | perception | arm |
+|---|---|---|---|---|
+| 5 | camera | 73 | 0.131 | 7.4 |
+"""
+
+
+def test_a_header_that_repeats_a_name_is_copied_by_position() -> None:
+    # the sim report names the condition and perception's seconds alike: the second cell must
+    # not be filled from the first (docs/sim.md read "camera" where 0.131 s stood)
+    doc = '<!-- from-report sim "Seconds per step" -->\n<!-- end from-report -->\n'
+    assert regenerate(doc, {"sim": SIM_REPORT}) == (
+        '<!-- from-report sim "Seconds per step" -->\n'
+        "| objects | perception | steps | perception | arm |\n"
+        "|---|---|---|---|---|\n"
+        "| 5 | camera | 73 | 0.131 | 7.4 |\n"
+        "<!-- end from-report -->\n"
+    )
+    with pytest.raises(PantryError, match="column 'perception' is ambiguous"):
+        regenerate(
+            doc.replace('"Seconds per step"', '"Seconds per step" columns="objects,perception"'),
+            {"sim": SIM_REPORT},
+        )
