@@ -141,6 +141,20 @@ def _fit_yaw(xy: np.ndarray) -> float:
     return float((best + np.pi / 4) % (np.pi / 2) - np.pi / 4)
 
 
+def top_face(points: np.ndarray, tol: float) -> tuple[np.ndarray, float]:
+    """The points level with the highest (within `tol` of the 98th height percentile, refined
+    once about their median) and that height. Where no point lies that close to the percentile (a
+    few stray high points above a lower body), the face is empty and the height the percentile."""
+    top = float(np.quantile(points[:, 2], 0.98))
+    face = points[:0]
+    for _ in range(2):
+        near = points[np.abs(points[:, 2] - top) <= tol]
+        if not len(near):  # the median of nothing is NaN (and numpy's "Mean of empty slice")
+            break
+        face, top = near, float(np.median(near[:, 2]))
+    return face, top
+
+
 def detect(frame: Frame, camera: Camera, background: set[int]) -> list[Detection]:
     """One detection per segmented instance that is not table or arm (see the module docstring)."""
     seg = frame.segmentation
@@ -158,10 +172,7 @@ def detect(frame: Frame, camera: Camera, background: set[int]) -> list[Detection
         # noise's std at the object's range), refined once about their median.
         noise = camera.cfg.depth_noise * float(np.median(np.linalg.norm(group - camera.eye, axis=1)))
         tol = LEVEL_TOL + 2 * noise
-        top = float(np.quantile(group[:, 2], 0.98))
-        for _ in range(2):
-            face = group[np.abs(group[:, 2] - top) <= tol]
-            top = float(np.median(face[:, 2]))
+        face, top = top_face(group, tol)
         level = len(face) >= MIN_PIXELS
         if level:
             yaw = _fit_yaw(face[:, :2])

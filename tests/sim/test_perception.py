@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from pantry.sim.camera import Camera
-from pantry.sim.perception import perceive
+from pantry.sim.perception import perceive, top_face
 from pantry.sim.scene import SimScene
 from pantry.world import Scene, Table, sample_scene
 
@@ -178,3 +179,19 @@ def test_a_box_under_another_of_its_footprint_is_found_under_it(sim, rollout_cfg
     assert estimate.seen.all()
     errors = _matched_errors(estimate, scene.pos, scene.sizes)
     assert errors.max() < 4e-3
+
+
+def test_top_face_by_hand_and_with_no_point_near_the_percentile() -> None:
+    # 96 points of a face at 0.30 m, 4 a millimetre lower: the face is the 96 plus those within tol
+    level = np.c_[np.zeros((100, 2)), np.r_[np.full(96, 0.30), np.full(4, 0.299)]]
+    face, top = top_face(level, tol=0.0015)
+    assert len(face) == 100 and top == pytest.approx(0.30)
+    face, top = top_face(level, tol=0.0005)
+    assert len(face) == 96 and top == pytest.approx(0.30)
+    # 98 points at 0.10 m and 2 stray ones at 0.50 m: the 98th percentile interpolates to 0.108,
+    # 8 mm from every point; the face is empty, with no NaN height and no numpy warning
+    stray = np.c_[np.zeros((100, 2)), np.r_[np.full(98, 0.10), np.full(2, 0.50)]]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        face, top = top_face(stray, tol=0.0015)
+    assert len(face) == 0 and top == pytest.approx(np.quantile(stray[:, 2], 0.98))
