@@ -19,6 +19,17 @@ from pantry.rollout.runner import rollout
 from pantry.sim.planner import HOME_Z
 
 
+def message_class(schema):
+    """The protobuf message class of an MCAP `schema`, built from the descriptors the file carries
+    (written here, apart from the reader's own decoder, so the test does not lean on it)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
 @pytest.fixture(autouse=True)
 def _no_analytics(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("CI", "1")
@@ -182,8 +193,6 @@ def test_replay_shows_camera_depth_segmentation_gripper_and_both_boxes(arm_log, 
 def test_the_camera_frame_hangs_off_the_world_by_a_foxglove_frame_transform(arm_log):
     """Decoded with protobuf from the schema the file itself carries (what Foxglove does): one
     world -> camera transform per observed step, at the camera's pose in the configured scene."""
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-
     cfg, path = arm_log
     with open(path, "rb") as f:
         found = list(make_reader(f).iter_messages(topics=[keys.TOPIC_CAMERA_TF]))
@@ -194,10 +203,7 @@ def test_the_camera_frame_hangs_off_the_world_by_a_foxglove_frame_transform(arm_
         "protobuf",
         "protobuf",
     )
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-        pool.Add(file)
-    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.FrameTransform"))
+    cls = message_class(schema)
     episode = read_rollout_log(path).episodes[0]  # the reader skips the protobuf topic
     assert len(found) == len(episode.sim)
     msg = cls.FromString(found[0][2].data)
@@ -211,8 +217,6 @@ def test_the_camera_frame_hangs_off_the_world_by_a_foxglove_frame_transform(arm_
 def test_camera_images_are_binary_foxglove_raw_images(arm_log):
     """Depth, segmentation and colour go as foxglove.RawImage in protobuf, the pixels as bytes
     (no base64): decoded with the file's own schema they are the images the reader returns."""
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-
     cfg, path = arm_log
     topics = {keys.TOPIC_CAMERA_DEPTH: ("16UC1", 2), keys.TOPIC_CAMERA_SEGMENTATION: ("mono8", 1)}
     with open(path, "rb") as f:
@@ -223,10 +227,7 @@ def test_camera_images_are_binary_foxglove_raw_images(arm_log):
         "protobuf",
         "protobuf",
     )
-    pool = descriptor_pool.DescriptorPool()
-    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-        pool.Add(file)
-    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.RawImage"))
+    cls = message_class(schema)
     obs = read_rollout_log(path).episodes[0].sim[0]
     cam = cfg.sim.camera
     first = {}
@@ -290,8 +291,6 @@ def test_the_foxglove_layout_names_only_topics_fields_and_frames_the_log_holds(a
     the ones the log's messages and FrameTransform carry: renaming any of them breaks this."""
     import json
 
-    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-
     _, path = arm_log
     topics, paths, frames = layout_references(json.loads(LAYOUT.read_text()))
     with open(path, "rb") as f:
@@ -306,12 +305,7 @@ def test_the_foxglove_layout_names_only_topics_fields_and_frames_the_log_holds(a
                 logged_frames |= set(re.findall(r'"frame_id":"([^"]*)"', text))
                 continue
             if schema.name not in classes:
-                pool = descriptor_pool.DescriptorPool()
-                for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-                    pool.Add(file)
-                classes[schema.name] = message_factory.GetMessageClass(
-                    pool.FindMessageTypeByName(schema.name)
-                )
+                classes[schema.name] = message_class(schema)
             decoded = classes[schema.name].FromString(message.data)
             for field in ("frame_id", "parent_frame_id", "child_frame_id"):
                 if hasattr(decoded, field):
